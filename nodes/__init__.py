@@ -1,0 +1,1 @@
+"""Process entry points: one thin module per node."""
