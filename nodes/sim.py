@@ -1,0 +1,100 @@
+"""sim node: MuJoCo physics at 1 kHz paced on the wall clock; truth published at 250 Hz.
+
+Subscribes `fc/actuators` (latest value wins) and `ctl` (start); publishes `sim/state`,
+`sim/payload` and `sim/clock` (10 Hz, `done` at the end of `duration_s`). Physics starts on
+the launcher's `start`, so sim time 0 is the same for every node. A MuJoCo warning or NaN
+ends the run with a clear error (exit 3).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from rig.clock import Ticker
+from rig.messages import ActuatorMotors, PayloadState, RunControl, SimClock, SimState
+from rig.node import NodeContext, log, run_node
+from rig.physics import VEHICLES, Payload, Plant, PlantState, Wind
+from rig.profile import Profile
+
+
+def build_plant(p: Profile) -> Plant:
+    """The plant a profile describes (also used by tests and benchmarks)."""
+    pl = p.payload
+    payload = Payload(pl.kind, pl.mass_kg, pl.length_m, pl.damping_nms, pl.mass2_kg, pl.length2_m)
+    wind = Wind(tuple(p.wind.mean_ned_mps), p.wind.gust_std_mps, p.wind.gust_tau_s, seed=p.seed)
+    return Plant(VEHICLES[p.vehicle.name], payload, physics_dt_s=1.0 / p.nodes.sim.physics_hz,
+                 wind=wind, initial_pos_ned=(0.0, 0.0, -p.scenario.hover_alt_m), seed=p.seed)
+
+
+def state_msgs(s: PlantState) -> tuple[SimState, PayloadState]:
+    state = SimState(stamp_ns=s.t_ns, position=s.pos_ned.tolist(), velocity=s.vel_ned.tolist(),
+                     acceleration=s.acc_ned.tolist(), q=s.quat.tolist(),
+                     angular_velocity=s.omega_frd.tolist(), motor_thrust=s.motor_thrust_n.tolist())
+    payload = PayloadState(stamp_ns=s.t_ns, swing_n=s.swing_n, swing_e=s.swing_e,
+                           swing_rate_n=s.swing_rate_n, swing_rate_e=s.swing_rate_e,
+                           position=s.payload_pos_ned.tolist())
+    return state, payload
+
+
+def run(ctx: NodeContext) -> None:
+    prof = ctx.profile
+    plant = build_plant(prof)
+    bus = ctx.bus
+    actuators = bus.subscribe("fc/actuators", ActuatorMotors, maxsize=8)
+    ctl = bus.subscribe("ctl", RunControl, maxsize=8)
+    pub_state = bus.publisher("sim/state", SimState, control=True)
+    pub_payload = bus.publisher("sim/payload", PayloadState)
+    pub_clock = bus.publisher("sim/clock", SimClock)
+    publish_every = round(prof.nodes.sim.physics_hz / prof.nodes.sim.publish_hz)
+    clock_every = round(prof.nodes.sim.physics_hz / 10)
+    n_steps = round(prof.duration_s * prof.nodes.sim.physics_hz)
+    bus.announce()
+
+    while not ctx.stopping:  # wait for the launcher's go
+        msg = ctl.wait(timeout=0.2)
+        ctx.beat()
+        if msg is not None and msg.command == "start":
+            break
+    if ctx.stopping:
+        return
+    log(f"start: {n_steps} physics steps at {prof.nodes.sim.physics_hz:g} Hz")
+
+    cmd = np.full(4, plant.hover_cmd)
+    ticker = Ticker(1.0 / prof.nodes.sim.physics_hz, catch_up=True)
+    wall0 = time.monotonic()
+    state, payload = state_msgs(plant.state())
+    pub_state.put(state)
+    pub_payload.put(payload)
+    for k in range(1, n_steps + 1):
+        if ctx.stopping:
+            break
+        ticker.wait()
+        latest = actuators.latest()
+        if latest is not None:
+            cmd[:] = latest.control
+        plant.step(cmd)
+        if k % publish_every == 0:
+            state, payload = state_msgs(plant.state())
+            pub_state.put(state)
+            pub_payload.put(payload)
+        if k % clock_every == 0:
+            rtf = plant.t_s / max(1e-9, time.monotonic() - wall0)
+            pub_clock.put(SimClock(stamp_ns=plant.t_ns, realtime_factor=rtf, overruns=ticker.overruns))
+            ctx.beat()
+    rtf = plant.t_s / max(1e-9, time.monotonic() - wall0)
+    log(f"done at t={plant.t_s:.3f} s, real-time factor {rtf:.4f}, late ticks {ticker.overruns}")
+    while not ctx.stopping:  # say we are done until the launcher stops us
+        pub_clock.put(SimClock(stamp_ns=plant.t_ns, realtime_factor=rtf, overruns=ticker.overruns,
+                               done=True))
+        ctx.beat()
+        time.sleep(0.1)
+
+
+def main() -> None:
+    run_node("sim", run)
+
+
+if __name__ == "__main__":
+    main()

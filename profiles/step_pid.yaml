@@ -1,0 +1,10 @@
+# The PID baseline: hover at 2 m, then a 1 m/s North step at t = 5 s, tracked by the fc's
+# PX4 velocity PID (the companion streams velocity setpoints at 50 Hz).
+name: step_pid
+duration_s: 20
+seed: 1
+payload: {kind: single, mass_kg: 0.2, length_m: 0.5, damping_nms: 0.003}
+scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
+nodes:
+  companion: {controller: pid, ts_s: 0.02}
+expect: {verdict: stable}

@@ -1,0 +1,176 @@
+"""`rig`: the command line.
+
+    rig up PROFILE [--set a.b=c ...]     run a whole rig (sim, fc, companion, monitor, recorder)
+    rig analyze RUN_DIR|RUN.mcap         metrics, verdict, summary.json, plots
+    rig recover RUN.mcap.part            make a killed recorder's file valid again
+    rig profile validate FILE | schema   check a profile / print its JSON Schema
+
+Exit codes: 0 ok, 1 verdict not as expected, 2 bad profile or usage, 3 a node failed.
+User mistakes print one line (`error: ...`), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import secrets
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import yaml
+
+from rig.errors import RigError
+from rig.profile import Profile, load_profile, profile_schema, to_dict
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.print_usage(sys.stderr)
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="rig", description="hitl-rig: HITL rig for a quadrotor with a suspended payload")
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+
+    up = sub.add_parser("up", help="run a profile: start every node, record, analyze")
+    up.add_argument("profile", type=Path)
+    up.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a profile value, e.g. nodes.companion.ts_s=0.03")
+    up.add_argument("--out", type=Path, default=REPO_ROOT / "recordings", help="recordings folder")
+    grp = up.add_mutually_exclusive_group()
+    grp.add_argument("--only", action="append", default=[], metavar="NODE",
+                     help="start only these nodes (multi-host)")
+    grp.add_argument("--except", dest="except_", action="append", default=[], metavar="NODE",
+                     help="start all nodes but these (multi-host)")
+    up.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                    help="router endpoint to listen on (non-loopback needs this flag)")
+    up.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                    help="connect to another host's router instead of hosting one")
+    up.add_argument("--ns", default="", help="run namespace (default: a fresh id)")
+    up.add_argument("--quiet", action="store_true", help="no live progress")
+    up.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+    an = sub.add_parser("analyze", help="metrics and verdict of a recording")
+    an.add_argument("run", type=Path)
+    an.add_argument("--plots", action="store_true", help="write PNG plots next to the recording")
+    an.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+
+    rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
+    rc.add_argument("part", type=Path)
+    rc.add_argument("-o", "--output", type=Path, default=None)
+
+    pr = sub.add_parser("profile", help="validate a profile or print its JSON Schema")
+    prs = pr.add_subparsers(dest="profile_cmd", required=True, parser_class=_Parser)
+    pv = prs.add_parser("validate")
+    pv.add_argument("file", type=Path)
+    pv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    pv.add_argument("--print", dest="print_", action="store_true", help="print the resolved profile")
+    prs.add_parser("schema")
+    return ap
+
+
+def _run_dir(out: Path, profile: Profile) -> tuple[Path, str]:
+    run_id = secrets.token_hex(3)
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    run_dir = out / f"{stamp}_{profile.name}_{run_id}"
+    (run_dir / "logs").mkdir(parents=True, exist_ok=False)
+    return run_dir, run_id
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    from rig.launch import ALL_NODES, LaunchOptions, launch  # noqa: PLC0415
+    from rig.summary import summarize_run  # noqa: PLC0415
+
+    profile = load_profile(args.profile, args.set)
+    for name in args.only + args.except_:
+        if name not in ALL_NODES:
+            raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)})")
+    nodes = tuple(n for n in ALL_NODES if (not args.only or n in args.only) and n not in args.except_)
+    from rig.control.companion import prepare_companion  # noqa: PLC0415
+
+    if "companion" in nodes:
+        prepare_companion(profile, say=lambda s: print(s, flush=True))
+    run_dir, run_id = _run_dir(args.out, profile)
+    ns = args.ns or run_id
+    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(profile), sort_keys=False))
+    if "companion" in nodes:
+        from rig.control.companion import stage_model  # noqa: PLC0415
+
+        stage_model(profile, run_dir)
+    print(f"run {run_dir}", flush=True)
+    tty = sys.stdout.isatty()
+
+    def progress(line: str) -> None:
+        if args.quiet:
+            return
+        if tty and line.startswith("t="):
+            print("\r" + line, end="", flush=True)
+        else:
+            print(line, flush=True)
+
+    opts = LaunchOptions(nodes=nodes, listen=args.listen, connect=args.connect,
+                         allow_remote=bool(args.listen or args.connect), progress=progress)
+    result = launch(profile, run_dir, ns, opts)
+    if tty and not args.quiet:
+        print()
+    if result.exit_code != 0:
+        print(f"FAILED: {result.reason}", file=sys.stderr)
+        if result.log_tail:
+            print(f"--- last lines of {run_dir / 'logs' / (result.failed_node or '')}.log:\n{result.log_tail}",
+                  file=sys.stderr)
+    summary_code = summarize_run(run_dir, profile, result, plots=not args.no_plots)
+    return result.exit_code if result.exit_code != 0 else summary_code
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from rig.summary import analyze_path  # noqa: PLC0415
+
+    return analyze_path(args.run, plots=args.plots, as_json=args.json)
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from rig.record import recover  # noqa: PLC0415
+
+    res = recover(args.part, args.output)
+    tail = " (input was truncated: the unflushed tail is lost)" if res.truncated else ""
+    print(f"recovered {res.messages} messages on {res.channels} channels into {res.out_path}{tail}")
+    return 0
+
+
+def cmd_profile(args: argparse.Namespace) -> int:
+    if args.profile_cmd == "schema":
+        print(json.dumps(profile_schema(), indent=2))
+        return 0
+    prof = load_profile(args.file, args.set)
+    if args.print_:
+        print(yaml.safe_dump(to_dict(prof), sort_keys=False), end="")
+    else:
+        print(f"{args.file}: ok ({prof.name}, {prof.duration_s:g} s, {prof.nodes.companion.controller})")
+    return 0
+
+
+COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "recover": cmd_recover, "profile": cmd_profile}
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = _parser().parse_args(argv)
+    try:
+        code = COMMANDS[args.cmd](args)
+    except RigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        code = 3
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,62 @@
+"""The companion's controllers behind one interface: `update(odometry, r, t) -> CompanionOutput`.
+
+- `VelocityPassThrough` (controller: pid): sends the reference as a North velocity setpoint;
+  the fc's PX4 velocity PID does the control. This is the baseline and the training flight.
+- `MpcCompanion` (controller: mpc): see rig/control/mpc.py.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rig.messages import TrajectorySetpoint, VehicleOdometry
+from rig.profile import Profile
+
+
+@dataclass
+class CompanionOutput:
+    setpoint: TrajectorySetpoint
+    u: list[float]
+    status: str = "pass-through"
+    iterations: int = 0
+    solve_wall_s: float = 0.0
+    solve_cpu_s: float = 0.0
+    deadline_met: bool = True
+    fallbacks: int = 0
+    objective: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+class VelocityPassThrough:
+    name = "pid"
+
+    def update(self, odom: VehicleOdometry, r_mps: float, t_s: float) -> CompanionOutput:
+        del odom, t_s
+        sp = TrajectorySetpoint(velocity=[r_mps, None, None])
+        return CompanionOutput(setpoint=sp, u=[r_mps])
+
+
+def make_controller(profile: Profile, run_dir: Path) -> VelocityPassThrough:
+    cfg = profile.nodes.companion
+    if cfg.controller == "pid":
+        return VelocityPassThrough()
+    from rig.control.mpc_companion import MpcCompanion  # noqa: PLC0415 - OSQP only when needed
+
+    return MpcCompanion(profile, run_dir)  # type: ignore[return-value]
+
+
+def prepare_companion(profile: Profile, say=print) -> None:  # type: ignore[no-untyped-def]
+    """Before launch: make sure what the companion needs exists (the MPC's model file)."""
+    if profile.nodes.companion.controller == "mpc":
+        from rig.control.mpc_companion import ensure_model  # noqa: PLC0415
+
+        ensure_model(profile, say)
+
+
+def stage_model(profile: Profile, run_dir: Path) -> None:
+    """Copy the MPC's model into the run directory (the recorder attaches it to the MCAP)."""
+    if profile.nodes.companion.controller == "mpc":
+        from rig.control.mpc_companion import model_path  # noqa: PLC0415
+
+        (run_dir / "model.npz").write_bytes(model_path(profile).read_bytes())

@@ -1,0 +1,267 @@
+"""One typed struct per topic, JSON on the wire, JSON Schema for the MCAP channels.
+
+Every message carries
+- `stamp_ns`: sim time the data refers to (ns since the run started),
+- `sent_ns`: the sender's wall clock at publish (Unix epoch ns, for latency),
+- `seq`: a per-publisher counter (for loss accounting).
+`Publisher.put` fills `sent_ns` and `seq`. Field names follow px4_msgs where a counterpart
+exists (VehicleOdometry, TrajectorySetpoint, ActuatorMotors); units SI, frame NED, body FRD,
+quaternions w-first.
+
+JSON has no NaN: a setpoint field that is "not controlled" (NaN in px4_msgs) is `null` here.
+
+    >>> raw = encode(ActuatorMotors(stamp_ns=4_000_000, control=[0.3, 0.3, 0.3, 0.3]))
+    >>> decoder_for(ActuatorMotors).decode(raw).control
+    [0.3, 0.3, 0.3, 0.3]
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Any
+
+import msgspec
+
+Vec3 = list[float]
+OptVec3 = list[float | None]
+
+
+class Message(msgspec.Struct, kw_only=True):
+    """Fields every message has."""
+
+    stamp_ns: int = 0  # sim time, ns since the run started
+    sent_ns: int = 0  # sender wall clock at publish, ns since the Unix epoch
+    seq: int = 0  # per-publisher counter, starts at 0
+
+    def validate(self) -> None:
+        """Raise ValueError if a field is non-finite or has the wrong length."""
+        for name in self.__struct_fields__:
+            value = getattr(self, name)
+            if isinstance(value, float):
+                if not math.isfinite(value):
+                    raise ValueError(f"{name}: not finite")
+            elif isinstance(value, list):
+                expected = _LENGTHS.get(name)
+                if expected is not None and len(value) != expected:
+                    raise ValueError(f"{name}: expected {expected} values, got {len(value)}")
+                for v in value:
+                    if isinstance(v, float) and not math.isfinite(v):
+                        raise ValueError(f"{name}: not finite")
+        if self.seq < 0 or self.stamp_ns < 0:
+            raise ValueError("seq and stamp_ns must be >= 0")
+
+
+_LENGTHS = {
+    "position": 3, "velocity": 3, "acceleration": 3, "q": 4, "angular_velocity": 3,
+    "motor_thrust": 4, "control": 4, "velocity_setpoint": 3,
+}
+
+
+# -- sim -------------------------------------------------------------------------------
+class SimState(Message, kw_only=True):
+    """`sim/state`: ground truth of the vehicle (not what the fc sees)."""
+
+    position: Vec3  # m, NED
+    velocity: Vec3  # m/s, NED
+    acceleration: Vec3  # m/s^2, NED, kinematic (gravity not included)
+    q: list[float]  # body FRD -> NED, w-first
+    angular_velocity: Vec3  # rad/s, body FRD
+    motor_thrust: list[float]  # N, per rotor, PX4 motor order
+
+
+class PayloadState(Message, kw_only=True):
+    """`sim/payload`: ground truth of the payload."""
+
+    swing_n: float  # rad, cable towards North from vertical (swing about the East axis)
+    swing_e: float  # rad, cable towards East from vertical
+    swing_rate_n: float  # rad/s
+    swing_rate_e: float  # rad/s
+    position: Vec3  # m, NED, of the (first) payload mass
+
+
+class SimClock(Message, kw_only=True):
+    """`sim/clock` at 10 Hz: progress of the simulation."""
+
+    realtime_factor: float  # sim time / wall time since start
+    overruns: int  # physics ticks that started after their absolute deadline
+    done: bool = False  # true once duration_s of sim time has run
+
+
+# -- fc --------------------------------------------------------------------------------
+class ActuatorMotors(Message, kw_only=True):
+    """`fc/actuators`: normalized motor commands [0, 1], PX4 motor order."""
+
+    control: list[float]
+    state_seq: int = -1  # seq of the sim/state these were computed from (for latency)
+
+
+class VehicleOdometry(Message, kw_only=True):
+    """`fc/odometry`: the fc's estimate as sent to the companion (with sensor noise)."""
+
+    position: Vec3  # m, NED
+    q: list[float]  # w-first
+    velocity: Vec3  # m/s, NED
+    angular_velocity: Vec3  # rad/s, FRD
+    swing_n: float  # rad, cable-angle sensor
+    swing_e: float  # rad
+
+
+class TrajectorySetpoint(Message, kw_only=True):
+    """`fc/setpoint`: offboard setpoint from the companion; null = not controlled."""
+
+    position: OptVec3 = msgspec.field(default_factory=lambda: [None, None, None])
+    velocity: OptVec3 = msgspec.field(default_factory=lambda: [None, None, None])
+    acceleration: OptVec3 = msgspec.field(default_factory=lambda: [None, None, None])
+    yaw: float | None = None  # rad
+
+
+class FcStatus(Message, kw_only=True):
+    """`fc/status` at 10 Hz: mode and health (vehicle_status-like)."""
+
+    nav_state: str  # "hold", "offboard_velocity", "offboard_acceleration"
+    armed: bool
+    failsafe: bool
+    offboard_active: bool
+    rejected_setpoints: int
+    bad_messages: int  # malformed payloads dropped by the fc's subscriptions
+
+
+class AccSetpoint(Message, kw_only=True):
+    """`fc/acc_setpoint`: the acceleration setpoint the fc applies (training data)."""
+
+    acceleration: Vec3  # m/s^2, NED, after limiting
+    velocity_setpoint: Vec3  # m/s, NED (NaN-free: 0 where not used)
+    thrust: float  # normalized collective
+    source: str  # nav_state that produced it
+
+
+class Event(Message, kw_only=True):
+    """`<node>/event`: something a person should know happened (failsafe, rejection...)."""
+
+    node: str
+    kind: str
+    detail: str = ""
+
+
+# -- companion -------------------------------------------------------------------------
+class CompanionStats(Message, kw_only=True):
+    """`companion/stats` once per controller tick."""
+
+    controller: str  # "pid" or "mpc"
+    status: str  # solver status or "pass-through"
+    iterations: int
+    solve_wall_s: float
+    solve_cpu_s: float
+    cycle_s: float  # wall time from tick start to setpoint sent
+    period_s: float  # wall time since the previous tick
+    deadline_met: bool
+    overruns: int  # ticks started after their absolute deadline
+    fallbacks: int  # ticks that applied the shifted previous plan
+    objective: float
+    u: list[float]  # command sent (acc m/s^2 for mpc, velocity m/s for pid)
+    reference_velocity: float  # m/s North
+    odom_age_s: float  # age of the measurement used
+
+
+# -- monitor ---------------------------------------------------------------------------
+class ProcessStats(Message, kw_only=True):
+    """`monitor/<node>`: one process's resource use (psutil)."""
+
+    node: str
+    pid: int
+    cpu_percent: float  # 100 % = one core, as `top`
+    ram_percent: float  # RSS / total memory * 100, as the thesis
+    rss_bytes: int
+    threads: int
+    ctx_voluntary: int
+    ctx_involuntary: int
+
+
+class HostStats(Message, kw_only=True):
+    """`monitor/host`: the machine."""
+
+    cpu_percent: float  # all cores, 100 % = every core busy
+    per_cpu: list[float]
+    load1: float
+    mem_percent: float
+    cores: int
+
+
+class Heartbeat(Message, kw_only=True):
+    """`<node>/heartbeat` at 1 Hz: a hung node keeps its token but stops beating."""
+
+    node: str
+    counter: int
+    pid: int = 0  # OS process id (the monitor samples it)
+    host: str = ""  # hostname the node runs on
+
+
+class RunControl(Message, kw_only=True):
+    """`ctl`: commands from `rig up` to the nodes."""
+
+    command: str  # "start" or "stop"
+
+
+#: topic (relative to rig/<ns>/) -> message type; `*` matches one key segment
+TOPICS: dict[str, type[Message]] = {
+    "sim/state": SimState,
+    "sim/payload": PayloadState,
+    "sim/clock": SimClock,
+    "fc/actuators": ActuatorMotors,
+    "fc/odometry": VehicleOdometry,
+    "fc/setpoint": TrajectorySetpoint,
+    "fc/status": FcStatus,
+    "fc/acc_setpoint": AccSetpoint,
+    "companion/stats": CompanionStats,
+    "monitor/host": HostStats,
+    "monitor/*": ProcessStats,
+    "*/event": Event,
+    "*/heartbeat": Heartbeat,
+    "ctl": RunControl,
+}
+
+
+def type_for_topic(topic: str) -> type[Message] | None:
+    """The message type of a topic, or None if the rig does not know it."""
+    if topic in TOPICS:
+        return TOPICS[topic]
+    parts = topic.split("/")
+    for pattern, msg_type in TOPICS.items():
+        pp = pattern.split("/")
+        if len(pp) == len(parts) and all(a == "*" or a == b for a, b in zip(pp, parts)):
+            return msg_type
+    return None
+
+
+def _enc_hook(obj: Any) -> Any:
+    """numpy scalars and arrays encode as plain numbers and lists."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise NotImplementedError(f"cannot encode {type(obj).__name__}")
+
+
+_ENCODER = msgspec.json.Encoder(enc_hook=_enc_hook)
+
+
+def encode(msg: Message) -> bytes:
+    return _ENCODER.encode(msg)
+
+
+@lru_cache(maxsize=None)
+def decoder_for(msg_type: type[Any]) -> msgspec.json.Decoder[Any]:
+    return msgspec.json.Decoder(msg_type)
+
+
+def json_schema(msg_type: type[Message]) -> dict[str, Any]:
+    """JSON Schema of a message type (for MCAP channels; Foxglove reads it)."""
+    schema = msgspec.json.schema(msg_type)
+    # msgspec puts the struct under $defs; inline the root for viewers that want it flat.
+    ref = schema.get("$ref", "")
+    defs = schema.get("$defs", {})
+    if ref.startswith("#/$defs/"):
+        root = dict(defs[ref.split("/")[-1]])
+        if len(defs) > 1:
+            root["$defs"] = defs
+        return root
+    return schema

@@ -1,0 +1,130 @@
+"""What every node process shares: arguments, signals, parent-death watchdog, heartbeat.
+
+A node module is a thin `main()`:
+
+    def run(ctx: NodeContext) -> None:
+        sub = ctx.bus.subscribe(...)
+        ctx.bus.announce()
+        while not ctx.stopping:
+            ...
+            ctx.beat()
+
+    def main() -> None:
+        run_node("fc", run)
+
+`rig up` starts each node as `python -m nodes.<name> --ns NS --connect EP --run-dir DIR`;
+the node reads the resolved profile from `DIR/profile.yaml`. SIGTERM/SIGINT set
+`ctx.stopping`; the node then returns and its Zenoh session is closed. If `rig up` dies, the
+kernel sends the node SIGTERM (PR_SET_PDEATHSIG), so no node outlives its launcher.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import os
+import signal
+import socket
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rig.bus import Bus, Publisher
+from rig.errors import RigError
+from rig.messages import Event, Heartbeat
+from rig.profile import Profile, load_profile
+
+NODE_FAILED = 3
+
+
+@dataclass
+class NodeContext:
+    name: str
+    ns: str
+    profile: Profile
+    run_dir: Path
+    bus: Bus
+    stopping: bool = False
+    _heartbeat: Publisher[Heartbeat] | None = None
+    _events: Publisher[Event] | None = None
+    _beats: int = 0
+    _last_beat: float = 0.0
+    started_ns: int = field(default_factory=time.time_ns)
+
+    def beat(self, force: bool = False) -> None:
+        """Publish the 1 Hz heartbeat (call it from the node's own loop, not a thread)."""
+        now = time.monotonic()
+        if force or now - self._last_beat >= 1.0:
+            self._last_beat = now
+            if self._heartbeat is None:
+                self._heartbeat = self.bus.publisher(f"{self.name}/heartbeat", Heartbeat)
+            self._heartbeat.put(Heartbeat(node=self.name, counter=self._beats, pid=os.getpid(),
+                                          host=socket.gethostname()))
+            self._beats += 1
+
+    def event(self, kind: str, detail: str = "", stamp_ns: int = 0) -> None:
+        """Publish an event on `<node>/event` and log it."""
+        if self._events is None:
+            self._events = self.bus.publisher(f"{self.name}/event", Event)
+        self._events.put(Event(stamp_ns=stamp_ns, node=self.name, kind=kind, detail=detail))
+        log(f"event {kind}: {detail}")
+
+
+def log(text: str) -> None:
+    """A timestamped line on stdout (the node's log file)."""
+    print(f"{time.strftime('%H:%M:%S')} {text}", flush=True)
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGTERM us when the launcher dies (no orphans)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the launcher's kill still applies
+        pass
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ns", required=True, help="run namespace (keys under rig/<ns>/)")
+    ap.add_argument("--connect", action="append", default=[], help="router endpoint")
+    ap.add_argument("--run-dir", required=True, type=Path)
+    ap.add_argument("--allow-remote", action="store_true")
+    ap.add_argument("--zenoh-config", default="")
+    return ap.parse_args(argv)
+
+
+def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | None = None) -> None:
+    """Set up a node process, run `body(ctx)`, and exit 0 on a clean stop, 3 on failure."""
+    _die_with_parent()
+    args = parse_args(argv)
+    ppid = os.getppid()
+    ctx_holder: list[NodeContext] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        if ctx_holder:
+            ctx_holder[0].stopping = True
+        else:
+            sys.exit(0)
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        profile = load_profile(args.run_dir / "profile.yaml")
+        with Bus(args.ns, name, connect=args.connect, allow_remote=args.allow_remote,
+                 config_file=args.zenoh_config or None) as bus:
+            ctx = NodeContext(name=name, ns=args.ns, profile=profile, run_dir=args.run_dir, bus=bus)
+            ctx_holder.append(ctx)
+            log(f"{name} started (pid {os.getpid()}, ns {args.ns}, router {args.connect})")
+            ctx.beat(force=True)
+            body(ctx)
+            if os.getppid() != ppid:
+                log("launcher gone; stopped")
+            log(f"{name} stopped")
+    except RigError as exc:
+        log(f"error: {exc}")
+        print(f"{name}: {exc}", file=sys.stderr, flush=True)
+        sys.exit(NODE_FAILED)

@@ -1,0 +1,346 @@
+"""The pure MuJoCo plant: a quad-X with a suspended payload, motor lag, drag and wind.
+
+Usage::
+
+    from rig.physics import Plant, VEHICLES, Payload, hover_thrust
+    plant = Plant(VEHICLES["honeybee"], Payload("single"))     # reset() is called for you
+    u = hover_thrust(plant.vehicle, plant.payload)
+    plant.step([u, u, u, u], n=10)                            # 10 physics steps (10 ms at 1 kHz)
+    s = plant.state()                                         # PlantState, NED/FRD, fresh arrays
+
+No Zenoh, no clocks, no sleeping: time advances only by `step`. Everything returned is in the
+rig's frames (NED world, FRD body, quaternion w-first, see docs/conventions.md); MuJoCo's
+ENU/FLU never leaves rig/physics/.
+
+Per physics step (dt = physics_dt_s):
+1. motor command clipped to [0, 1], commanded thrust u * thrust_max;
+2. motor lag: first-order filter discretized exactly, T += (1 - exp(-dt / tau)) (T_cmd - T);
+3. wind advanced by dt; linear drag on the frame, F_body = -drag_coeff * (v_body - wind_body),
+   plus any external force (`set_external_force`), applied at the frame CoM (xfrc_applied);
+4. mj_step (RK4).
+A MuJoCo warning (NaN/inf/huge qpos, qvel, qacc, bad ctrl, ...) or a non-finite / absurd
+state raises `rig.errors.PhysicsError`. MuJoCo resets its data on such a warning, so the plant
+must be `reset()` before further use.
+
+Test-only options: `lock_attitude=True` (frame translates freely, rotation locked; thrust
+stays vertical) and `fixed_frame=True` (frame welded at `initial_pos_ned`: a fixed pivot).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from rig.errors import PhysicsError
+from rig.physics.frames import enu_to_ned, ned_to_enu, quat_mujoco_to_ned
+from rig.physics.mjcf import build_mjcf
+from rig.physics.vehicles import Payload, Vehicle, hover_thrust
+from rig.physics.wind import Wind
+
+# State sanity limits (SI): far beyond anything a quadrotor does, far below MuJoCo's 1e10.
+_QPOS_LIMIT = 1e6  # m or rad
+_QVEL_LIMIT = 1e4  # m/s or rad/s
+
+
+@dataclass
+class PlantState:
+    """Ground-truth plant state at `t_ns` (sim time). All arrays are fresh copies."""
+
+    t_ns: int  # ns since reset
+    pos_ned: np.ndarray  # (3,) m, frame CoM (= cable pivot), world NED
+    vel_ned: np.ndarray  # (3,) m/s, world NED
+    quat: np.ndarray  # (4,) w-first, rotates body FRD into world NED, w >= 0
+    omega_frd: np.ndarray  # (3,) rad/s, body FRD
+    acc_ned: np.ndarray  # (3,) m/s^2, kinematic acceleration of the frame (no gravity), NED
+    swing_n: float  # rad, atan2(d_N, d_D) of d = payload1 - pivot (0 without payload)
+    swing_e: float  # rad, atan2(d_E, d_D)
+    swing_rate_n: float  # rad/s, time derivative of swing_n
+    swing_rate_e: float  # rad/s, time derivative of swing_e
+    payload_pos_ned: np.ndarray  # (3,) m, (first) payload mass; = pos_ned without payload
+    motor_thrust_n: np.ndarray  # (4,) N, actual (lagged) rotor thrusts, PX4 motor order
+    payload2_pos_ned: np.ndarray | None = None  # (3,) m, second mass ("double" only)
+
+
+class Plant:
+    """MuJoCo quad-X + payload plant. See the module docstring."""
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        payload: Payload,
+        *,
+        physics_dt_s: float = 0.001,
+        wind: Wind | None = None,
+        initial_pos_ned: tuple[float, float, float] = (0.0, 0.0, -2.0),
+        seed: int = 0,
+        lock_attitude: bool = False,
+        fixed_frame: bool = False,
+    ) -> None:
+        if lock_attitude and fixed_frame:
+            raise ValueError("plant: lock_attitude and fixed_frame are exclusive")
+        dt_ns = round(physics_dt_s * 1e9)
+        if dt_ns <= 0 or abs(dt_ns - physics_dt_s * 1e9) > 1e-3:
+            raise ValueError(f"plant: physics_dt_s must be a positive whole number of ns, got {physics_dt_s}")
+        self.vehicle = vehicle
+        self.payload = payload
+        self.wind = wind
+        self.seed = seed  # reserved: the plant itself has no randomness; Wind carries its own seed
+        self.physics_dt_s = float(physics_dt_s)
+        self.initial_pos_ned = tuple(float(v) for v in initial_pos_ned)
+        self._dt_ns = dt_ns
+        self._frame_joint = "fixed" if fixed_frame else ("slide" if lock_attitude else "free")
+
+        self.xml = build_mjcf(
+            vehicle, payload, physics_dt_s, frame_joint=self._frame_joint, initial_pos_ned=self.initial_pos_ned
+        )
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        m, d = self.model, self.data
+
+        self._frame_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "frame")
+        n_links = {"none": 0, "single": 1, "double": 2}[payload.kind]
+        self._link_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"payload{k}") for k in range(1, n_links + 1)]
+        self._link_qadr = [
+            (
+                int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"cable{k}_r")]),
+                int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"cable{k}_f")]),
+            )
+            for k in range(1, n_links + 1)
+        ]
+        self._translates = self._frame_joint in ("free", "slide")  # qvel[0:3], qacc[0:3] = world ENU
+        self._rotates = self._frame_joint == "free"  # qpos[3:7] quat, qvel[3:6] body FLU rates
+
+        self._alpha = 1.0 - math.exp(-self.physics_dt_s / vehicle.motor_tau_s)
+        self._tmax = float(vehicle.thrust_max_n)
+        self._drag = np.asarray(vehicle.drag_coeff, dtype=float)  # FRD diagonal == FLU diagonal
+        self.hover_cmd = hover_thrust(vehicle, payload)
+
+        # Views into MuJoCo buffers and preallocated scratch (keeps step() allocation-light).
+        self._ctrl = d.ctrl
+        self._qpos = d.qpos
+        self._qvel = d.qvel
+        self._xfrc = d.xfrc_applied[self._frame_id]
+        self._warn = d.warning.number
+        self._tcmd = np.zeros(4)
+        self._tmp4 = np.zeros(4)
+        self._rot9 = np.zeros(9)
+        self._rot = self._rot9.reshape(3, 3)
+        self._v3 = np.zeros(3)
+        self._f3 = np.zeros(3)
+        self._wind_enu = np.zeros(3)
+        self._ext_enu = np.zeros(3)
+        self._aero_enu = np.zeros(3)
+        self._vel6 = np.zeros(6)
+        self._k = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ time
+    @property
+    def t_ns(self) -> int:
+        """Sim time since reset, ns (integer, exact: steps * dt_ns)."""
+        return self._k * self._dt_ns
+
+    @property
+    def t_s(self) -> float:
+        return self._k * self._dt_ns * 1e-9
+
+    # ------------------------------------------------------------------ set-up
+    def reset(
+        self,
+        *,
+        swing_n_rad: float = 0.0,
+        swing_e_rad: float = 0.0,
+        swing2_n_rad: float | None = None,
+        swing2_e_rad: float | None = None,
+    ) -> None:
+        """Vehicle at initial_pos_ned, level, nose North, at rest; motors at hover thrust.
+
+        The payload hangs at rest, by default straight down; the optional (absolute, NED)
+        swing angles set an initial displacement with zero rates. For a double pendulum the
+        lower link defaults to the upper link's angles (a straight cable).
+        """
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)  # qpos0 = XML pose (initial position, level, nose North)
+        self._k = 0
+        self._ctrl[:] = self.hover_cmd * self._tmax
+        self._tcmd[:] = self._ctrl
+        self._ext_enu[:] = 0.0
+        self._aero_enu[:] = 0.0
+        self._wind_enu[:] = 0.0
+        if self.wind is not None:
+            self.wind.reset()
+            w = self.wind.current()
+            self._wind_enu[:] = (w[1], w[0], -w[2])
+        if self._link_ids:
+            self._set_link_angles(0, swing_n_rad, swing_e_rad)
+            if len(self._link_ids) == 2:
+                self._set_link_angles(
+                    1,
+                    swing_n_rad if swing2_n_rad is None else swing2_n_rad,
+                    swing_e_rad if swing2_e_rad is None else swing2_e_rad,
+                )
+        elif swing_n_rad or swing_e_rad:
+            raise ValueError("plant: initial swing given but the payload kind is 'none'")
+        mujoco.mj_forward(m, d)
+
+    def _set_link_angles(self, link: int, swing_n: float, swing_e: float) -> None:
+        """Set link `link`'s hinges so its direction has the given absolute NED swing angles."""
+        if not (abs(swing_n) < math.pi / 2 and abs(swing_e) < math.pi / 2):
+            raise ValueError("plant: initial swing angles must be within +-90 deg")
+        m, d = self.model, self.data
+        qr, qf = self._link_qadr[link]
+        d.qpos[qr] = d.qpos[qf] = 0.0
+        mujoco.mj_kinematics(m, d)
+        u_ned = np.array((math.tan(swing_n), math.tan(swing_e), 1.0))
+        u_enu = ned_to_enu(u_ned / np.linalg.norm(u_ned))
+        # At zero hinge angles the link body has its parent's orientation.
+        u_loc = d.xmat[self._link_ids[link]].reshape(3, 3).T @ u_enu
+        # Hinges: angle a about -x, then b about -y: d_loc = (sin b, -sin a cos b, -cos a cos b).
+        d.qpos[qf] = math.asin(max(-1.0, min(1.0, u_loc[0])))
+        d.qpos[qr] = math.atan2(-u_loc[1], -u_loc[2])
+
+    def set_external_force(self, force_ned: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)) -> None:
+        """A constant external force (N, NED) on the frame CoM, added every step until changed."""
+        f = np.asarray(force_ned, dtype=float).reshape(3)
+        if not np.all(np.isfinite(f)):
+            raise PhysicsError(f"physics: non-finite external force {f.tolist()} at t={self.t_s:.3f} s")
+        self._ext_enu[:] = ned_to_enu(f)
+
+    @property
+    def aero_force_ned(self) -> np.ndarray:
+        """Drag/wind force (N, NED) on the frame at the last step() or state(); fresh array."""
+        return enu_to_ned(self._aero_enu)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, motor_cmd: np.ndarray | list[float] | tuple[float, ...], n: int = 1) -> None:
+        """Advance `n` physics steps holding `motor_cmd` (4 values in [0, 1], PX4 order)."""
+        cmd = np.asarray(motor_cmd, dtype=float)
+        if cmd.shape != (4,):
+            raise PhysicsError(f"physics: motor command must have 4 values, got shape {cmd.shape}")
+        if not math.isfinite(cmd.sum()):  # NaN and inf propagate into the sum (cheaper than isfinite)
+            raise PhysicsError(f"physics: non-finite motor command {cmd.tolist()} at t={self.t_s:.3f} s")
+        np.minimum(cmd, 1.0, out=self._tcmd)  # clip to [0, 1] (np.clip is slow on tiny arrays)
+        np.maximum(self._tcmd, 0.0, out=self._tcmd)
+        self._tcmd *= self._tmax
+        m, d = self.model, self.data
+        ctrl, tmp, tcmd, alpha = self._ctrl, self._tmp4, self._tcmd, self._alpha
+        warn = self._warn
+        for _ in range(n):
+            np.subtract(tcmd, ctrl, out=tmp)
+            tmp *= alpha
+            ctrl += tmp
+            self._apply_forces(True)
+            mujoco.mj_step(m, d)
+            self._k += 1
+            if warn.any():
+                self._raise_warning()
+        self._check_state()
+
+    def _apply_forces(self, advance_wind: bool) -> None:
+        """Drag against the air (wind) plus the external force, at the frame CoM, world ENU."""
+        aero = self._aero_enu
+        if advance_wind and self.wind is not None:
+            w = self.wind.velocity(self.physics_dt_s)
+            self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
+        if self._translates:
+            np.subtract(self._qvel[0:3], self._wind_enu, out=self._v3)
+        else:
+            np.negative(self._wind_enu, out=self._v3)
+        if self._rotates:
+            # F_world = -R diag(c) R^T (v - w): drag is diagonal in the body frame.
+            mujoco.mju_quat2Mat(self._rot9, self._qpos[3:7])
+            np.dot(self._v3, self._rot, out=self._f3)  # R^T v
+            self._f3 *= self._drag
+            np.dot(self._rot, self._f3, out=aero)
+            np.negative(aero, out=aero)
+        else:
+            # Frame level, nose North: body FLU x = North (ENU y), y = West (-ENU x), z = Up.
+            v = self._v3
+            c = self._drag
+            aero[0] = -c[1] * v[0]
+            aero[1] = -c[0] * v[1]
+            aero[2] = -c[2] * v[2]
+        np.add(aero, self._ext_enu, out=self._xfrc[0:3])
+
+    def _raise_warning(self) -> None:
+        names = []
+        for i, count in enumerate(self._warn):
+            if count:
+                info = self.data.warning[i].lastinfo
+                names.append(f"{mujoco.mjtWarning(i).name} (index {info})")
+        t = (self._k - 1) * self._dt_ns * 1e-9
+        raise PhysicsError(
+            f"physics: MuJoCo warning {', '.join(names)} at t={t:.3f} s; the state was reset, call reset()"
+        )
+
+    def _check_state(self) -> None:
+        for name, arr, limit in (("qpos", self._qpos, _QPOS_LIMIT), ("qvel", self._qvel, _QVEL_LIMIT)):
+            # One C call: the sum of squares is NaN/inf for a bad entry and fails the comparison.
+            if arr.size and not float(np.dot(arr, arr)) < limit * limit:
+                what = "non-finite" if not np.all(np.isfinite(arr)) else "absurd"
+                raise PhysicsError(f"physics: {what} state at t={self.t_s:.3f} s ({name})")
+
+    # ------------------------------------------------------------------ output
+    def state(self) -> PlantState:
+        """Ground-truth state now (fresh arrays, NED/FRD).
+
+        Recomputes the drag for the current velocity (same wind sample as the last step) and
+        runs mj_forward, so positions, velocities and the acceleration are consistent with the
+        current qpos/qvel and motor thrust. This does not change the trajectory: step()
+        rewrites the applied force before every mj_step.
+        """
+        m, d = self.model, self.data
+        self._apply_forces(False)
+        mujoco.mj_forward(m, d)
+        fid = self._frame_id
+        pivot_enu = d.xpos[fid]
+        pos = enu_to_ned(pivot_enu)
+        quat = quat_mujoco_to_ned(d.xquat[fid])
+        if self._translates:
+            vel = enu_to_ned(d.qvel[0:3])
+            acc = enu_to_ned(d.qacc[0:3])
+        else:
+            vel = np.zeros(3)
+            acc = np.zeros(3)
+        if self._rotates:
+            w = d.qvel[3:6]
+            omega = np.array((w[0], -w[1], -w[2]))  # FLU -> FRD
+        else:
+            omega = np.zeros(3)
+
+        swing_n = swing_e = rate_n = rate_e = 0.0
+        payload2 = None
+        if self._link_ids:
+            p1 = self._link_ids[0]
+            payload_pos = enu_to_ned(d.xipos[p1])
+            dn, de, dd = payload_pos - pos
+            # Velocity of the mass (body CoM) in world orientation: [ang(3), lin(3)].
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, p1, self._vel6, 0)
+            vn, ve, vd = enu_to_ned(self._vel6[3:6]) - vel
+            swing_n = math.atan2(dn, dd)
+            swing_e = math.atan2(de, dd)
+            rate_n = (dd * vn - dn * vd) / (dn * dn + dd * dd)
+            rate_e = (dd * ve - de * vd) / (de * de + dd * dd)
+            if len(self._link_ids) == 2:
+                payload2 = enu_to_ned(d.xipos[self._link_ids[1]])
+        else:
+            payload_pos = pos.copy()
+
+        return PlantState(
+            t_ns=self.t_ns,
+            pos_ned=pos,
+            vel_ned=vel,
+            quat=quat,
+            omega_frd=omega,
+            acc_ned=acc,
+            swing_n=swing_n,
+            swing_e=swing_e,
+            swing_rate_n=rate_n,
+            swing_rate_e=rate_e,
+            payload_pos_ned=payload_pos,
+            motor_thrust_n=np.array(self._ctrl, dtype=float),
+            payload2_pos_ned=payload2,
+        )

@@ -1,0 +1,282 @@
+"""MCAP recordings: writing (crash-safe), reading back, and recovering a killed recorder's file.
+
+Writing::
+
+    with McapRecorder(run_dir / "run.mcap", metadata={...}) as rec:
+        rec.write("sim/state", payload_bytes, log_time_ns=recv_ns, publish_time_ns=sent_ns)
+    # run.mcap.part while recording, renamed to run.mcap by finish()/__exit__
+
+Chunks are zstd-compressed and flushed at least every `flush_s` seconds, so a recorder killed
+with SIGKILL loses at most the last second: `recover()` (`rig recover`) rebuilds a valid,
+indexed file from the `.part`. Channels use message encoding `json` with a `jsonschema`
+schema per message type, which Foxglove reads directly. Log time is the recorder's receive
+wall clock; publish time is the sender's `sent_ns`; `stamp_ns` (sim time) is in the payload.
+
+Reading::
+
+    rec = load_recording("recordings/<run>/run.mcap")
+    rec.topics["fc/odometry"]      # list of decoded VehicleOdometry, in log-time order
+    rec.log_times["fc/odometry"]   # numpy int64 ns
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message as McapMessage, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from rig import __version__
+from rig.errors import RecordingError
+from rig.messages import Message, decoder_for, json_schema, type_for_topic
+
+PART_SUFFIX = ".part"
+
+
+class McapRecorder:
+    """An MCAP writer that is always finished or recoverable (context manager)."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        metadata: dict[str, dict[str, str]] | None = None,
+        chunk_size: int = 1 << 20,
+        flush_s: float = 1.0,
+    ) -> None:
+        self.path = Path(path)
+        self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
+        self._file: BinaryIO = open(self.part_path, "wb")
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"hitl-rig/{__version__}")
+        for name, values in (metadata or {}).items():
+            self._writer.add_metadata(name, {k: str(v) for k, v in values.items()})
+        self._flush_ns = int(flush_s * 1e9)
+        self._last_flush = time.monotonic_ns()
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.count = 0
+        self.finished = False
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.finish()
+
+    def _channel_for(self, topic: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is not None:
+            return cid
+        msg_type = type_for_topic(topic)
+        schema_id = 0
+        if msg_type is not None:
+            name = msg_type.__name__
+            schema_id = self._schemas.get(name, 0)
+            if not schema_id:
+                schema_id = self._writer.register_schema(
+                    name=f"hitl_rig.{name}", encoding="jsonschema",
+                    data=json.dumps(json_schema(msg_type)).encode())
+                self._schemas[name] = schema_id
+        cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+        self._channels[topic] = cid
+        return cid
+
+    def write(self, topic: str, data: bytes, *, log_time_ns: int, publish_time_ns: int) -> None:
+        cid = self._channel_for(topic)
+        seq = self._seq.get(topic, 0)
+        self._seq[topic] = seq + 1
+        self._writer.add_message(cid, log_time=log_time_ns, data=data,
+                                 publish_time=publish_time_ns, sequence=seq)
+        self.count += 1
+        self.maybe_flush()
+
+    def maybe_flush(self) -> None:
+        """Close the open chunk if the last flush was `flush_s` ago (call it when idle too)."""
+        now = time.monotonic_ns()
+        if now - self._last_flush >= self._flush_ns:
+            self._writer.flush()
+            self._last_flush = now
+
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
+        now = time.time_ns()
+        self._writer.add_attachment(create_time=now, log_time=now, name=name,
+                                    media_type=media_type, data=data)
+
+    def finish(self) -> None:
+        """Write the summary and index, close, and rename `.part` to the final name."""
+        if self.finished:
+            return
+        self.finished = True
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        os.replace(self.part_path, self.path)
+
+
+# -- reading ---------------------------------------------------------------------------
+@dataclass
+class Recording:
+    """A recording decoded into typed messages per topic, in log-time order."""
+
+    path: Path
+    topics: dict[str, list[Any]] = field(default_factory=dict)
+    log_times: dict[str, np.ndarray] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    undecodable: dict[str, int] = field(default_factory=dict)
+
+    def get(self, topic: str) -> list[Any]:
+        return self.topics.get(topic, [])
+
+    @property
+    def profile(self) -> dict[str, Any]:
+        text = self.metadata.get("profile", {}).get("yaml", "")
+        import yaml
+
+        return yaml.safe_load(text) if text else {}
+
+
+def _open_checked(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        p = p / "run.mcap"
+    if not p.is_file():
+        part = p.with_name(p.name + PART_SUFFIX)
+        hint = f" (found {part.name}: run `rig recover {part}`)" if part.is_file() else ""
+        raise RecordingError(f"{p}: no such recording{hint}")
+    with open(p, "rb") as f:
+        if f.read(8) != b"\x89MCAP0\r\n":
+            raise RecordingError(f"{p}: not an MCAP file")
+    return p
+
+
+def iter_raw(path: str | Path, topics: list[str] | None = None) -> Iterator[tuple[str, McapMessage]]:
+    """(topic, raw MCAP message) in log-time order; a damaged file is a RecordingError."""
+    p = _open_checked(path)
+    try:
+        with open(p, "rb") as f:
+            reader = make_reader(f)
+            for _schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+                yield channel.topic, message
+    except (McapError, EOFError, ValueError, KeyError, OSError) as exc:  # zstd errors are ValueError-like
+        raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc}); "
+                             f"try `rig recover`") from None
+    except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and friends
+        raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
+
+
+def load_recording(path: str | Path, topics: list[str] | None = None) -> Recording:
+    """Read and decode a whole recording (metadata, attachments and messages)."""
+    p = _open_checked(path)
+    rec = Recording(path=p)
+    try:
+        with open(p, "rb") as f:
+            reader = make_reader(f)
+            for md in reader.iter_metadata():
+                rec.metadata[md.name] = dict(md.metadata)
+            for att in reader.iter_attachments():
+                rec.attachments[att.name] = bytes(att.data)
+    except Exception as exc:  # noqa: BLE001
+        raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
+    times: dict[str, list[int]] = {}
+    for topic, message in iter_raw(p, topics):
+        msg_type = type_for_topic(topic)
+        if msg_type is None:
+            continue
+        try:
+            msg = decoder_for(msg_type).decode(message.data)
+        except Exception:  # noqa: BLE001 - a bad message is counted, not fatal
+            rec.undecodable[topic] = rec.undecodable.get(topic, 0) + 1
+            continue
+        rec.topics.setdefault(topic, []).append(msg)
+        times.setdefault(topic, []).append(message.log_time)
+    rec.log_times = {t: np.asarray(v, dtype=np.int64) for t, v in times.items()}
+    return rec
+
+
+# -- recovery --------------------------------------------------------------------------
+@dataclass
+class RecoverResult:
+    out_path: Path
+    messages: int
+    channels: int
+    truncated: bool  # the input ended mid-record (what a SIGKILL leaves)
+
+
+def recover(part_path: str | Path, out_path: str | Path | None = None) -> RecoverResult:
+    """Rebuild a valid, indexed MCAP from a partial one (e.g. `run.mcap.part`).
+
+    Every complete chunk is kept; the unflushed tail (at most `flush_s` of data) is lost.
+    """
+    src = Path(part_path)
+    if not src.is_file():
+        raise RecordingError(f"{src}: no such file")
+    dst = Path(out_path) if out_path else (
+        src.with_suffix("") if src.suffix == PART_SUFFIX else src.with_name(src.stem + ".recovered.mcap"))
+    with open(src, "rb") as f:
+        if f.read(8) != b"\x89MCAP0\r\n":
+            raise RecordingError(f"{src}: not an MCAP file")
+    tmp = dst.with_name(dst.name + ".tmp")
+    messages = 0
+    truncated = False
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    try:
+        with open(src, "rb") as fin, open(tmp, "wb") as fout:
+            writer = Writer(fout, compression=CompressionType.ZSTD)
+            writer.start(profile="", library=f"hitl-rig/{__version__} (recovered)")
+            pending_channels: dict[int, Channel] = {}
+            try:
+                for record in StreamReader(fin, skip_magic=False).records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = writer.register_schema(
+                            name=record.name, encoding=record.encoding, data=record.data)
+                    elif isinstance(record, Channel):
+                        pending_channels[record.id] = record
+                        channels[record.id] = writer.register_channel(
+                            topic=record.topic, message_encoding=record.message_encoding,
+                            schema_id=schemas.get(record.schema_id, 0), metadata=dict(record.metadata))
+                    elif isinstance(record, McapMessage):
+                        if record.channel_id in channels:
+                            writer.add_message(channels[record.channel_id], log_time=record.log_time,
+                                               data=record.data, publish_time=record.publish_time,
+                                               sequence=record.sequence)
+                            messages += 1
+                    elif type(record).__name__ == "Metadata":
+                        writer.add_metadata(record.name, dict(record.metadata))
+                    elif type(record).__name__ == "Attachment":
+                        writer.add_attachment(create_time=record.create_time, log_time=record.log_time,
+                                              name=record.name, media_type=record.media_type,
+                                              data=record.data)
+            except Exception:  # noqa: BLE001 - the truncated tail of a killed recorder
+                truncated = True
+            writer.finish()
+        os.replace(tmp, dst)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return RecoverResult(out_path=dst, messages=messages, channels=len(channels), truncated=truncated)
+
+
+def decode_payload(topic: str, data: bytes) -> Message | None:
+    """Decode one payload by its topic's type (None if unknown or malformed)."""
+    msg_type = type_for_topic(topic)
+    if msg_type is None:
+        return None
+    try:
+        return decoder_for(msg_type).decode(data)
+    except Exception:  # noqa: BLE001
+        return None

@@ -1,0 +1,45 @@
+"""Velocity scenarios the companion flies, as a real offboard script would.
+
+    ref = make_reference(profile.scenario, seed=profile.seed, duration_s=profile.duration_s)
+    ref(7.5)     # North velocity reference at sim time 7.5 s, m/s
+
+- `step`: hover (0 m/s) until `step_time_s`, then `step_velocity_mps` North.
+- `random_steps`: seeded piecewise-constant velocities, both signs, amplitudes uniform in
+  [-amplitude, amplitude] with |v| >= amplitude/4, holds uniform in [hold_min, hold_max]
+  (training flights: they excite the swing mode again at every step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rig.profile import ScenarioCfg
+
+
+@dataclass(frozen=True)
+class PiecewiseReference:
+    times_s: tuple[float, ...]  # switch times, ascending, first is 0
+    values_mps: tuple[float, ...]
+
+    def __call__(self, t_s: float) -> float:
+        i = int(np.searchsorted(self.times_s, t_s, side="right")) - 1
+        return self.values_mps[max(0, i)]
+
+
+def make_reference(cfg: ScenarioCfg, *, seed: int, duration_s: float) -> Callable[[float], float]:
+    if cfg.kind == "step":
+        return PiecewiseReference((0.0, cfg.step_time_s), (0.0, cfg.step_velocity_mps))
+    rng = np.random.default_rng(seed)
+    times, values = [0.0], [0.0]
+    t = cfg.step_time_s
+    sign = 1.0
+    while t < duration_s:
+        amp = rng.uniform(cfg.amplitude_mps / 4, cfg.amplitude_mps)
+        sign = -sign if rng.uniform() < 0.7 else sign
+        times.append(t)
+        values.append(float(sign * amp) if rng.uniform() > 0.15 else 0.0)
+        t += float(rng.uniform(cfg.hold_min_s, cfg.hold_max_s))
+    return PiecewiseReference(tuple(times), tuple(values))

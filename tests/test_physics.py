@@ -1,0 +1,425 @@
+"""Tests of rig/physics: pendulum frequencies against theory, signs and frames, errors,
+determinism, wind and sensor noise.
+
+Frequencies are measured from linearly interpolated zero crossings of the swing angle over
+>= 10 periods. Initial amplitudes are 3 deg, where the pendulum's amplitude-dependent
+frequency shift is theta0^2 / 16 ~ 0.02 %, so the 1 % (single) and 2 % (double) tolerances
+test the model (mass distribution, pivot, coupling), not the integrator or the small-angle
+approximation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.linalg import eigh
+
+from rig.errors import PhysicsError
+from rig.physics import (
+    GRAVITY_MPS2 as G,
+    VEHICLES,
+    Payload,
+    Plant,
+    SensorNoise,
+    Wind,
+    build_mjcf,
+    hover_thrust,
+)
+from rig.physics.frames import (
+    enu_to_ned,
+    quat_from_euler,
+    quat_mujoco_to_ned,
+    quat_ned_to_mujoco,
+    quat_to_rotmat,
+)
+
+HONEYBEE = VEHICLES["honeybee"]
+AMP = math.radians(3.0)
+
+
+# ----------------------------------------------------------------------------- helpers
+def zero_crossing_omega(t: np.ndarray, x: np.ndarray) -> float:
+    """Angular frequency (rad/s) from linearly interpolated zero crossings."""
+    s = np.signbit(x)
+    i = np.nonzero(s[1:] != s[:-1])[0]
+    tc = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
+    assert len(tc) >= 21, "need >= 10 periods"
+    return math.pi * (len(tc) - 1) / (tc[-1] - tc[0])
+
+
+def record_swing(plant: Plant, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hold motors at hover, return (t, swing_n) sampled every physics step."""
+    n = int(duration_s / plant.physics_dt_s)
+    t, x = np.empty(n), np.empty(n)
+    u = [plant.hover_cmd] * 4
+    for k in range(n):
+        plant.step(u)
+        s = plant.state()
+        t[k], x[k] = s.t_ns * 1e-9, s.swing_n
+    return t, x
+
+
+def periods(omega: float, count: float = 11.0) -> float:
+    return count * 2.0 * math.pi / omega
+
+
+# ----------------------------------------------------------------------------- parameters
+def test_vehicle_and_payload_parameters() -> None:
+    assert HONEYBEE.mass_kg == 0.66 and HONEYBEE.thrust_max_n == 6.85
+    assert HONEYBEE.inertia_kgm2 == (9.305e-4, 1.326e-3, 1.95e-3)
+    # conventions.md: (M + m) g / (4 T_max)
+    assert hover_thrust(HONEYBEE, Payload("single")) == pytest.approx(0.86 * 9.81 / (4 * 6.85), rel=1e-12)
+    assert hover_thrust(HONEYBEE, Payload("none")) == pytest.approx(0.66 * 9.81 / (4 * 6.85), rel=1e-12)
+    assert hover_thrust(HONEYBEE, Payload("double")) == pytest.approx(0.96 * 9.81 / (4 * 6.85), rel=1e-12)
+    assert 0.4 < hover_thrust(VEHICLES["heavy_x"], Payload("single")) < 0.5
+    with pytest.raises(ValueError):
+        Payload("triple")  # type: ignore[arg-type]
+
+
+def test_mjcf_has_no_collisions_and_right_masses() -> None:
+    for kind in ("none", "single", "double"):
+        model = mujoco.MjModel.from_xml_string(build_mjcf(HONEYBEE, Payload(kind), 0.001))
+        assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
+        assert model.opt.timestep == 0.001
+        assert model.nu == 4
+        total = HONEYBEE.mass_kg + Payload(kind).total_mass_kg
+        assert float(model.body_mass.sum()) == pytest.approx(total, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- frequencies
+@pytest.mark.parametrize(("m", "l"), [(0.2, 0.5), (0.1, 1.0), (0.5, 0.3)])
+def test_single_pendulum_free_floating_frequency(m: float, l: float) -> None:
+    # Attitude locked, constant vertical thrust (M + m) g: the frame is force-driven, so
+    # omega^2 = (g / l) (M + m) / M. Tolerance 1 % (brief); measured error is ~0.02 %.
+    plant = Plant(HONEYBEE, Payload("single", m, l), lock_attitude=True)
+    plant.reset(swing_n_rad=AMP)
+    M = HONEYBEE.mass_kg
+    w_th = math.sqrt(G / l * (M + m) / M)
+    t, x = record_swing(plant, periods(w_th))
+    assert zero_crossing_omega(t, x) == pytest.approx(w_th, rel=0.01)
+
+
+def test_single_pendulum_free_frame_no_attitude_lock() -> None:
+    # Fully free frame (freejoint), no cable damping: the cable force passes through the CoM,
+    # so the frame stays level and the free-floating formula holds. Tolerance 1 %.
+    m, l = 0.2, 0.5
+    plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0))
+    plant.reset(swing_e_rad=AMP)
+    M = HONEYBEE.mass_kg
+    w_th = math.sqrt(G / l * (M + m) / M)
+    n = int(periods(w_th) / plant.physics_dt_s)
+    t, x = np.empty(n), np.empty(n)
+    for k in range(n):
+        plant.step([plant.hover_cmd] * 4)
+        s = plant.state()
+        t[k], x[k] = s.t_ns * 1e-9, s.swing_e
+    assert zero_crossing_omega(t, x) == pytest.approx(w_th, rel=0.01)
+    assert abs(w_th - 5.056) < 1e-3  # thesis worked check
+    s = plant.state()
+    assert np.allclose(s.quat, [1, 0, 0, 0], atol=1e-9)  # no torque on the frame
+
+
+@pytest.mark.parametrize(("m", "l"), [(0.2, 0.5), (0.1, 1.0), (0.5, 0.3)])
+def test_single_pendulum_fixed_pivot_frequency(m: float, l: float) -> None:
+    # Frame welded to the world: omega^2 = g / l. Tolerance 1 %; measured ~0.014 %.
+    plant = Plant(HONEYBEE, Payload("single", m, l), fixed_frame=True)
+    plant.reset(swing_n_rad=AMP)
+    w_th = math.sqrt(G / l)
+    t, x = record_swing(plant, periods(w_th))
+    assert zero_crossing_omega(t, x) == pytest.approx(w_th, rel=0.01)
+
+
+@pytest.mark.parametrize(("m1", "l1", "m2", "l2"), [(0.2, 0.5, 0.1, 0.6), (0.13, 0.325, 0.07, 0.5)])
+@pytest.mark.parametrize("mode", [0, 1])
+def test_double_pendulum_fixed_pivot_modes(m1: float, l1: float, m2: float, l2: float, mode: int) -> None:
+    # Thesis quartic: m1 l1 l2 w^4 - (m1 + m2) g (l1 + l2) w^2 + (m1 + m2) g^2 = 0.
+    # Each mode is excited from its linear eigenvector (absolute link angles), largest angle
+    # 3 deg, no damping (the quartic is undamped). Tolerance 2 % (brief); the fast mode shows
+    # ~0.2 % from the larger relative link angle (amplitude nonlinearity).
+    roots = np.sort(np.roots([m1 * l1 * l2, -(m1 + m2) * G * (l1 + l2), (m1 + m2) * G * G]).real)
+    w_th = math.sqrt(roots[mode])
+    mass = np.array([[(m1 + m2) * l1 * l1, m2 * l1 * l2], [m2 * l1 * l2, m2 * l2 * l2]])
+    stiff = np.diag([(m1 + m2) * G * l1, m2 * G * l2])
+    ev, vecs = eigh(stiff, mass)
+    assert math.sqrt(ev[mode]) == pytest.approx(w_th, rel=1e-9)  # quartic == linearization
+    v = vecs[:, mode] / np.abs(vecs[:, mode]).max() * AMP
+    plant = Plant(HONEYBEE, Payload("double", m1, l1, 0.0, m2, l2), fixed_frame=True)
+    plant.reset(swing_n_rad=float(v[0]), swing2_n_rad=float(v[1]))
+    t, x = record_swing(plant, periods(w_th))
+    assert zero_crossing_omega(t, x) == pytest.approx(w_th, rel=0.02)
+
+
+# ----------------------------------------------------------------------------- hover, motors
+@pytest.mark.parametrize(("vehicle", "kind"), [("honeybee", "single"), ("honeybee", "none"), ("honeybee", "double"), ("heavy_x", "single")])
+def test_hover_is_an_equilibrium(vehicle: str, kind: str) -> None:
+    # Open loop at hover thrust: reset() is an exact equilibrium, so 2 s drift < 1 cm.
+    plant = Plant(VEHICLES[vehicle], Payload(kind))
+    s0 = plant.state()
+    assert np.allclose(s0.motor_thrust_n, plant.hover_cmd * VEHICLES[vehicle].thrust_max_n)
+    plant.step([plant.hover_cmd] * 4, n=2000)
+    s = plant.state()
+    assert s.t_ns == 2_000_000_000
+    assert abs(s.pos_ned[2] - s0.pos_ned[2]) < 0.01
+    assert np.linalg.norm(s.pos_ned - s0.pos_ned) < 0.01
+    assert np.linalg.norm(s.omega_frd) < 1e-6
+    assert np.linalg.norm(s.acc_ned) < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("motor", "signs"),
+    # (roll, pitch, yaw) rate signs from conventions.md: left motors (2, 3) roll +,
+    # front motors (1, 3) pitch + (nose up), CCW motors (1, 2) yaw +.
+    [(1, (-1, 1, 1)), (2, (1, -1, 1)), (3, (1, 1, -1)), (4, (-1, -1, -1))],
+)
+def test_motor_effect_on_body_rates(motor: int, signs: tuple[int, int, int]) -> None:
+    veh = HONEYBEE
+    plant = Plant(veh, Payload("none"))
+    u = np.full(4, plant.hover_cmd)
+    u[motor - 1] += 0.05
+    impulse = 0.0  # integral of the extra thrust of `motor` (N s), from the lagged thrust
+    for _ in range(20):
+        plant.step(u)
+        impulse += (plant.state().motor_thrust_n[motor - 1] - plant.hover_cmd * veh.thrust_max_n) * plant.physics_dt_s
+    omega = plant.state().omega_frd
+    assert tuple(int(np.sign(w)) for w in omega) == signs
+    # Magnitudes: roll -y T, pitch x T, yaw k T (2 % tolerance: gyroscopic coupling and the
+    # small attitude change over 20 ms are second order).
+    a = veh.arm_length_m / math.sqrt(2)
+    expected = np.array([a, a, veh.k_yaw_m]) * impulse / np.array(veh.inertia_kgm2)
+    assert np.allclose(np.abs(omega), expected, rtol=0.02)
+
+
+def test_motor_lag_is_exact_first_order() -> None:
+    veh = HONEYBEE
+    plant = Plant(veh, Payload("none"))
+    t0 = plant.hover_cmd * veh.thrust_max_n
+    plant.step([1.0, 0.0, 2.0, -1.0], n=15)  # clipped to [0, 1]
+    f = 1.0 - math.exp(-15 * plant.physics_dt_s / veh.motor_tau_s)
+    expected = t0 + f * (np.array([1.0, 0.0, 1.0, 0.0]) * veh.thrust_max_n - t0)
+    assert np.allclose(plant.state().motor_thrust_n, expected, rtol=1e-12)
+
+
+def test_free_fall_acceleration_is_kinematic() -> None:
+    plant = Plant(HONEYBEE, Payload("none"))
+    plant.step([0, 0, 0, 0], n=300)  # thrust decays to ~0 (tau = 15 ms)
+    s = plant.state()
+    assert s.vel_ned[2] > 2.0
+    # +g down (no gravity removed) less the body-z drag; state() uses the current drag, so
+    # this holds to the residual thrust exp(-20) T_hover ~ 3e-8 m/s^2.
+    expected = G - HONEYBEE.drag_coeff[2] * s.vel_ned[2] / HONEYBEE.mass_kg
+    assert s.acc_ned == pytest.approx([0, 0, expected], abs=1e-6)
+
+
+# ----------------------------------------------------------------------------- frames, signs
+def test_quaternion_30deg_pitch_maps_body_x() -> None:
+    th = math.radians(30)
+    q = quat_from_euler(0.0, th, 0.0)
+    assert quat_to_rotmat(q) @ [1, 0, 0] == pytest.approx([math.cos(th), 0, -math.sin(th)], abs=1e-12)
+    # Through the plant: put MuJoCo's frame at that attitude, read it back.
+    plant = Plant(HONEYBEE, Payload("none"))
+    plant.data.qpos[3:7] = quat_ned_to_mujoco(q)
+    mujoco.mj_forward(plant.model, plant.data)
+    # MuJoCo sees the nose (FLU x) pointing North and up: ENU (0, cos, +sin).
+    assert plant.data.xmat[plant._frame_id].reshape(3, 3) @ [1, 0, 0] == pytest.approx(
+        [0, math.cos(th), math.sin(th)], abs=1e-12
+    )
+    s = plant.state()
+    assert quat_to_rotmat(s.quat) @ [1, 0, 0] == pytest.approx([math.cos(th), 0, -math.sin(th)], abs=1e-12)
+
+
+def test_quaternion_conversion_matches_matrices() -> None:
+    rng = np.random.default_rng(3)
+    p = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1]], dtype=float)  # ENU <-> NED
+    qm = np.diag([1.0, -1.0, -1.0])  # FLU <-> FRD
+    for _ in range(20):
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        r_ned = quat_to_rotmat(quat_mujoco_to_ned(q))
+        assert r_ned == pytest.approx(p @ quat_to_rotmat(q) @ qm, abs=1e-12)
+        back = quat_ned_to_mujoco(quat_mujoco_to_ned(q))
+        assert quat_to_rotmat(back) == pytest.approx(quat_to_rotmat(q), abs=1e-12)
+    assert enu_to_ned(np.array([1.0, 2.0, 3.0])).tolist() == [2.0, 1.0, -3.0]
+
+
+def test_swing_angle_signs_and_rates() -> None:
+    plant = Plant(HONEYBEE, Payload("single"), fixed_frame=True)
+    d = plant.data
+    # Hinge "cable1_f" moves the mass to the frame's front = North at reset heading.
+    d.qpos[plant._link_qadr[0][1]] = 0.1
+    mujoco.mj_forward(plant.model, d)
+    s = plant.state()
+    assert s.swing_n == pytest.approx(0.1, abs=1e-12) and abs(s.swing_e) < 1e-12
+    assert s.payload_pos_ned[0] > s.pos_ned[0] and s.payload_pos_ned[2] > s.pos_ned[2]
+    # reset() with angles round-trips; East displacement -> swing_e > 0.
+    plant.reset(swing_n_rad=-0.2, swing_e_rad=0.15)
+    s = plant.state()
+    assert (s.swing_n, s.swing_e) == pytest.approx((-0.2, 0.15), abs=1e-12)
+    assert s.payload_pos_ned[1] > s.pos_ned[1] and s.payload_pos_ned[0] < s.pos_ned[0]
+    assert np.linalg.norm(s.payload_pos_ned - s.pos_ned) == pytest.approx(0.5, rel=1e-12)
+    # Swing rates agree with the finite difference of the angles (free frame, both axes).
+    plant = Plant(HONEYBEE, Payload("single"), lock_attitude=True)
+    plant.reset(swing_n_rad=0.2, swing_e_rad=0.1)
+    angles, rates = [], []
+    for _ in range(400):
+        plant.step([plant.hover_cmd] * 4)
+        s = plant.state()
+        angles.append((s.swing_n, s.swing_e))
+        rates.append((s.swing_rate_n, s.swing_rate_e))
+    fd = np.gradient(np.array(angles), plant.physics_dt_s, axis=0)[1:-1]
+    # central difference error ~ w^2 dt^2 / 6 * rate: 1e-4 relative at most
+    assert np.allclose(fd, np.array(rates)[1:-1], atol=1e-4 * np.abs(rates).max())
+
+
+def test_acceleration_matches_velocity_derivative() -> None:
+    plant = Plant(HONEYBEE, Payload("single"), lock_attitude=True)
+    plant.reset(swing_n_rad=0.2)
+    vel, acc = [], []
+    for _ in range(300):
+        plant.step([plant.hover_cmd] * 4)
+        s = plant.state()
+        vel.append(s.vel_ned)
+        acc.append(s.acc_ned)
+    fd = np.gradient(np.array(vel), plant.physics_dt_s, axis=0)[1:-1]
+    assert np.abs(np.array(acc)).max() > 0.1
+    assert np.allclose(fd, np.array(acc)[1:-1], atol=1e-3 * np.abs(acc).max())
+
+
+# ----------------------------------------------------------------------------- errors
+def test_nan_command_raises() -> None:
+    plant = Plant(HONEYBEE, Payload("single"))
+    for bad in ([math.nan, 0.3, 0.3, 0.3], [0.3, math.inf, 0.3, 0.3]):
+        with pytest.raises(PhysicsError, match="non-finite motor command"):
+            plant.step(bad)
+    with pytest.raises(PhysicsError, match="4 values"):
+        plant.step([0.3, 0.3, 0.3])
+
+
+def test_bad_state_raises() -> None:
+    plant = Plant(HONEYBEE, Payload("single"))
+    plant.step([plant.hover_cmd] * 4, n=10)
+    plant.data.qvel[0] = math.nan
+    with pytest.raises(PhysicsError, match=r"^physics: .*t=0\.010 s") as err:
+        plant.step([plant.hover_cmd] * 4)
+    assert "\n" not in str(err.value)
+    plant.reset()
+    plant.data.qvel[3] = 1e5  # absurd body rate (rad/s), below MuJoCo's own 1e10 limit
+    with pytest.raises(PhysicsError, match="absurd state"):
+        plant.step([plant.hover_cmd] * 4)
+    plant.reset()
+    plant.data.qpos[2] = 1e12  # huge: MuJoCo's own check fires
+    with pytest.raises(PhysicsError, match="BADQPOS"):
+        plant.step([plant.hover_cmd] * 4)
+    plant.reset()
+    plant.step([plant.hover_cmd] * 4)  # usable again after reset
+
+
+# ----------------------------------------------------------------------------- determinism
+def _trajectory(seed: int) -> np.ndarray:
+    plant = Plant(HONEYBEE, Payload("single"), wind=Wind((1.0, -0.5, 0.0), 0.8, 1.0, seed=seed))
+    noise = SensorNoise(0.01, 0.02, 0.003, 0.01, 0.005, seed=seed)
+    rows = []
+    u = np.full(4, plant.hover_cmd)
+    for k in range(200):
+        plant.step(u + 0.01 * math.sin(k / 10), n=5)
+        s = noise.apply(plant.state())
+        rows.append(np.concatenate([s.pos_ned, s.vel_ned, s.quat, s.omega_frd, s.acc_ned, [s.swing_n, s.swing_e]]))
+    return np.array(rows)
+
+
+def test_determinism_with_gusts_and_noise() -> None:
+    a, b = _trajectory(5), _trajectory(5)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, _trajectory(6))
+    # reset() reproduces the same run on the same plant (wind stream restarts).
+    plant = Plant(HONEYBEE, Payload("single"), wind=Wind((0, 0, 0), 1.0, seed=1))
+    plant.step([plant.hover_cmd] * 4, n=500)
+    first = plant.state().pos_ned
+    plant.reset()
+    plant.step([plant.hover_cmd] * 4, n=500)
+    assert np.array_equal(first, plant.state().pos_ned)
+
+
+def test_state_arrays_do_not_alias() -> None:
+    plant = Plant(HONEYBEE, Payload("double"), lock_attitude=False)
+    plant.reset(swing_n_rad=0.1)
+    s = plant.state()
+    buffers = [plant.data.qpos, plant.data.qvel, plant.data.qacc, plant.data.xpos, plant.data.xquat,
+               plant.data.xipos, plant.data.ctrl]
+    arrays = [s.pos_ned, s.vel_ned, s.quat, s.omega_frd, s.acc_ned, s.payload_pos_ned, s.motor_thrust_n,
+              s.payload2_pos_ned]
+    for arr in arrays:
+        assert not any(np.shares_memory(arr, buf) for buf in buffers)
+    ref = plant.state()
+    for arr in arrays:
+        arr[:] = 1234.0
+    again = plant.state()
+    for name in ("pos_ned", "vel_ned", "quat", "omega_frd", "acc_ned", "payload_pos_ned", "motor_thrust_n"):
+        assert np.array_equal(getattr(ref, name), getattr(again, name))
+    t2 = plant.state()
+    assert not np.shares_memory(t2.pos_ned, again.pos_ned)
+
+
+# ----------------------------------------------------------------------------- wind, noise
+def test_wind_drag_force_sign() -> None:
+    # Vehicle held (fixed frame), 2 m/s wind from the South (blowing North): drag pushes North,
+    # F = drag_coeff_x * 2 m/s (nose North, so body x = North).
+    plant = Plant(HONEYBEE, Payload("single"), fixed_frame=True, wind=Wind((2.0, 0.0, 0.0)))
+    plant.step([plant.hover_cmd] * 4)
+    assert plant.aero_force_ned == pytest.approx([HONEYBEE.drag_coeff[0] * 2.0, 0, 0], abs=1e-12)
+    # Free vehicle at hover: accelerates North, drag force falls as it catches up with the air.
+    plant = Plant(HONEYBEE, Payload("none"), wind=Wind((2.0, 0.0, 0.0)))
+    plant.step([plant.hover_cmd] * 4)
+    f0 = plant.aero_force_ned[0]
+    s = plant.state()
+    assert f0 > 0 and s.acc_ned[0] > 0
+    plant.step([plant.hover_cmd] * 4, n=500)
+    s = plant.state()
+    assert s.vel_ned[0] > 0 and 0 < plant.aero_force_ned[0] < f0
+    # Moving through still air, drag opposes the velocity (rotated frame: body-axis drag).
+    plant = Plant(HONEYBEE, Payload("none"))
+    plant.data.qvel[0:3] = [1.0, 0.0, 0.0]  # 1 m/s East (MuJoCo ENU)
+    plant.step([plant.hover_cmd] * 4)
+    f = plant.aero_force_ned
+    assert f[1] == pytest.approx(-HONEYBEE.drag_coeff[1], rel=1e-9) and abs(f[0]) < 1e-12
+
+
+def test_wind_gust_statistics() -> None:
+    # OU gusts: stationary std and lag-tau autocorrelation exp(-1); 10 % tolerance for
+    # 2000 correlation times of data.
+    wind = Wind((1.0, 0.0, 0.0), gust_std_mps=0.5, gust_tau_s=0.5, seed=4)
+    dt = 0.05
+    w = np.array([wind.velocity(dt) for _ in range(20000)])
+    assert w.mean(axis=0) == pytest.approx([1.0, 0.0, 0.0], abs=0.06)
+    assert w.std(axis=0) == pytest.approx([0.5] * 3, rel=0.1)
+    g = w[:, 1] - w[:, 1].mean()
+    lag = int(0.5 / dt)
+    rho = float(np.dot(g[:-lag], g[lag:]) / np.dot(g, g))
+    assert rho == pytest.approx(math.exp(-1), abs=0.05)
+    assert np.array_equal(Wind().velocity(0.001), [0.0, 0.0, 0.0])
+
+
+def test_sensor_noise() -> None:
+    plant = Plant(HONEYBEE, Payload("single"))
+    plant.reset(swing_n_rad=0.1)
+    s = plant.state()
+    same = SensorNoise().apply(s)
+    for name in ("pos_ned", "vel_ned", "quat", "omega_frd", "acc_ned", "payload_pos_ned", "motor_thrust_n"):
+        assert np.array_equal(getattr(same, name), getattr(s, name))
+        assert not np.shares_memory(getattr(same, name), getattr(s, name))
+    assert (same.swing_n, same.swing_e, same.t_ns) == (s.swing_n, s.swing_e, s.t_ns)
+
+    noise = SensorNoise(pos_m=0.01, vel_mps=0.02, att_rad=0.01, rate_radps=0.01, swing_rad=0.01, seed=2)
+    before = s.pos_ned.copy()
+    n = noise.apply(s)
+    assert np.array_equal(s.pos_ned, before)  # input untouched
+    assert not np.array_equal(n.pos_ned, s.pos_ned) and n.swing_n != s.swing_n
+    assert np.linalg.norm(n.quat) == pytest.approx(1.0, abs=1e-12)
+    # attitude error is a small rotation of ~att_rad size
+    angle = 2 * math.acos(min(1.0, abs(float(np.dot(n.quat, s.quat)))))
+    assert 0 < angle < 0.1
+    # statistics: std close to the setting (10 % for 4000 samples)
+    draws = np.array([noise.apply(s).pos_ned - s.pos_ned for _ in range(4000)])
+    assert draws.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
