@@ -1,0 +1,162 @@
+"""White-box cable-length estimation from the payload swing angle (thesis estimator).
+
+    est = estimate_length(theta, fs_hz=100.0, vehicle_mass_kg=0.66, payload_mass_kg=0.2)
+    est.length_m, est.freq_hz, est.naive_length_m, est.band_hz
+
+Physics. A pendulum of length l under a quadrotor of mass M with payload m swings at
+omega^2 = (g/l)(M+m)/M when the vehicle floats freely (force or acceleration commands, the
+training flights) and at omega^2 = g/l under a fixed pivot. So l = ((M+m)/M) g / (2 pi f)^2;
+the "naive" fixed-pivot reading g/(2 pi f)^2 is short by the factor M/(M+m).
+
+Estimator. theta minus its mean, times a Hann window (window="hann", default; "none" for a
+plain rectangular window: the Hann window lowers leakage from the start/stop transients at
+the cost of a wider peak), zero-padded to the next power of two with at least fs/resolution
+points, so the bin spacing is <= resolution_hz (0.01 Hz). The peak is searched only in the
+band that l in [l_min, l_max] allows under the free-floating formula, then refined by a
+parabola through the log-magnitude of the peak bin and its neighbours (refine=True; the
+thesis takes the bin itself, which is refine=False).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "ConvergencePoint", "G", "LengthEstimate", "convergence", "double_pendulum_modes",
+    "estimate_length", "free_floating_omega", "length_from_frequency",
+]  # fmt: skip
+
+G = 9.81  # m/s^2, the value the thesis uses
+
+
+def free_floating_omega(
+    length_m: float, vehicle_mass_kg: float, payload_mass_kg: float, g: float = G
+) -> float:
+    """Swing frequency (rad/s) of a payload under a freely floating vehicle."""
+    return math.sqrt(g / length_m * (vehicle_mass_kg + payload_mass_kg) / vehicle_mass_kg)
+
+
+def length_from_frequency(
+    freq_hz: float, vehicle_mass_kg: float, payload_mass_kg: float, g: float = G
+) -> float:
+    """Inverse of free_floating_omega: l = ((M+m)/M) g / (2 pi f)^2 (m)."""
+    ratio = (vehicle_mass_kg + payload_mass_kg) / vehicle_mass_kg
+    return ratio * g / (2.0 * math.pi * freq_hz) ** 2
+
+
+def double_pendulum_modes(
+    m1: float, l1: float, m2: float, l2: float, g: float = G
+) -> tuple[float, float]:
+    """(w_low, w_high) in rad/s of a fixed-pivot double pendulum, from
+    m1 l1 l2 w^4 - (m1+m2) g (l1+l2) w^2 + (m1+m2) g^2 = 0 (m1, l1 the upper link)."""
+    a = m1 * l1 * l2
+    b = -(m1 + m2) * g * (l1 + l2)
+    c = (m1 + m2) * g**2
+    disc = math.sqrt(b * b - 4.0 * a * c)
+    big = (-b + disc) / (2.0 * a)  # no cancellation: -b > 0
+    small = c / (a * big)  # Vieta, avoids cancellation in (-b - disc)
+    return math.sqrt(small), math.sqrt(big)
+
+
+@dataclass(frozen=True)
+class LengthEstimate:
+    """length_m from the free-floating formula; naive_length_m = g/omega^2 (fixed pivot);
+    freq_hz the spectral peak; band_hz the searched (low, high) band; resolution_hz the bin
+    spacing used."""
+
+    length_m: float
+    freq_hz: float
+    naive_length_m: float
+    band_hz: tuple[float, float]
+    resolution_hz: float
+
+
+def estimate_length(
+    theta: ArrayLike,
+    fs_hz: float,
+    vehicle_mass_kg: float,
+    payload_mass_kg: float,
+    l_min: float = 0.2,
+    l_max: float = 3.0,
+    resolution_hz: float = 0.01,
+    *,
+    window: Literal["hann", "none"] = "hann",
+    refine: bool = True,
+    g: float = G,
+) -> LengthEstimate:
+    """Cable length from the swing angle theta (N,) sampled at fs_hz; see the module docstring."""
+    th = np.asarray(theta, dtype=np.float64).reshape(-1)
+    if th.size < 8 or not np.all(np.isfinite(th)):
+        raise ValueError(f"theta: expected >= 8 finite samples, got {th.size}")
+    if not (fs_hz > 0 and resolution_hz > 0 and 0 < l_min < l_max):
+        raise ValueError("fs_hz and resolution_hz must be > 0 and 0 < l_min < l_max")
+    f_hi = free_floating_omega(l_min, vehicle_mass_kg, payload_mass_kg, g) / (2 * math.pi)
+    f_lo = free_floating_omega(l_max, vehicle_mass_kg, payload_mass_kg, g) / (2 * math.pi)
+    if f_hi >= fs_hz / 2:
+        raise ValueError(f"fs_hz = {fs_hz} is too low for the band up to {f_hi:.3f} Hz")
+    x = th - th.mean()
+    if window == "hann":
+        x = x * np.hanning(x.size)
+    elif window != "none":
+        raise ValueError(f"window: expected 'hann' or 'none', got {window!r}")
+    nfft = 1 << max(int(math.ceil(math.log2(max(x.size, fs_hz / resolution_hz)))), 3)
+    spec = np.abs(np.fft.rfft(x, nfft))
+    df = fs_hz / nfft
+    freqs = np.arange(spec.size) * df
+    band = np.flatnonzero((freqs >= f_lo) & (freqs <= f_hi))
+    if band.size == 0:
+        raise ValueError(f"no FFT bin in the band {f_lo:.3f} .. {f_hi:.3f} Hz")
+    k = int(band[np.argmax(spec[band])])
+    f_peak = freqs[k]
+    if refine and 0 < k < spec.size - 1 and np.all(spec[k - 1 : k + 2] > 0):
+        la, lb, lc = np.log(spec[k - 1 : k + 2])
+        denom = la - 2 * lb + lc
+        if denom < 0:
+            f_peak = freqs[k] + 0.5 * (la - lc) / denom * df
+    if f_peak <= 0:
+        raise ValueError("theta: no swing peak found")
+    omega = 2 * math.pi * f_peak
+    return LengthEstimate(
+        length_m=float(length_from_frequency(f_peak, vehicle_mass_kg, payload_mass_kg, g)),
+        freq_hz=float(f_peak),
+        naive_length_m=float(g / omega**2),
+        band_hz=(float(f_lo), float(f_hi)),
+        resolution_hz=float(df),
+    )
+
+
+@dataclass(frozen=True)
+class ConvergencePoint:
+    """The estimate from the first window_s seconds of the record."""
+
+    window_s: float
+    length_m: float
+    freq_hz: float
+
+
+def convergence(
+    theta: ArrayLike,
+    fs_hz: float,
+    vehicle_mass_kg: float,
+    payload_mass_kg: float,
+    windows_s: Sequence[float],
+    **kwargs: object,
+) -> list[ConvergencePoint]:
+    """Length estimates over growing windows from the start (how long a flight is needed)."""
+    th = np.asarray(theta, dtype=np.float64).reshape(-1)
+    duration = th.size / fs_hz
+    out: list[ConvergencePoint] = []
+    for w in windows_s:
+        n = int(round(w * fs_hz))
+        if w <= 0 or n > th.size:
+            raise ValueError(f"windows_s: {w} s is outside (0, {duration:g}] s of data")
+        est = estimate_length(
+            th[:n], fs_hz, vehicle_mass_kg, payload_mass_kg, **kwargs  # type: ignore[arg-type]
+        )
+        out.append(ConvergencePoint(window_s=float(w), length_m=est.length_m, freq_hz=est.freq_hz))
+    return out
