@@ -44,7 +44,7 @@ def run(ctx: NodeContext) -> None:
         ctx.beat()
         if latest is None:
             continue
-        t_s = latest.stamp_ns / 1e9 + (tick - latest_wall)
+        t_s = latest.stamp_ns / 1e9 + (tick - latest_wall) * prof.nodes.sim.time_scale
         r = reference(t_s)
         out = controller.update(latest, r, t_s)
         pub_sp.put(out.setpoint)
@@ -54,6 +54,9 @@ def run(ctx: NodeContext) -> None:
             cycle_s=time.monotonic() - tick, period_s=period, deadline_met=out.deadline_met,
             overruns=ticker.overruns, fallbacks=out.fallbacks, objective=out.objective,
             u=out.u, reference_velocity=r, odom_age_s=tick - latest_wall))
+    close = getattr(controller, "close", None)
+    if close is not None:
+        close()
 
 
 def main() -> None:

@@ -7,6 +7,7 @@ on its own host at `nodes.monitor.rate_hz` (thesis: 50 Hz), and itself.
 from __future__ import annotations
 
 import os
+from collections import deque
 import socket
 import time
 
@@ -18,12 +19,18 @@ from rig.node import NodeContext, run_node
 from rig.sysinfo import process_cpu_ns
 
 
+CPU_WINDOW_S = 0.2
+"""%CPU is CPU time over the last 0.2 s of wall time (a sliding window, updated every sample).
+The kernel updates a task's run time in lumps (at context switches and ticks), so a 20 ms
+window would read 0 % or several hundred %; 0.2 s keeps the 50 Hz sampling and makes each
+value meaningful. The run's mean %CPU is the same either way."""
+
+
 class _Tracked:
     def __init__(self, name: str, pid: int) -> None:
         self.name = name
         self.proc = psutil.Process(pid)
-        self.last_cpu_ns = process_cpu_ns(pid)
-        self.last_wall_ns = time.monotonic_ns()
+        self.history: deque[tuple[int, int]] = deque()  # (wall ns, cpu ns)
 
 
 def sample(t: _Tracked, total_mem: int) -> ProcessStats | None:
@@ -38,9 +45,13 @@ def sample(t: _Tracked, total_mem: int) -> ProcessStats | None:
         return None
     now = time.monotonic_ns()
     cpu_pct = 0.0
-    if cpu_ns is not None and t.last_cpu_ns is not None and now > t.last_wall_ns:
-        cpu_pct = 100.0 * (cpu_ns - t.last_cpu_ns) / (now - t.last_wall_ns)
-    t.last_cpu_ns, t.last_wall_ns = cpu_ns, now
+    if cpu_ns is not None:
+        t.history.append((now, cpu_ns))
+        while len(t.history) > 2 and now - t.history[1][0] >= CPU_WINDOW_S * 1e9:
+            t.history.popleft()
+        w0, c0 = t.history[0]
+        if now > w0:
+            cpu_pct = 100.0 * (cpu_ns - c0) / (now - w0)
     return ProcessStats(node=t.name, pid=t.proc.pid, cpu_percent=cpu_pct,
                         ram_percent=100.0 * mem.rss / total_mem, rss_bytes=mem.rss,
                         threads=threads, ctx_voluntary=ctx.voluntary, ctx_involuntary=ctx.involuntary)

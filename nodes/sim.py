@@ -62,7 +62,7 @@ def run(ctx: NodeContext) -> None:
     log(f"start: {n_steps} physics steps at {prof.nodes.sim.physics_hz:g} Hz")
 
     cmd = np.full(4, plant.hover_cmd)
-    ticker = Ticker(1.0 / prof.nodes.sim.physics_hz, catch_up=True)
+    ticker = Ticker(1.0 / prof.nodes.sim.physics_hz / prof.nodes.sim.time_scale, catch_up=True)
     wall0 = time.monotonic()
     state, payload = state_msgs(plant.state())
     pub_state.put(state)

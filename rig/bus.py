@@ -23,7 +23,9 @@ malformed payload is dropped and counted per key (`Subscription.bad`).
 
 from __future__ import annotations
 
+import ipaddress
 import json
+from pathlib import Path
 import queue
 import socket
 import time
@@ -53,9 +55,24 @@ def key(ns: str, topic: str) -> str:
     return f"rig/{ns}/{topic}"
 
 
+def check_endpoints(endpoints: list[str], allow_remote: bool, what: str) -> None:
+    """Refuse a non-loopback endpoint unless explicitly allowed (one-line RigError)."""
+    if allow_remote:
+        return
+    for ep in endpoints:
+        if not _is_loopback_endpoint(ep):
+            raise RigError(f"{what}: endpoint {ep!r} is not loopback; pass --listen/--connect "
+                           "to allow it")
+
+
 def _is_loopback_endpoint(endpoint: str) -> bool:
     host = endpoint.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
-    return host in ("127.0.0.1", "localhost", "::1") or host.startswith("127.")
+    if host in ("localhost", "::1"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a DNS name: it could resolve anywhere
+        return False
 
 
 def make_config(
@@ -78,7 +95,15 @@ def make_config(
                 raise RigError(
                     f"zenoh: endpoint {ep!r} is not loopback; pass --listen/--connect to allow it"
                 )
-    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    if config_file:
+        if not Path(config_file).is_file():
+            raise RigError(f"zenoh.config_file: {config_file}: no such file")
+        try:
+            conf = zenoh.Config.from_file(config_file)
+        except (zenoh.ZError, ValueError, OSError) as exc:
+            raise RigError(f"zenoh.config_file: {config_file}: {str(exc).splitlines()[0]}") from None
+    else:
+        conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")

@@ -62,6 +62,21 @@ def _parser() -> argparse.ArgumentParser:
     an.add_argument("--plots", action="store_true", help="write PNG plots next to the recording")
     an.add_argument("--json", action="store_true", help="print summary.json instead of the table")
 
+    idf = sub.add_parser("identify", help="DMDc / HAVOKc model from recordings (or --pareto)")
+    idf.add_argument("recordings", type=Path, nargs="+")
+    idf.add_argument("--method", choices=["dmdc", "havokc"], default="dmdc")
+    idf.add_argument("--q", default="50", help="delay-embedding depth (with --pareto: start:stop:step)")
+    idf.add_argument("--p", default="", help="SVD rank (default: full); with --pareto a list or range")
+    idf.add_argument("--ts", type=float, default=0.03, help="model sample time, s")
+    idf.add_argument("--test-s", type=float, default=50.0, help="held-out window at the end, s")
+    idf.add_argument("--axes", choices=["n", "ne"], default="n", help="n: North only; ne: two-axis")
+    idf.add_argument("-o", "--output", type=Path, default=None, help="model file (.npz)")
+    idf.add_argument("--pareto", action="store_true", help="grid search over q and p")
+    idf.add_argument("--no-plot", action="store_true")
+
+    el = sub.add_parser("estimate-length", help="cable length from the swing frequency (FFT)")
+    el.add_argument("recording", type=Path)
+
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
     rc.add_argument("-o", "--output", type=Path, default=None)
@@ -84,6 +99,17 @@ def _run_dir(out: Path, profile: Profile) -> tuple[Path, str]:
     return run_dir, run_id
 
 
+def _check_zenoh(profile: Profile, args: argparse.Namespace) -> None:
+    """Endpoints and the Zenoh config file are checked before anything starts."""
+    from rig.bus import check_endpoints, make_config  # noqa: PLC0415
+
+    allow = bool(args.listen or args.connect)
+    check_endpoints(profile.zenoh.listen, allow, "zenoh.listen")
+    check_endpoints(profile.zenoh.connect, allow, "zenoh.connect")
+    if profile.zenoh.config_file:
+        make_config("client", config_file=profile.zenoh.config_file, allow_remote=True)
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     from rig.launch import ALL_NODES, LaunchOptions, launch  # noqa: PLC0415
     from rig.summary import summarize_run  # noqa: PLC0415
@@ -93,6 +119,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         if name not in ALL_NODES:
             raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)})")
     nodes = tuple(n for n in ALL_NODES if (not args.only or n in args.only) and n not in args.except_)
+    _check_zenoh(profile, args)
     from rig.control.companion import prepare_companion  # noqa: PLC0415
 
     if "companion" in nodes:
@@ -135,6 +162,70 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return analyze_path(args.run, plots=args.plots, as_json=args.json)
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from rig.sysid.workflow import identify, pareto, parse_range  # noqa: PLC0415
+
+    if args.ts <= 0:
+        raise RigError(f"--ts: expected a number > 0, got {args.ts:g}")
+    if args.pareto:
+        qs = parse_range(args.q, "--q")
+        ps = parse_range(args.p, "--p") if args.p else None
+        out_dir = args.output or Path("models")
+
+        def progress(i: int, n: int, point: object) -> None:
+            print(f"\r[{i}/{n}] {point}", end="", flush=True)
+
+        res = pareto(args.recordings, method=args.method, qs=qs, ps=ps, ts_s=args.ts,
+                     out_dir=out_dir, test_s=args.test_s, progress=progress)
+        print()
+        print(f"{len(res.points)} models, {len(res.front)} on the Pareto front")
+        for pt in res.front:
+            print(f"  q={pt.q:3d} p={pt.p:3d} states={pt.n_states:4d}  NMAE mean {pt.nmae_mean * 100:.2f} %")
+        print(f"knee: q={res.knee.q} p={res.knee.p}  NMAE mean {res.knee.nmae_mean * 100:.2f} %")
+        print(f"csv: {res.csv}\nplot: {res.png}")
+        return 0
+    q = parse_range(args.q, "--q")
+    if len(q) != 1:
+        raise RigError(f"--q: expected one whole number without --pareto, got {args.q!r}")
+    p = int(args.p) if args.p else None
+    out = args.output or Path("models") / f"{args.method}_q{q[0]}_ts{round(args.ts * 1e3)}.npz"
+    res = identify(args.recordings, method=args.method, q=q[0], p=p, ts_s=args.ts, out=out,
+                   test_s=args.test_s, axes=args.axes, plot=not args.no_plot)
+    m = res.model
+    nm = m.fit["test"]["nmae"]
+    print(f"{args.method} q={m.q} p={m.p} Ts={m.ts_s * 1e3:.0f} ms: trained on {m.fit['train_s']:.0f} s, "
+          f"tested on {m.fit['test_s']:.0f} s held out (open loop, input only)")
+    print("  NMAE " + "  ".join(f"{k} {v * 100:.2f} %" for k, v in nm.items()))
+    if res.swing_freq_hz:
+        print(f"  swing mode {res.swing_freq_hz:.4f} Hz; fit took {res.fit_time_s * 1e3:.0f} ms")
+    print(f"model: {res.out}" + (f"\nplot: {res.plot}" if res.plot else ""))
+    return 0
+
+
+def cmd_estimate_length(args: argparse.Namespace) -> int:
+    import numpy as np  # noqa: PLC0415
+
+    from rig.sysid.workflow import estimate_length_from_recording  # noqa: PLC0415
+
+    rep = estimate_length_from_recording(args.recording)
+    e = rep.estimate
+    g = 9.81
+    print(f"swing frequency {e.freq_hz:.4f} Hz (omega {2 * np.pi * e.freq_hz:.3f} rad/s)")
+    line = f"cable length {e.length_m:.3f} m (free-floating formula); naive g/omega^2 {e.naive_length_m:.3f} m"
+    if rep.true_length_m:
+        err = (e.length_m / rep.true_length_m - 1) * 100
+        nerr = (e.naive_length_m / rep.true_length_m - 1) * 100
+        line += f"\ntrue {rep.true_length_m:.3f} m: error {err:+.1f} % (naive {nerr:+.1f} %)"
+    print(line)
+    if rep.mode_note:
+        print(rep.mode_note)
+    print("convergence over window length:")
+    for c in rep.convergence:
+        print(f"  {c.window_s:5.0f} s  {c.length_m:.3f} m")
+    del g
+    return 0
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from rig.record import recover  # noqa: PLC0415
 
@@ -156,7 +247,8 @@ def cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "recover": cmd_recover, "profile": cmd_profile}
+COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
+            "estimate-length": cmd_estimate_length, "recover": cmd_recover, "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:

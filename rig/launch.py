@@ -88,6 +88,9 @@ def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: La
     if zenoh_config:
         cmd += ["--zenoh-config", zenoh_config]
     env = dict(os.environ)
+    # One BLAS thread per node: a node's compute is its own, not spread over the other core.
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    env.setdefault("OMP_NUM_THREADS", "1")
     repo = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = repo + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with open(log_path, "wb") as log:

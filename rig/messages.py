@@ -215,9 +215,9 @@ TOPICS: dict[str, type[Message]] = {
     "fc/acc_setpoint": AccSetpoint,
     "companion/stats": CompanionStats,
     "monitor/host": HostStats,
-    "monitor/*": ProcessStats,
     "*/event": Event,
     "*/heartbeat": Heartbeat,
+    "monitor/*": ProcessStats,  # after */event and */heartbeat: the monitor has those too
     "ctl": RunControl,
 }
 

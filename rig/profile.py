@@ -76,12 +76,18 @@ class ScenarioCfg:
     amplitude_mps: float = _f(1.5, "random_steps: max |velocity|, m/s", gt=0, le=12)
     hold_min_s: float = _f(2.0, "random_steps: shortest hold, s", gt=0)
     hold_max_s: float = _f(6.0, "random_steps: longest hold, s", gt=0)
+    dither_mps2: float = _f(0.0, "pid: random North acceleration feed-forward (PRBS) amplitude, "
+                            "m/s^2; excitation independent of the feedback, for identification",
+                            ge=0, le=5)
+    dither_hold_s: float = _f(0.3, "pid: dither switching period, s", gt=0, le=10)
 
 
 @dataclass
 class SimNodeCfg:
     physics_hz: float = _f(1000.0, "physics rate, Hz", gt=0, le=10000)
     publish_hz: float = _f(250.0, "state publish rate, Hz (divides physics_hz)", gt=0)
+    time_scale: float = _f(1.0, "sim seconds per wall second (>1: faster than real time; "
+                           "pid pass-through only)", gt=0, le=10)
 
 
 @dataclass
@@ -95,7 +101,10 @@ class FcNodeCfg:
 
 @dataclass
 class MpcCfg:
-    model: str = _f("models/dmdc_q50_ts30.npz", "model file (rig identify), relative to the repo")
+    model: str = _f("", "model file (rig identify), relative to the repo; empty: "
+                    "models/<method>_q<q>_ts<ms>_<plant>.npz, built from train_pid if absent")
+    q: int = _f(50, "delay-embedding depth of the model (when the model is built here)", ge=1, le=200)
+    method: Literal["dmdc", "havokc"] = _f("dmdc", "identification method (when built here)")
     formulation: Literal["condensed", "sparse"] = _f("condensed", "QP formulation")
     horizon_s: float = _f(8.0, "prediction horizon, s", gt=0, le=60)
     control_horizon_s: float = _f(4.0, "control horizon, s", gt=0, le=60)
@@ -289,6 +298,9 @@ def _check_cross_fields(p: Profile) -> None:
     if abs(ts_ns - round(ts_ns / 1e6) * 1e6) > 1.0:
         raise ProfileError(f"nodes.companion.ts_s: {p.nodes.companion.ts_s:g} s is not a whole "
                            "number of milliseconds")
+    if sim.time_scale != 1.0 and p.nodes.companion.controller != "pid":
+        raise ProfileError("nodes.sim.time_scale: only the pid pass-through may run faster than "
+                           "real time (the MPC's compute is measured in real time)")
     if p.scenario.hold_min_s > p.scenario.hold_max_s:
         raise ProfileError("scenario.hold_min_s: must not exceed scenario.hold_max_s")
     mpc = p.nodes.companion.mpc
@@ -310,6 +322,11 @@ def _parse_override(text: str) -> tuple[list[str], Any]:
         value = yaml.safe_load(raw) if raw.strip() else ""
     except yaml.YAMLError:
         value = raw
+    if isinstance(value, str):  # YAML 1.1 reads 1e-3 as text; a number is what was meant
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     return keys, value
 
 

@@ -229,6 +229,8 @@ def recover(part_path: str | Path, out_path: str | Path | None = None) -> Recove
     with open(src, "rb") as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise RecordingError(f"{src}: not an MCAP file")
+    if not dst.parent.is_dir():
+        raise RecordingError(f"{dst.parent}: no such directory")
     tmp = dst.with_name(dst.name + ".tmp")
     messages = 0
     truncated = False

@@ -43,3 +43,16 @@ def make_reference(cfg: ScenarioCfg, *, seed: int, duration_s: float) -> Callabl
         values.append(float(sign * amp) if rng.uniform() > 0.15 else 0.0)
         t += float(rng.uniform(cfg.hold_min_s, cfg.hold_max_s))
     return PiecewiseReference(tuple(times), tuple(values))
+
+
+def make_dither(cfg: ScenarioCfg, *, seed: int, duration_s: float) -> Callable[[float], float]:
+    """A seeded random binary sequence of +-dither_mps2, switching every dither_hold_s (with
+    probability 1/2): the acceleration feed-forward that makes closed-loop training data
+    identifiable (without it the fc's PID makes u a function of past y)."""
+    if cfg.dither_mps2 <= 0:
+        return lambda t_s: 0.0
+    rng = np.random.default_rng(seed + 1000)
+    n = int(duration_s / cfg.dither_hold_s) + 2
+    signs = np.where(rng.uniform(size=n) < 0.5, -1.0, 1.0)
+    times = tuple(float(x) for x in np.arange(n) * cfg.dither_hold_s)
+    return PiecewiseReference(times, tuple(float(v) for v in signs * cfg.dither_mps2))

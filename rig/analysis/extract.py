@@ -18,6 +18,7 @@ import numpy as np
 
 from rig.analysis.trace import Trace
 from rig.errors import RecordingError
+from rig.messages import ProcessStats
 from rig.profile import Profile, profile_from_dict
 from rig.record import Recording
 from rig.scenario import make_reference
@@ -74,7 +75,7 @@ def trace_from_recording(rec: Recording, profile: Profile | None = None) -> Trac
     rss: dict[str, np.ndarray] = {}
     rt: dict[str, np.ndarray] = {}
     for topic, msgs in rec.topics.items():
-        if not topic.startswith("monitor/") or topic == "monitor/host":
+        if not topic.startswith("monitor/") or not msgs or not isinstance(msgs[0], ProcessStats):
             continue
         lt = rec.log_times[topic]
         keep = (lt >= t0_wall) & (lt <= t1_wall)

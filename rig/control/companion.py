@@ -12,6 +12,7 @@ from pathlib import Path
 
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
+from rig.scenario import make_dither
 
 
 @dataclass
@@ -29,18 +30,26 @@ class CompanionOutput:
 
 
 class VelocityPassThrough:
+    """North velocity setpoint = the reference, plus an optional acceleration feed-forward
+    dither (PX4: velocity and acceleration on one axis = PID with feed-forward)."""
+
     name = "pid"
 
+    def __init__(self, profile: Profile) -> None:
+        self.dither = make_dither(profile.scenario, seed=profile.seed, duration_s=profile.duration_s)
+        self.with_dither = profile.scenario.dither_mps2 > 0
+
     def update(self, odom: VehicleOdometry, r_mps: float, t_s: float) -> CompanionOutput:
-        del odom, t_s
-        sp = TrajectorySetpoint(velocity=[r_mps, None, None])
+        del odom
+        acc = self.dither(t_s) if self.with_dither else None
+        sp = TrajectorySetpoint(velocity=[r_mps, None, None], acceleration=[acc, None, None])
         return CompanionOutput(setpoint=sp, u=[r_mps])
 
 
 def make_controller(profile: Profile, run_dir: Path) -> VelocityPassThrough:
     cfg = profile.nodes.companion
     if cfg.controller == "pid":
-        return VelocityPassThrough()
+        return VelocityPassThrough(profile)
     from rig.control.mpc_companion import MpcCompanion  # noqa: PLC0415 - OSQP only when needed
 
     return MpcCompanion(profile, run_dir)  # type: ignore[return-value]

@@ -1,0 +1,93 @@
+"""Companion-computer emulation: make the desktop behave like a slower companion.
+
+Three knobs (profile `nodes.companion.emulation`), applied by the companion node to itself:
+- `cpu_affinity`: pin the process to these CPUs (`os.sched_setaffinity`).
+- `cpu_quota_percent`: a CFS bandwidth limit through a cgroup (v2 `cpu.max`, or v1
+  `cpu.cfs_quota_us`), where this machine lets us create one; otherwise a clear error.
+- `slowdown`: after each solve, spin for (slowdown - 1) x the solve's CPU time, so compute
+  costs `slowdown` times what it costs here. The solver's time limit is divided by the same
+  factor, so the solver gives up when a slow CPU would have. Reported %CPU (the monitor's)
+  and the solve times in `companion/stats` are then the emulated ones.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from rig.errors import RigError
+from rig.profile import EmulationCfg
+
+CGROUP_V2 = Path("/sys/fs/cgroup")
+CGROUP_V1_CPU = Path("/sys/fs/cgroup/cpu")
+PERIOD_US = 100_000
+
+
+def spin_cpu(seconds: float) -> None:
+    """Burn `seconds` of this thread's CPU time (not wall time: preemption does not count)."""
+    if seconds <= 0:
+        return
+    end = time.thread_time() + seconds
+    while time.thread_time() < end:
+        pass
+
+
+@dataclass
+class Emulation:
+    slowdown: float = 1.0
+    cgroup: Path | None = None
+
+    def after_solve(self, solve_cpu_s: float) -> float:
+        """Spin for the extra CPU a slower companion would need; return it (s)."""
+        extra = (self.slowdown - 1.0) * solve_cpu_s
+        spin_cpu(extra)
+        return extra
+
+    def release(self) -> None:
+        """Remove the cgroup (move ourselves back to the root first)."""
+        if self.cgroup is None:
+            return
+        root = self.cgroup.parent
+        try:
+            (root / "cgroup.procs").write_text(str(os.getpid()))
+            self.cgroup.rmdir()
+        except OSError:
+            pass
+        self.cgroup = None
+
+
+def _quota_cgroup(name: str, percent: float) -> Path:
+    quota = max(1000, int(PERIOD_US * percent / 100.0))
+    v2 = CGROUP_V2 / "cgroup.controllers"
+    if v2.is_file() and "cpu" in v2.read_text().split():
+        base, files = CGROUP_V2, {"cpu.max": f"{quota} {PERIOD_US}"}
+    elif (CGROUP_V1_CPU / "cpu.cfs_quota_us").is_file():
+        base, files = CGROUP_V1_CPU, {"cpu.cfs_period_us": str(PERIOD_US), "cpu.cfs_quota_us": str(quota)}
+    else:
+        raise RigError("nodes.companion.emulation.cpu_quota_percent: this machine has no cgroup CPU "
+                       "controller we can use; set it to 0 and use slowdown instead")
+    group = base / name
+    try:
+        group.mkdir(exist_ok=True)
+        for fname, value in files.items():
+            (group / fname).write_text(value)
+        (group / "cgroup.procs").write_text(str(os.getpid()))
+    except OSError as exc:
+        raise RigError(f"nodes.companion.emulation.cpu_quota_percent: cannot create cgroup {group} "
+                       f"({exc.strerror}); run as root or set it to 0 and use slowdown") from None
+    return group
+
+
+def apply_emulation(cfg: EmulationCfg, name: str) -> Emulation:
+    """Apply affinity and quota to this process; return the per-solve slowdown."""
+    if cfg.cpu_affinity:
+        cpus = set(cfg.cpu_affinity)
+        avail = os.sched_getaffinity(0)
+        if not cpus <= avail:
+            raise RigError(f"nodes.companion.emulation.cpu_affinity: CPUs {sorted(cpus - avail)} do not "
+                           f"exist here (available: {sorted(avail)})")
+        os.sched_setaffinity(0, cpus)
+    group = _quota_cgroup(name, cfg.cpu_quota_percent) if cfg.cpu_quota_percent > 0 else None
+    return Emulation(slowdown=cfg.slowdown, cgroup=group)

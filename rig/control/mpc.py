@@ -1,0 +1,475 @@
+"""Swing-damping MPC core (pure: no zenoh, no sleeping).
+
+The plant model is a delay-embedded linear model (DMDc with time-delay embedding, see
+``docs``/thesis reference): in model coordinates (means removed)
+
+    x_{k+1} = A x_k + B u_k,     y_k = C x_k,     x_k = [y_k; y_{k-1}; ...; y_{k-q+1}]
+
+with ``y = [v_n, swing_n]`` and ``u = [acc_sp_n]``. Any object with the attributes ``A, B, C,
+ts_s, q, ny, nu, y_mean, u_mean, output_names, input_names`` will do.
+
+Cost (MATLAB-style weights, squared), over the prediction horizon ``Np`` with ``Nc`` free
+moves (the input is held after ``Nc``):
+
+    J = sum_{i=1..Np} (w_v (v_i - r))^2 + (w_sr (theta_i - theta_{i-1}) / Ts)^2 + (w_s theta_i)^2
+      + sum_{i=0..Np-1} (w_u (u_i - u_ss))^2 + sum_{i=0..Nc-1} (w_du (u_i - u_{i-1}))^2
+
+where the swing reference is 0 (absolute) and ``u_ss`` is the steady-state input that holds
+``v = r`` under the current disturbance estimate (see below). Bounds: ``|u_i + u_mean| <= u_max``.
+
+Offset-free scheme (the thesis' "unmeasured input disturbance on v", made to work here):
+    The prediction model is augmented with a constant disturbance ``d`` that enters the newest
+    output entries of the state update, ``x_{k+1} = A x_k + B u_k + E d``. With
+    ``disturbance_model="outputs"`` (default) ``E = [I_ny; 0]``: one disturbance per measured
+    output, ``d = [d_v, d_theta]`` (m/s and rad per step; ``d_v / Ts`` is an unmeasured
+    acceleration acting on v, the thesis' input disturbance on v). With ``"velocity"``, only
+    ``d_v`` (``E = e_v``), the thesis' literal choice.
+    Every tick, with the previous delay state ``x_{k-1}``, the previous applied input ``u_{k-1}``
+    and the new measurement ``y_k``, the one-step prediction errors of the newest outputs are
+        e_k = y_k - [A x_{k-1} + B u_{k-1} + E d_{k-1}]_{newest block}
+    and the estimate is filtered with a first-order (integrating) update
+        d_k = d_{k-1} + L e_k,      L = MpcConfig.disturbance_gain  (0 < L <= 1, default 0.1),
+    i.e. a low-pass of the "raw" one-step disturbance ``d_{k-1} + e_k`` with pole ``1 - L``
+    (time constant ``~ Ts / L``: 0.3 s at Ts = 30 ms). ``d`` is held constant over the whole
+    horizon in the prediction (both formulations), and the input target ``u_ss`` of the input
+    weight is recomputed from it every tick (steady state of
+    ``[I - A, -B; C_v, 0] [x; u] = [E d; r]``, least squares via a precomputed pinv), so the
+    input weight does not fight the input needed to cancel the bias. The delay state is
+    measured, so in a steady state ``e_k = 0`` makes the augmented model agree with the plant
+    at that operating point, and the cost is then minimised at ``v = r``: a constant bias (wind
+    force, a model mean mismatch) gives zero steady-state velocity error.
+    Why both outputs by default: a bias acting on v of the plant also moves the swing's
+    operating point (the pendulum leans under a steady acceleration), and an output-only delay
+    model does not explain that through a v-row disturbance alone. With ``"velocity"`` the
+    leftover swing-row prediction error stays in the loop and leaves a velocity offset (on the
+    test plant with 0.3 m/s^2 bias: -3.2 m/s offset with "velocity", 0 with "outputs").
+
+Deadline discipline: OSQP ``time_limit = solve_time_limit_frac * Ts``. If a solve does not end
+"solved" / "solved inaccurate", the previous plan shifted by one step is applied (fallback,
+counted in ``stats.fallbacks``); the returned input is always clipped to ``[-u_max, u_max]``.
+OSQP 1.x quirks handled or to know: it counts the setup time against the *first* solve's
+``time_limit`` (so a throw-away solve without a limit runs right after ``setup``); it checks
+the limit between iterations, so one long step (an adaptive-rho refactorisation: tens of ms in
+the sparse form at q >= 20) overshoots it; ``deadline_met`` reports the measured wall time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from rig.control.mpc_qp import CondensedQp, QpProblem, QpResult, SparseQp
+from rig.errors import RigError
+
+__all__ = [
+    "DelayModel",
+    "MpcConfig",
+    "MpcConfigError",
+    "MpcController",
+    "MpcOutput",
+    "MpcStats",
+    "horizon_steps",
+]
+
+
+class MpcConfigError(RigError, ValueError):
+    """An MPC configuration (or model) that cannot work: the message names the field."""
+
+
+class DelayModel(Protocol):
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    ts_s: float
+    q: int
+    ny: int
+    nu: int
+    y_mean: np.ndarray
+    u_mean: np.ndarray
+    output_names: Any
+    input_names: Any
+
+
+@dataclass
+class MpcConfig:
+    ts_s: float = 0.03
+    horizon_s: float = 8.0  # prediction horizon
+    control_horizon_s: float = 4.0  # free moves; the input is held for the rest
+    w_velocity: float = 1.5
+    w_swing_rate: float = 15.0
+    w_swing: float = 0.0
+    w_input: float = 0.1
+    w_input_rate: float = 10.0
+    u_max: float = 5.0  # MPC_ACC_HOR_MAX, m/s^2, on the absolute input u + u_mean
+    formulation: Literal["condensed", "sparse"] = "condensed"
+    solve_time_limit_frac: float = 0.5  # OSQP time_limit = frac * Ts (<= 0: no limit)
+    warm_start: bool = True
+    offset_free: bool = True
+    disturbance_gain: float = 0.1  # L in d_k = d_{k-1} + L e_k
+    disturbance_model: Literal["outputs", "velocity"] = "outputs"  # see the module docstring
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
+    max_iter: int = 4000
+    polishing: bool = False
+    check_termination: int = 10  # OSQP: check convergence every this many iterations
+    velocity_index: int = 0  # index of v_n in y
+    swing_index: int = 1  # index of swing_n in y
+    horizon_rounding_tol: float = 0.01  # max relative rounding error of a horizon
+
+    def osqp_settings(self) -> dict:
+        s: dict = {
+            "verbose": False,
+            "eps_abs": float(self.eps_abs),
+            "eps_rel": float(self.eps_rel),
+            "max_iter": int(self.max_iter),
+            "polishing": bool(self.polishing),
+            "warm_starting": bool(self.warm_start),
+            "check_termination": int(self.check_termination),
+        }
+        if self.solve_time_limit_frac > 0:
+            s["time_limit"] = float(self.solve_time_limit_frac * self.ts_s)
+        return s
+
+
+@dataclass
+class MpcOutput:
+    u: float  # absolute acceleration setpoint to send (m/s^2), always within [-u_max, u_max]
+    status: str  # solved | solved_inaccurate | time_limit | max_iter | infeasible | ... | fallback
+    iterations: int
+    solve_wall_s: float
+    solve_cpu_s: float
+    objective: float
+    deadline_met: bool
+    used_fallback: bool
+    disturbance: np.ndarray | None = None  # current estimate d (per step, model coordinates)
+    t_ns: int = 0
+
+
+@dataclass
+class MpcStats:
+    ticks: int = 0
+    solves: int = 0
+    fallbacks: int = 0
+    deadline_misses: int = 0
+    iterations_total: int = 0
+    max_solve_wall_s: float = 0.0
+    status_counts: dict[str, int] = field(default_factory=dict)
+
+
+_STATUS_MAP = {
+    "solved": "solved",
+    "solved inaccurate": "solved_inaccurate",
+    "run time limit reached": "time_limit",
+    "maximum iterations reached": "max_iter",
+    "primal infeasible": "infeasible",
+    "primal infeasible inaccurate": "infeasible",
+    "dual infeasible": "infeasible",
+    "dual infeasible inaccurate": "infeasible",
+    "problem non convex": "non_convex",
+    "interrupted": "interrupted",
+    "unsolved": "unsolved",
+}
+_OK = {"solved", "solved_inaccurate"}
+
+
+def _status(osqp_status: str) -> str:
+    return _STATUS_MAP.get(osqp_status.strip().lower(), osqp_status.strip().lower().replace(" ", "_"))
+
+
+def horizon_steps(horizon_s: float, ts_s: float, name: str, rel_tol: float = 0.01) -> int:
+    """Round a horizon to whole steps; raise if that changes it by more than ``rel_tol``."""
+    if not (math.isfinite(horizon_s) and horizon_s > 0):
+        raise MpcConfigError(f"MpcConfig.{name}: must be a positive number of seconds, got {horizon_s}")
+    steps = int(round(horizon_s / ts_s))
+    if steps < 1:
+        raise MpcConfigError(f"MpcConfig.{name}: {horizon_s} s is shorter than one step (ts {ts_s} s)")
+    err = abs(steps * ts_s - horizon_s)
+    if err > rel_tol * horizon_s + 1e-12:
+        raise MpcConfigError(
+            f"MpcConfig.{name}: {horizon_s} s is not a whole multiple of ts_s {ts_s} s "
+            f"(nearest {steps} steps = {steps * ts_s:.6g} s, off by {100 * err / horizon_s:.2g} %)"
+        )
+    return steps
+
+
+class MpcController:
+    """Swing-damping MPC on a delay-embedded model. Call ``update`` once per ``Ts``."""
+
+    def __init__(self, model: DelayModel, config: MpcConfig | None = None) -> None:
+        cfg = config if config is not None else MpcConfig()
+        self.config = cfg
+        self.model = model
+        self._validate(model, cfg)
+        A = np.asarray(model.A, dtype=float)
+        B = np.asarray(model.B, dtype=float)
+        self.A, self.B = A, B
+        n, nu = B.shape
+        ny, q = int(model.ny), int(model.q)
+        self.n, self.nu, self.ny, self.q = n, nu, ny, q
+        self.y_mean = np.asarray(model.y_mean, dtype=float).reshape(ny)
+        self.u_mean = np.asarray(model.u_mean, dtype=float).reshape(nu)
+        vi, si = cfg.velocity_index, cfg.swing_index
+        self.vi, self.si = vi, si
+        ts = cfg.ts_s
+        self.n_pred = horizon_steps(cfg.horizon_s, ts, "horizon_s", cfg.horizon_rounding_tol)
+        self.n_ctrl = horizon_steps(cfg.control_horizon_s, ts, "control_horizon_s",
+                                    cfg.horizon_rounding_tol)
+        if self.n_ctrl > self.n_pred:
+            raise MpcConfigError(
+                f"MpcConfig.control_horizon_s: {self.n_ctrl} steps exceeds the prediction "
+                f"horizon ({self.n_pred} steps)")
+        if self.n_pred - self.n_ctrl <= q - 1:
+            raise MpcConfigError(
+                f"MpcConfig.horizon_s/control_horizon_s: prediction minus control horizon is "
+                f"{self.n_pred - self.n_ctrl} steps; the thesis requires more than q - 1 = {q - 1} "
+                f"(model q = {q})")
+
+        # weighted cost outputs on the delay state
+        rows: list[np.ndarray] = []
+        zv: list[float] = []
+        zc: list[float] = []
+        if cfg.w_velocity > 0:
+            r = np.zeros(n)
+            r[vi] = cfg.w_velocity
+            rows.append(r)
+            zv.append(cfg.w_velocity)
+            zc.append(0.0)
+        if cfg.w_swing_rate > 0:
+            r = np.zeros(n)
+            r[si] = cfg.w_swing_rate / ts
+            r[ny + si] = -cfg.w_swing_rate / ts
+            rows.append(r)
+            zv.append(0.0)
+            zc.append(0.0)
+        if cfg.w_swing > 0:
+            r = np.zeros(n)
+            r[si] = cfg.w_swing
+            rows.append(r)
+            zv.append(0.0)
+            zc.append(-cfg.w_swing * self.y_mean[si])  # absolute swing reference 0
+        if not rows:
+            raise MpcConfigError("MpcConfig: all output weights are zero")
+        self.Cz = np.vstack(rows)
+        # disturbance directions: newest-output entries of the state update
+        self.d_idx = [vi] if cfg.disturbance_model == "velocity" else list(range(ny))
+        nd = len(self.d_idx)
+        E = np.zeros((n, nd))
+        E[self.d_idx, np.arange(nd)] = 1.0
+        self.E = E
+        self.nd = nd
+        self.u_lo = -cfg.u_max - self.u_mean
+        self.u_hi = cfg.u_max - self.u_mean
+
+        # steady-state target: [I - A, -B; C_v, 0] [x; u] = [E d; r]
+        K = np.zeros((n + 1, n + nu))
+        K[:n, :n] = np.eye(n) - A
+        K[:n, n:] = -B
+        K[n, vi] = 1.0
+        Kp = np.linalg.pinv(K)
+        self._ku_d = Kp[n:, :n] @ E  # (nu, nd)
+        self._ku_r = Kp[n:, n]  # (nu,)
+
+        self.problem = QpProblem(
+            A=A, B=B, E=E, Cz=self.Cz, zv=np.array(zv), zc=np.array(zc),
+            w_input=cfg.w_input, w_input_rate=cfg.w_input_rate,
+            n_pred=self.n_pred, n_ctrl=self.n_ctrl, u_lo=self.u_lo, u_hi=self.u_hi,
+        )
+        t0 = time.perf_counter()
+        settings = cfg.osqp_settings()
+        self.qp: CondensedQp | SparseQp
+        if cfg.formulation == "condensed":
+            self.qp = CondensedQp(self.problem, settings)
+        else:
+            self.qp = SparseQp(self.problem, settings)
+        self.setup_s = time.perf_counter() - t0
+        self.time_limit_s = settings.get("time_limit", math.inf)
+        self.reset()
+
+    # ------------------------------------------------------------------ validation
+    @staticmethod
+    def _validate(model: DelayModel, cfg: MpcConfig) -> None:
+        if not (math.isfinite(cfg.ts_s) and cfg.ts_s > 0):
+            raise MpcConfigError(f"MpcConfig.ts_s: must be positive, got {cfg.ts_s}")
+        if cfg.formulation not in ("condensed", "sparse"):
+            raise MpcConfigError(
+                f"MpcConfig.formulation: {cfg.formulation!r} is not 'condensed' or 'sparse'")
+        for name in ("w_velocity", "w_swing_rate", "w_swing", "w_input", "w_input_rate"):
+            w = getattr(cfg, name)
+            if not (math.isfinite(w) and w >= 0):
+                raise MpcConfigError(f"MpcConfig.{name}: must be >= 0, got {w}")
+        if not (cfg.u_max > 0):
+            raise MpcConfigError(f"MpcConfig.u_max: must be positive, got {cfg.u_max}")
+        if cfg.disturbance_model not in ("outputs", "velocity"):
+            raise MpcConfigError(
+                f"MpcConfig.disturbance_model: {cfg.disturbance_model!r} is not 'outputs' or "
+                f"'velocity'")
+        if not (0 < cfg.disturbance_gain <= 1):
+            raise MpcConfigError(
+                f"MpcConfig.disturbance_gain: must be in (0, 1], got {cfg.disturbance_gain}")
+        if cfg.max_iter < 1:
+            raise MpcConfigError(f"MpcConfig.max_iter: must be >= 1, got {cfg.max_iter}")
+        mts = float(model.ts_s)
+        if abs(mts - cfg.ts_s) > 1e-9 * max(1.0, cfg.ts_s):
+            raise MpcConfigError(
+                f"MpcConfig.ts_s: {cfg.ts_s} s differs from the model's ts_s {mts} s")
+        q, ny, nu = int(model.q), int(model.ny), int(model.nu)
+        n = q * ny
+        A, B, C = np.asarray(model.A), np.asarray(model.B), np.asarray(model.C)
+        if A.shape != (n, n) or B.shape != (n, nu) or C.shape != (ny, n):
+            raise MpcConfigError(
+                f"model: shapes A {A.shape}, B {B.shape}, C {C.shape} do not fit q={q}, ny={ny}, "
+                f"nu={nu} (want A ({n},{n}), B ({n},{nu}), C ({ny},{n}))")
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise MpcConfigError("model: A or B contains NaN/inf")
+        if q < 2:
+            raise MpcConfigError(f"model: q = {q}; the swing-rate cost needs q >= 2")
+        if not np.allclose(C, np.eye(ny, n)):
+            raise MpcConfigError("model: C is not [I 0]; the MPC needs the delay-embedded state")
+        for name in ("velocity_index", "swing_index"):
+            i = getattr(cfg, name)
+            if not (0 <= i < ny):
+                raise MpcConfigError(f"MpcConfig.{name}: {i} is not an output index (ny = {ny})")
+        if cfg.velocity_index == cfg.swing_index:
+            raise MpcConfigError("MpcConfig.velocity_index/swing_index: must differ")
+
+    def update_solver_settings(self, **settings: Any) -> None:
+        """Change OSQP settings in place (e.g. ``time_limit`` in s, ``max_iter``), without a
+        new setup; ``time_limit`` also moves the deadline used for ``deadline_met``."""
+        if "time_limit" in settings:
+            tl = float(settings["time_limit"])
+            self.time_limit_s = tl if tl > 0 else math.inf
+            settings["time_limit"] = tl if tl > 0 else 1e10  # OSQP's "no limit"
+        self.qp.solver.update_settings(**settings)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, u_prev: float | np.ndarray | None = None) -> None:
+        """Forget the history, the disturbance estimate, the plan and the stats.
+
+        ``u_prev``: the absolute input applied before the first ``update`` (default 0), used by
+        the input-rate cost and the disturbance estimator.
+        """
+        up = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(self.nu)
+        self._u_prev = np.clip(up, -self.config.u_max, self.config.u_max) - self.u_mean
+        self._x: np.ndarray | None = None
+        self._d = np.zeros(self.nd)
+        self._plan: np.ndarray | None = None  # (Nc, nu) model coordinates
+        self._last_t_ns: int | None = None
+        self.stats = MpcStats()
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The current delay state (model coordinates), newest first."""
+        return None if self._x is None else self._x.copy()
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The disturbance estimate d (nd,), model coordinates (output units per step)."""
+        return self._d.copy()
+
+    @property
+    def plan(self) -> np.ndarray | None:
+        """The current input plan (Nc, nu), absolute units."""
+        return None if self._plan is None else self._plan + self.u_mean
+
+    def steady_input(self, d: np.ndarray, r_tilde: float) -> np.ndarray:
+        """The model-coordinate input that holds v = r_tilde under disturbance d."""
+        return self._ku_d @ d + self._ku_r * r_tilde
+
+    def _push(self, y_t: np.ndarray, u_applied: np.ndarray) -> None:
+        if self._x is None:
+            self._x = np.tile(y_t, self.q)
+            return
+        if self.config.offset_free:
+            ny = self.ny
+            pred = self.A[:ny] @ self._x + self.B[:ny] @ u_applied + self.E[:ny] @ self._d
+            err = y_t - pred  # one-step prediction errors of the newest outputs
+            self._d = self._d + self.config.disturbance_gain * err[self.d_idx]
+        x = np.empty_like(self._x)
+        x[: self.ny] = y_t
+        x[self.ny :] = self._x[: -self.ny]
+        self._x = x
+
+    def _shifted_plan(self) -> np.ndarray | None:
+        if self._plan is None:
+            return None
+        p = np.empty_like(self._plan)
+        p[:-1] = self._plan[1:]
+        p[-1] = self._plan[-1]
+        return p
+
+    # ------------------------------------------------------------------ the tick
+    def update(self, t_ns: int, y_meas: np.ndarray, r_velocity: float,
+               u_applied: float | np.ndarray | None = None) -> MpcOutput:
+        """One control tick.
+
+        ``y_meas``: (ny,) absolute outputs ``[v_n, swing_n]``; ``r_velocity``: absolute m/s.
+        ``u_applied``: the absolute input actually applied since the last tick, if it differs
+        from what this controller returned (default: the last returned input).
+        """
+        y = np.asarray(y_meas, dtype=float).reshape(-1)
+        if y.shape != (self.ny,):
+            raise MpcConfigError(f"MpcController.update: y_meas has shape {y.shape}, want ({self.ny},)")
+        cfg = self.config
+        st = self.stats
+        st.ticks += 1
+        self._last_t_ns = int(t_ns)
+        if u_applied is not None:
+            ua = np.clip(np.asarray(u_applied, dtype=float).reshape(self.nu), -cfg.u_max, cfg.u_max)
+            self._u_prev = ua - self.u_mean
+        if not (np.all(np.isfinite(y)) and math.isfinite(r_velocity)):
+            return self._fallback(t_ns, "fallback", None)
+        self._push(y - self.y_mean, self._u_prev)
+        assert self._x is not None
+        r_t = float(r_velocity) - float(self.y_mean[self.vi])
+        d = self._d if cfg.offset_free else np.zeros(self.nd)
+        u_ss = self.steady_input(d, r_t)
+        warm = self._shifted_plan() if cfg.warm_start else None
+        res = self.qp.solve(self._x, d, r_t, u_ss, self._u_prev, warm)
+        st.solves += 1
+        st.iterations_total += res.iterations
+        st.max_solve_wall_s = max(st.max_solve_wall_s, res.solve_wall_s)
+        status = _status(res.status)
+        st.status_counts[status] = st.status_counts.get(status, 0) + 1
+        deadline_met = res.solve_wall_s <= self.time_limit_s
+        if not deadline_met:
+            st.deadline_misses += 1
+        if status not in _OK or res.U is None:
+            return self._fallback(t_ns, status, res, deadline_met)
+        plan = np.clip(res.U, self.u_lo, self.u_hi)
+        self._plan = plan
+        u0 = plan[0]
+        self._u_prev = u0.copy()
+        return MpcOutput(
+            u=self._out(u0), status=status, iterations=res.iterations,
+            solve_wall_s=res.solve_wall_s, solve_cpu_s=res.solve_cpu_s,
+            objective=res.objective, deadline_met=deadline_met, used_fallback=False,
+            disturbance=self._d.copy(), t_ns=int(t_ns),
+        )
+
+    def _out(self, u_model: np.ndarray) -> float:
+        u_abs = np.clip(u_model + self.u_mean, -self.config.u_max, self.config.u_max)
+        return float(u_abs[0]) if self.nu == 1 else u_abs  # type: ignore[return-value]
+
+    def _fallback(self, t_ns: int, status: str, res: QpResult | None,
+                  deadline_met: bool = True) -> MpcOutput:
+        self.stats.fallbacks += 1
+        shifted = self._shifted_plan()
+        if shifted is not None:
+            self._plan = shifted
+            u0 = shifted[0]
+        else:
+            u0 = self._u_prev.copy()  # no plan yet: hold the previous input
+        u0 = np.clip(u0, self.u_lo, self.u_hi)
+        self._u_prev = u0.copy()
+        return MpcOutput(
+            u=self._out(u0), status=status,
+            iterations=0 if res is None else res.iterations,
+            solve_wall_s=0.0 if res is None else res.solve_wall_s,
+            solve_cpu_s=0.0 if res is None else res.solve_cpu_s,
+            objective=float("nan"), deadline_met=deadline_met, used_fallback=True,
+            disturbance=self._d.copy(), t_ns=int(t_ns),
+        )

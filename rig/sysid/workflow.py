@@ -1,0 +1,175 @@
+"""The identification workflow behind `rig identify` and `rig estimate-length`.
+
+    result = identify(["recordings/<train>"], method="dmdc", q=50, p=None, ts_s=0.03,
+                      out=Path("models/dmdc_q50_ts30.npz"))
+    result.model.fit["test"]["nmae"]      # held-out open-loop NMAE per output
+
+The held-out window is the last `test_s` seconds; its error is the thesis's metric: an
+open-loop prediction from the initial condition, driven by the recorded input only.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rig import __version__
+from rig.errors import RigError
+from rig.sysid.data import IdData, load_id_data
+from rig.sysid.dmdc import fit_dmdc
+from rig.sysid.havokc import fit_havokc
+from rig.sysid.length import convergence, estimate_length
+from rig.sysid.metrics import evaluate, open_loop
+from rig.sysid.model import LinearModel
+from rig.sysid.pareto import ParetoPoint, knee, pareto_front, pareto_search, plot_pareto, plot_prediction
+
+
+@dataclass
+class IdentifyResult:
+    model: LinearModel
+    out: Path
+    plot: Path | None
+    fit_time_s: float
+    swing_freq_hz: float | None  # dominant oscillatory eigenvalue of the model
+
+
+def fit(method: str, train: IdData, q: int, p: int | None) -> LinearModel:
+    kw: dict[str, Any] = dict(ts_s=train.ts_s, output_names=train.output_names,
+                              input_names=train.input_names, sources=train.sources)
+    if method == "dmdc":
+        return fit_dmdc(train.y, train.u, q, p, **kw)
+    if method == "havokc":
+        return fit_havokc(train.y, train.u, q, p, **kw)
+    raise RigError(f"--method: expected dmdc or havokc, got {method!r}")
+
+
+def swing_frequency_hz(model: LinearModel, band_hz: tuple[float, float] = (0.3, 3.0)) -> float | None:
+    """Frequency of the least-damped oscillatory eigenvalue in `band_hz` (the swing mode)."""
+    lam = model.eigvals()
+    s = np.log(lam.astype(complex)) / model.ts_s  # continuous-time poles
+    f = np.abs(s.imag) / (2 * np.pi)
+    ok = (f >= band_hz[0]) & (f <= band_hz[1]) & (np.abs(lam) > 0.5)
+    if not np.any(ok):
+        return None
+    i = np.argmax(np.where(ok, np.abs(lam), -1.0))
+    return float(f[i])
+
+
+def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: float, out: Path,
+             test_s: float = 50.0, axes: str = "n", plot: bool = True) -> IdentifyResult:
+    if q < 1:
+        raise RigError(f"--q: expected a whole number >= 1, got {q}")
+    data = load_id_data(list(paths), ts_s=ts_s, axes=axes)
+    train, test = data.split(test_s)
+    t0 = time.perf_counter()
+    try:
+        model = fit(method, train, q, p)
+    except ValueError as exc:
+        raise RigError(f"identify: {exc}") from None
+    fit_time = time.perf_counter() - t0
+    model.rig_version = __version__
+    model.fit["train_s"] = float(len(train.t) * ts_s)
+    model.fit["test_s"] = float(len(test.t) * ts_s)
+    model.fit["test"] = evaluate(model, test.y, test.u)
+    model.fit["fit_time_s"] = fit_time
+    f_sw = swing_frequency_hz(model)
+    model.fit["swing_freq_hz"] = f_sw
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(out)
+    plot_path = None
+    if plot:
+        pred = open_loop(model, test.y, test.u)
+        plot_path = out.with_suffix(".png")
+        plot_prediction(test.t[pred.index], pred.y_true, pred.y_pred, list(model.output_names), plot_path)
+    return IdentifyResult(model, out, plot_path, fit_time, f_sw)
+
+
+def parse_range(text: str, name: str) -> list[int]:
+    """`10:80:10` (start:stop:step, stop included), `10,20,50` or `50`."""
+    try:
+        if ":" in text:
+            parts = [int(x) for x in text.split(":")]
+            start, stop = parts[0], parts[1]
+            step = parts[2] if len(parts) > 2 else 1
+            if step <= 0:
+                raise ValueError
+            return list(range(start, stop + 1, step))
+        return [int(x) for x in text.split(",") if x]
+    except ValueError:
+        raise RigError(f"{name}: expected start:stop:step or a comma list of whole numbers, got {text!r}") from None
+
+
+@dataclass
+class ParetoResult:
+    points: list[ParetoPoint]
+    front: list[ParetoPoint]
+    knee: ParetoPoint
+    csv: Path
+    png: Path
+
+
+def pareto(paths: list[Path], *, method: str, qs: list[int], ps: list[int] | None, ts_s: float,
+           out_dir: Path, test_s: float = 50.0, progress: Any = None) -> ParetoResult:
+    data = load_id_data(list(paths), ts_s=ts_s)
+    train, test = data.split(test_s)
+    ps_arg: Any = ps if ps else (lambda q: sorted({max(2, q // 2), q, min(2 * q, 4 * q)}))
+    points = pareto_search(train.y, train.u, test.y, test.u, qs, ps_arg, method, ts_s=ts_s,
+                           progress=progress)
+    if not points:
+        raise RigError("pareto: no (q, p) point could be fitted")
+    front = pareto_front(points)
+    k = knee(front)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv = out_dir / f"pareto_{method}.csv"
+    names = list(data.output_names)
+    with open(csv, "w") as f:
+        f.write("q,p,n_states,n_params," + ",".join(f"nmae_{n}" for n in names)
+                + ",nmae_mean,fit_time_s,on_front\n")
+        for pt in points:
+            nm = ",".join(f"{v:.6g}" for v in np.atleast_1d(pt.nmae))
+            f.write(f"{pt.q},{pt.p},{pt.n_states},{pt.n_params},{nm},{pt.nmae_mean:.6g},"
+                    f"{pt.fit_time_s:.4f},{int(pt in front)}\n")
+    png = out_dir / f"pareto_{method}.png"
+    plot_pareto(points, front, k, png)
+    return ParetoResult(points, front, k, csv, png)
+
+
+@dataclass
+class LengthReport:
+    estimate: Any
+    convergence: list[Any]
+    true_length_m: float | None
+    mode_note: str
+
+
+def estimate_length_from_recording(path: Path) -> LengthReport:
+    """The FFT cable-length estimate from a recording's cable-angle sensor (fc/odometry)."""
+    from rig.analysis.extract import recorded_profile  # noqa: PLC0415
+    from rig.physics import VEHICLES  # noqa: PLC0415
+    from rig.record import load_recording  # noqa: PLC0415
+
+    rec = load_recording(path, topics=["fc/odometry"])
+    prof = recorded_profile(rec)
+    odom = rec.get("fc/odometry")
+    if len(odom) < 100:
+        raise RigError(f"{path}: too little fc/odometry for a frequency estimate")
+    t = np.array([m.stamp_ns for m in odom]) / 1e9
+    fs = 1.0 / float(np.median(np.diff(t)))
+    keep = t >= t[0] + 1.0
+    theta = np.array([m.swing_n for m in odom])[keep]
+    M = VEHICLES[prof.vehicle.name].mass_kg
+    pl = prof.payload
+    m = {"none": 0.0, "single": pl.mass_kg, "double": pl.mass_kg + pl.mass2_kg}[pl.kind]
+    est = estimate_length(theta, fs, M, m)
+    windows = [w for w in (10, 20, 30, 45, 60, 90, 120) if w <= len(theta) / fs]
+    conv = convergence(theta, fs, M, m, windows)
+    true_l = pl.length_m if pl.kind == "single" else (None if pl.kind == "none" else pl.length_m + pl.length2_m)
+    note = ""
+    if pl.kind == "double":
+        note = ("double pendulum: the estimate is the length of a single pendulum with the "
+                "dominant mode's frequency")
+    return LengthReport(est, conv, true_l, note)

@@ -1,0 +1,172 @@
+"""Shared fixtures: the repo root, running the real CLI, and a process-tree reaper.
+
+Every process a test starts is registered with `proc_reaper`; at teardown (pass or fail)
+whatever is left of it, and of every descendant seen while it ran, is SIGKILLed by PID /
+process group. Only processes this test session started are ever signalled: descendants
+are identified by (pid, create_time), so a recycled PID is never hit.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import psutil
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    return REPO_ROOT
+
+
+@dataclass
+class CliResult:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(args: Sequence[str], *, timeout: float = 60.0, cwd: Path | None = None) -> CliResult:
+    """`python -m rig.cli ARGS` as a subprocess; a timeout fails the test (never a skip)."""
+    cmd = [sys.executable, "-m", "rig.cli", *map(str, args)]
+    try:
+        cp = subprocess.run(cmd, cwd=cwd or REPO_ROOT, capture_output=True, text=True,
+                            timeout=timeout, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"timeout after {timeout:g} s: {' '.join(cmd)}\nstdout: {exc.stdout!r}\n"
+                    f"stderr: {exc.stderr!r}")
+    return CliResult(cp.returncode, cp.stdout, cp.stderr)
+
+
+@pytest.fixture(scope="session")
+def cli():
+    """A function that runs the rig CLI in a subprocess: `cli("profile", "validate", path)`."""
+    return run_cli
+
+
+# -- process-tree bookkeeping ---------------------------------------------------------------
+Ident = tuple[int, float]  # (pid, create_time)
+
+
+def _ident(p: psutil.Process) -> Ident | None:
+    try:
+        return (p.pid, p.create_time())
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return None
+
+
+def same_process_alive(ident: Ident) -> bool:
+    """True if the process `ident` names still exists (same create time) and is not a zombie."""
+    pid, ctime = ident
+    try:
+        p = psutil.Process(pid)
+        if abs(p.create_time() - ctime) > 0.05:
+            return False  # PID reused by someone else
+        return p.status() != psutil.STATUS_ZOMBIE
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return False
+
+
+@dataclass
+class ProcessTree:
+    """A started process and every descendant seen so far (by pid + create time)."""
+
+    root: subprocess.Popen
+    seen: dict[int, Ident] = field(default_factory=dict)
+    cmdlines: dict[int, str] = field(default_factory=dict)
+
+    def snapshot(self) -> list[psutil.Process]:
+        """Record the current descendants; return them (live ones)."""
+        try:
+            root = psutil.Process(self.root.pid)
+            kids = root.children(recursive=True)
+        except psutil.NoSuchProcess:
+            return []
+        for k in kids:
+            ident = _ident(k)
+            if ident is None:
+                continue
+            if k.pid not in self.seen:
+                self.seen[k.pid] = ident
+            if self.seen[k.pid] == ident:
+                # refreshed each time: right after fork (before exec) it is still the parent's
+                try:
+                    self.cmdlines[k.pid] = " ".join(k.cmdline())
+                except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+                    self.cmdlines.setdefault(k.pid, "?")
+        return kids
+
+    def survivors(self) -> list[str]:
+        """Descendants (seen at any time) that still run, with their command lines."""
+        return [f"{pid}: {self.cmdlines.get(pid, '?')}" for pid, ident in self.seen.items()
+                if same_process_alive(ident)]
+
+    def kill_all(self) -> None:
+        """SIGKILL every tracked descendant still alive (its own group if it leads one)."""
+        for pid, ident in list(self.seen.items()):
+            if same_process_alive(ident):
+                _kill(pid)
+        if self.root.poll() is None:
+            _kill(self.root.pid)
+        try:
+            self.root.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def _kill(pid: int) -> None:
+    """SIGKILL `pid`; and its process group when it is the group leader (nodes, rig up)."""
+    try:
+        if os.getpgid(pid) == pid:
+            os.killpg(pid, signal.SIGKILL)
+        else:
+            os.kill(pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError, OSError):
+        pass
+
+
+class ProcReaper:
+    def __init__(self) -> None:
+        self.trees: list[ProcessTree] = []
+
+    def popen(self, cmd: Sequence[str], **kw) -> ProcessTree:
+        """Start `cmd` in its own session (so it can be signalled alone) and track it."""
+        kw.setdefault("start_new_session", True)
+        kw.setdefault("stdin", subprocess.DEVNULL)
+        proc = subprocess.Popen(list(map(str, cmd)), **kw)
+        tree = ProcessTree(proc)
+        self.trees.append(tree)
+        return tree
+
+    def cleanup(self) -> None:
+        for t in self.trees:
+            t.snapshot()
+            t.kill_all()
+
+
+@pytest.fixture
+def proc_reaper() -> Iterator[ProcReaper]:
+    """Start processes through this; whatever is left at teardown is SIGKILLed by PID."""
+    reaper = ProcReaper()
+    try:
+        yield reaper
+    finally:
+        reaper.cleanup()
+
+
+def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return bool(predicate())

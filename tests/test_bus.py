@@ -1,0 +1,278 @@
+"""rig.bus on real Zenoh sessions over loopback: a router and two clients per test.
+
+No timing assertions: everything that depends on delivery is polled with a generous
+deadline, and a deadline that passes fails the test.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import secrets
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from rig.bus import Bus, free_port, key, make_config, open_router
+from rig.errors import RigError
+from rig.messages import Heartbeat, SimState, encode
+
+DEADLINE_S = 15.0
+
+
+def _state(stamp_ns: int = 0) -> SimState:
+    return SimState(stamp_ns=stamp_ns, position=[1.0, 2.0, -3.0], velocity=[0.1, 0.2, 0.3],
+                    acceleration=[0.0, 0.0, 0.0], q=[1.0, 0.0, 0.0, 0.0],
+                    angular_velocity=[0.0, 0.0, 0.01], motor_thrust=[2.0, 2.0, 2.0, 2.0])
+
+
+class Net:
+    def __init__(self, ns: str, endpoint: str, router: Bus, a: Bus, b: Bus) -> None:
+        self.ns, self.endpoint, self.router, self.a, self.b = ns, endpoint, router, a, b
+
+
+@pytest.fixture
+def net() -> Iterator[Net]:
+    ns = "t" + secrets.token_hex(4)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with open_router(ns, [endpoint]) as router:
+        with Bus(ns, "alice", connect=[endpoint]) as a, Bus(ns, "bob", connect=[endpoint]) as b:
+            yield Net(ns, endpoint, router, a, b)
+
+
+def _until(pred, what: str, timeout: float = DEADLINE_S, interval: float = 0.02):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(interval)
+    v = pred()
+    if not v:
+        pytest.fail(f"timeout after {timeout:g} s waiting for {what}")
+    return v
+
+
+def _warm_up(pub, sub, make) -> None:
+    """Publish until the subscription sees a message (declarations have propagated), then drain."""
+    def got() -> bool:
+        pub.put(make())
+        return sub.wait(timeout=0.1) is not None
+    _until(got, "the first message to arrive (subscription propagation)")
+    time.sleep(0.2)
+    sub.drain()
+
+
+def test_key() -> None:
+    assert key("run1", "sim/state") == "rig/run1/sim/state"
+
+
+def test_free_port_is_loopback_and_usable() -> None:
+    import socket
+
+    port = free_port()
+    assert 0 < port < 65536
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+
+
+def test_typed_round_trip_with_seq_and_sent_ns(net: Net) -> None:
+    sub = net.b.subscribe("sim/state", SimState, maxsize=256)
+    pub = net.a.publisher("sim/state", SimState, control=True)
+    _warm_up(pub, sub, _state)
+    first_seq = pub.seq
+    t0 = time.time_ns()
+    for i in range(20):
+        pub.put(_state(stamp_ns=i * 4_000_000))
+    got: list[SimState] = []
+
+    def all_in() -> bool:
+        got.extend(sub.drain())
+        return len(got) >= 20
+    _until(all_in, "20 messages")
+    t1 = time.time_ns()
+    assert len(got) == 20
+    assert [g.seq for g in got] == list(range(first_seq, first_seq + 20))
+    assert [g.stamp_ns for g in got] == [i * 4_000_000 for i in range(20)]
+    for g in got:
+        assert t0 <= g.sent_ns <= t1
+        assert g.position == [1.0, 2.0, -3.0] and g.q == [1.0, 0.0, 0.0, 0.0]
+    assert sub.bad == 0 and sub.overflow == 0
+    assert pub.seq == first_seq + 20
+
+
+def test_data_publisher_and_wait(net: Net) -> None:
+    sub = net.a.subscribe("sim/heartbeat", Heartbeat)
+    pub = net.b.publisher("sim/heartbeat", Heartbeat)  # data priority, reliable
+    _warm_up(pub, sub, lambda: Heartbeat(node="sim", counter=0))
+    pub.put(Heartbeat(node="sim", counter=42, pid=7, host="h"))
+    msg = sub.wait(timeout=DEADLINE_S)
+    assert msg is not None and msg.counter == 42 and msg.node == "sim" and msg.pid == 7
+    assert sub.wait(timeout=0.05) is None  # nothing else queued
+
+
+def test_namespaces_do_not_cross(net: Net) -> None:
+    with Bus("other" + net.ns, "carol", connect=[net.endpoint]) as c:
+        other = c.subscribe("sim/state", SimState)
+        sub = net.b.subscribe("sim/state", SimState)
+        pub = net.a.publisher("sim/state", SimState)
+        _warm_up(pub, sub, _state)
+        for _ in range(5):
+            pub.put(_state())
+        _until(lambda: len(sub.drain()) > 0 or sub.received >= 5, "delivery in ns")
+        time.sleep(0.3)
+        assert other.drain() == [] and other.received == 0
+
+
+def _malformed() -> list[tuple[str, bytes]]:
+    good = json.loads(encode(_state()))
+    rng = random.Random(1234)
+    return [
+        ("random_bytes", rng.randbytes(64)),
+        ("empty", b""),
+        ("wrong_json_syntax", b'{"stamp_ns": 1, "position": [1, 2,'),
+        ("json_of_another_type", encode(Heartbeat(node="x", counter=1))),
+        ("wrong_types", json.dumps({**good, "position": "north"}).encode()),
+        ("string_for_int", json.dumps({**good, "seq": "3"}).encode()),
+        ("nan_as_1e999", json.dumps({**good, "position": [12345.5, 0, 0]})
+         .replace("12345.5", "1e999").encode()),
+        ("nan_token", json.dumps({**good, "position": [12345.5, 0, 0]})
+         .replace("12345.5", "NaN").encode()),
+        ("wrong_length", json.dumps({**good, "q": [1, 0, 0]}).encode()),
+        ("negative_seq", json.dumps({**good, "seq": -4}).encode()),
+    ]
+
+
+def test_malformed_payloads_are_dropped_and_counted(net: Net) -> None:
+    sub = net.b.subscribe("sim/state", SimState, maxsize=256)
+    pub = net.a.publisher("sim/state", SimState)
+    _warm_up(pub, sub, _state)
+    assert sub.bad == 0
+    bad = _malformed()
+    for _, raw in bad:
+        net.a.put_raw("sim/state", raw)
+    pub.put(_state(stamp_ns=777))
+    valid: list[SimState] = []
+
+    def done() -> bool:
+        msg = sub.wait(timeout=0.1)
+        if msg is not None:
+            valid.append(msg)
+        return bool(valid) and sub.bad >= len(bad)
+    _until(done, f"{len(bad)} bad messages counted and the valid one delivered")
+    assert sub.bad == len(bad), sub.last_error
+    assert [v.stamp_ns for v in valid] == [777]
+    assert sub.last_error and "\n" not in sub.last_error
+    assert net.b.bad_counts() == {"sim/state": len(bad)}
+    # the subscription still works afterwards
+    pub.put(_state(stamp_ns=778))
+    msg = sub.wait(timeout=DEADLINE_S)
+    assert msg is not None and msg.stamp_ns == 778
+
+
+def test_bounded_inbox_drops_oldest_and_latest_is_newest(net: Net) -> None:
+    sub = net.b.subscribe("sim/state", SimState, maxsize=4)
+    pub = net.a.publisher("sim/state", SimState, control=True)
+    _warm_up(pub, sub, _state)
+    overflow0 = sub.overflow
+    n = 30
+    for i in range(n):
+        pub.put(_state(stamp_ns=i))
+    # all n arrive into an inbox of 4 that nobody reads: n - 4 of them push out an older one
+    _until(lambda: sub.overflow - overflow0 >= n - 4, f"{n - 4} overflows")
+    time.sleep(0.3)
+    assert sub.overflow - overflow0 == n - 4
+    newest = sub.latest()
+    assert newest is not None and newest.stamp_ns == n - 1
+    assert sub.latest() is None  # latest() discarded the older ones
+    # drain keeps order, oldest first
+    for i in range(3):
+        pub.put(_state(stamp_ns=100 + i))
+    got: list[SimState] = []
+    _until(lambda: got.extend(sub.drain()) or len(got) >= 3, "3 messages")
+    assert [g.stamp_ns for g in got] == [100, 101, 102]
+
+
+def test_subscribe_raw_sees_every_key(net: Net) -> None:
+    inbox = net.b.subscribe_raw("**")
+    sub = net.b.subscribe("sim/state", SimState)
+    pub = net.a.publisher("sim/state", SimState)
+    _warm_up(pub, sub, _state)
+    net.a.put_raw("anything/here", b"\x01\x02")
+
+    def seen():
+        while not inbox.empty():
+            s = inbox.get_nowait()
+            if s.key == key(net.ns, "anything/here"):
+                return s
+        return None
+    s = _until(seen, "raw sample")
+    assert s.payload == b"\x01\x02" and s.recv_ns > 0
+
+
+def test_liveliness(net: Net) -> None:
+    with Bus(net.ns, "dave", connect=[net.endpoint]) as d:
+        d.announce()
+        _until(lambda: "dave" in net.b.alive(timeout=1.0), "dave's token")
+        _until(lambda: "dave" in net.router.alive(timeout=1.0), "dave's token at the router")
+    # closed: the token goes
+    _until(lambda: "dave" not in net.b.alive(timeout=1.0), "dave's token to disappear")
+
+
+def test_liveliness_two_nodes_and_close(net: Net) -> None:
+    net.a.announce()
+    net.b.announce()
+    _until(lambda: {"alice", "bob"} <= net.router.alive(timeout=1.0), "both tokens")
+    net.a.close()
+    net.a.close()  # closing twice is harmless
+    _until(lambda: net.router.alive(timeout=1.0) & {"alice", "bob"} == {"bob"}, "alice gone, bob left")
+
+
+@pytest.mark.parametrize("kw", [
+    {"connect": ["tcp/192.168.1.20:7447"]},
+    {"connect": ["tcp/127.0.0.1:7447", "tcp/10.0.0.1:7447"]},
+    {"listen": ["tcp/0.0.0.0:7447"]},
+    {"listen": ["tcp/[::]:7447"]},
+    {"connect": ["udp/8.8.8.8:7447"]},
+    {"connect": ["tcp/example.com:7447"]},
+], ids=["lan", "mixed", "any_v4", "any_v6", "udp_public", "hostname"])
+def test_make_config_refuses_non_loopback(kw) -> None:
+    mode = "router" if "listen" in kw else "client"
+    with pytest.raises(RigError) as ei:
+        make_config(mode, **kw)
+    msg = str(ei.value)
+    assert "\n" not in msg
+    ep = (kw.get("listen") or kw.get("connect"))[-1]
+    assert ep in msg and "loopback" in msg
+    # allowed explicitly
+    make_config(mode, allow_remote=True, **kw)
+
+
+@pytest.mark.parametrize("ep", ["tcp/127.0.0.1:7447", "tcp/localhost:7447", "tcp/[::1]:7447",
+                                "tcp/127.0.0.2:7447"])
+def test_make_config_accepts_loopback(ep) -> None:
+    conf = make_config("client", connect=[ep])
+    assert conf is not None
+    make_config("router", listen=[ep])
+
+
+def test_make_config_refuses_hostname_that_only_looks_like_loopback() -> None:
+    """`127.0.0.1.example.com` is a DNS name that can resolve anywhere; it is not loopback."""
+    with pytest.raises(RigError):
+        make_config("client", connect=["tcp/127.0.0.1.example.com:7447"])
+
+
+def test_make_config_scouting_off() -> None:
+    conf = make_config("client", connect=["tcp/127.0.0.1:7447"])
+    text = str(conf)
+    data = json.loads(conf.get_json("scouting/multicast/enabled"))
+    assert data is False, text
+    assert json.loads(conf.get_json("scouting/gossip/enabled")) is False
+    assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(conf.get_json("listen/endpoints")) == []
+
+
+def test_bus_refuses_remote_endpoint_before_opening() -> None:
+    with pytest.raises(RigError):
+        Bus("x", "n", connect=["tcp/10.1.2.3:7447"])
