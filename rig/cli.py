@@ -56,6 +56,10 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("--ns", default="", help="run namespace (default: a fresh id)")
     up.add_argument("--quiet", action="store_true", help="no live progress")
     up.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    up.add_argument("--lockstep", action="store_true",
+                    help="one process on sim time: faster than real time, deterministic (no %%CPU)")
+    up.add_argument("--no-compute-delay", action="store_true",
+                    help="lockstep: do not apply the solve time as actuation delay")
 
     an = sub.add_parser("analyze", help="metrics and verdict of a recording")
     an.add_argument("run", type=Path)
@@ -133,6 +137,14 @@ def cmd_up(args: argparse.Namespace) -> int:
         stage_model(profile, run_dir)
     print(f"run {run_dir}", flush=True)
     tty = sys.stdout.isatty()
+    if args.lockstep:
+        from rig.launch import LaunchResult  # noqa: PLC0415
+        from rig.lockstep import run_lockstep  # noqa: PLC0415
+
+        t0 = time.monotonic()
+        run_lockstep(profile, run_dir, compute_delay=not args.no_compute_delay)
+        result = LaunchResult(0, "finished (lockstep)", wall_s=time.monotonic() - t0)
+        return summarize_run(run_dir, profile, result, plots=not args.no_plots)
 
     def progress(line: str) -> None:
         if args.quiet:

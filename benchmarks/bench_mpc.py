@@ -1,0 +1,181 @@
+"""Benchmark the swing-damping MPC core: solve time, iterations and %CPU versus model size q.
+
+For q in (10, 20, ..., 70) and both QP formulations, a delay-embedded model is fitted (DMDc:
+truncated-SVD least squares, as in the thesis) to noisy data from a linear cart-pendulum-like
+plant (Ts = 30 ms, swing at 0.805 Hz, damping ratio 0.02, actuator lag 50 ms), then the MPC
+(thesis horizons 8 s / 4 s -> 267 / 133 steps, weights 1.5 / 15 / 0.1 / 10) runs a closed loop
+on the plant (not the model) for a 1 m/s North velocity step.
+
+%CPU is the process CPU time spent in ``MpcController.update`` divided by the paced wall time
+the ticks would take (ticks * Ts): the load an MPC node would show at Ts pacing. No sleeping.
+
+    python benchmarks/bench_mpc.py            # ~2-3 min
+    python benchmarks/bench_mpc.py --quick    # fewer q and ticks, < 1 min
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+# one BLAS thread: a control node should not spread a 133x140 mat-vec over cores, and process
+# CPU time would otherwise count idle spinning BLAS threads
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from scipy.linalg import expm  # noqa: E402
+
+from rig.control.mpc import MpcConfig, MpcController  # noqa: E402
+
+G = 9.81
+TS = 0.03
+
+
+@dataclass
+class SyntheticDelayModel:
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    ts_s: float
+    q: int
+    ny: int
+    nu: int
+    y_mean: np.ndarray
+    u_mean: np.ndarray
+    output_names: tuple = ("v_n", "swing_n")
+    input_names: tuple = ("acc_sp_n",)
+
+
+class Plant:
+    """Linear cart-pendulum-like plant, s = [a, v, theta, theta_dot], ZOH at ts."""
+
+    def __init__(self, ts: float = TS, f_hz: float = 0.805, zeta: float = 0.02,
+                 tau: float = 0.05, kappa: float = 0.2) -> None:
+        w = 2 * np.pi * f_hz
+        Ac = np.array([[-1 / tau, 0, 0, 0], [1, 0, kappa * G, 0], [0, 0, 0, 1],
+                       [-w**2 / G, 0, -w**2, -2 * zeta * w]])
+        Bc = np.array([[1 / tau], [0], [0], [0]])
+        M = np.zeros((5, 5))
+        M[:4, :4], M[:4, 4:] = Ac, Bc
+        Md = expm(M * ts)
+        self.Ad, self.Bd = Md[:4, :4], Md[:4, 4]
+        self.s = np.zeros(4)
+
+    def y(self) -> np.ndarray:
+        return self.s[[1, 2]].copy()
+
+    def step(self, u: float) -> None:
+        self.s = self.Ad @ self.s + self.Bd * u
+
+
+def fit_dmdc(q: int, n: int = 6000, seed: int = 0, rank: int | None = None) -> SyntheticDelayModel:
+    """DMDc with time-delay embedding from a noisy random-step run (PID-free, open loop)."""
+    rng = np.random.default_rng(seed)
+    p = Plant()
+    u = np.repeat(rng.uniform(-2, 2, n // 15 + 1), 15)[:n]
+    Y = np.empty((n + 1, 2))
+    Y[0] = p.y()
+    for k in range(n):
+        p.step(u[k])
+        Y[k + 1] = p.y()
+    Y += rng.standard_normal(Y.shape) * np.array([0.005, 0.001])
+    y_mean, u_mean = Y.mean(axis=0), np.array([u.mean()])
+    Yc, uc = Y - y_mean, u - u_mean
+    X = np.hstack([Yc[q - 1 - i : n - i] for i in range(q)])
+    Om = np.hstack([X, uc[q - 1 : n, None]])
+    Yn = Yc[q : n + 1]
+    Us, s, Vt = np.linalg.svd(Om, full_matrices=False)
+    r = rank if rank is not None else Om.shape[1]
+    Th = Vt[:r].T @ ((Us[:, :r].T @ Yn) / s[:r, None])
+    ny, nn = 2, 2 * q
+    A = np.zeros((nn, nn))
+    A[:ny] = Th[:nn].T
+    A[ny:, :-ny] = np.eye(nn - ny)
+    B = np.zeros((nn, 1))
+    B[:ny] = Th[nn:].T
+    return SyntheticDelayModel(A, B, np.eye(ny, nn), TS, q, ny, 1, y_mean, u_mean)
+
+
+@dataclass
+class Row:
+    q: int
+    formulation: str
+    n_var: int
+    setup_s: float
+    p50_ms: float
+    p99_ms: float
+    max_ms: float
+    iters_median: float
+    fallbacks: int
+    deadline_misses: int
+    cpu_pct: float
+    v_err_end: float
+    swing_rms: float
+
+
+def run(q: int, formulation: str, ticks: int) -> Row:
+    model = fit_dmdc(q, rank=min(2 * q + 1, 40))
+    t0 = time.perf_counter()
+    ctrl = MpcController(model, MpcConfig(formulation=formulation))  # type: ignore[arg-type]
+    setup_s = time.perf_counter() - t0
+    plant = Plant()
+    walls = np.empty(ticks)
+    iters = np.empty(ticks)
+    ys = np.empty((ticks, 2))
+    cpu = 0.0
+    for k in range(ticks):
+        y = plant.y()
+        c0 = time.process_time()
+        out = ctrl.update(k * 30_000_000, y, 1.0)
+        cpu += time.process_time() - c0
+        walls[k] = out.solve_wall_s
+        iters[k] = out.iterations
+        ys[k] = y
+        plant.step(out.u)
+    return Row(
+        q=q, formulation=formulation, n_var=ctrl.qp.n_var, setup_s=setup_s,
+        p50_ms=1e3 * float(np.percentile(walls, 50)), p99_ms=1e3 * float(np.percentile(walls, 99)),
+        max_ms=1e3 * float(walls.max()), iters_median=float(np.median(iters)),
+        fallbacks=ctrl.stats.fallbacks, deadline_misses=ctrl.stats.deadline_misses,
+        cpu_pct=100.0 * cpu / (ticks * TS), v_err_end=float(abs(ys[-1, 0] - 1.0)),
+        swing_rms=float(np.sqrt(np.mean(ys[:, 1] ** 2))),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="q in (10, 50, 70), 100 ticks")
+    ap.add_argument("--ticks", type=int, default=None)
+    ap.add_argument("--formulations", default="condensed,sparse")
+    args = ap.parse_args(argv)
+    qs = (10, 50, 70) if args.quick else (10, 20, 30, 40, 50, 60, 70)
+    ticks = args.ticks or (100 if args.quick else 300)
+    cfg = MpcConfig()
+    np_steps, nc_steps = round(cfg.horizon_s / cfg.ts_s), round(cfg.control_horizon_s / cfg.ts_s)
+    print(f"# MPC benchmark: Ts {1e3 * cfg.ts_s:.0f} ms, horizons {cfg.horizon_s} s / "
+          f"{cfg.control_horizon_s} s -> Np {np_steps} / Nc {nc_steps} steps "
+          f"(thesis: 266 / 133), time limit {1e3 * cfg.solve_time_limit_frac * cfg.ts_s:.0f} ms, "
+          f"{ticks} ticks, eps {cfg.eps_abs:g}, python {sys.version.split()[0]}")
+    print()
+    print("| q | form | vars | setup s | p50 ms | p99 ms | max ms | iters med | fallbacks | "
+          "deadline misses | %CPU | |v-r| end | swing rms rad |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    t_all = time.perf_counter()
+    for form in args.formulations.split(","):
+        for q in qs:
+            r = run(q, form, ticks)
+            print(f"| {r.q} | {r.formulation} | {r.n_var} | {r.setup_s:.3f} | {r.p50_ms:.3f} | "
+                  f"{r.p99_ms:.3f} | {r.max_ms:.2f} | {r.iters_median:.0f} | {r.fallbacks} | "
+                  f"{r.deadline_misses} | {r.cpu_pct:.1f} | {r.v_err_end:.3f} | "
+                  f"{r.swing_rms:.4f} |", flush=True)
+    print()
+    print(f"total {time.perf_counter() - t_all:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
