@@ -81,6 +81,10 @@ def _parser() -> argparse.ArgumentParser:
     el = sub.add_parser("estimate-length", help="cable length from the swing frequency (FFT)")
     el.add_argument("recording", type=Path)
 
+    sw = sub.add_parser("sweep", help="run a grid of profiles; results.csv, figures, report")
+    sw.add_argument("sweep", type=Path)
+    sw.add_argument("--out", type=Path, default=None, help="sweeps folder (default recordings/sweeps)")
+
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
     rc.add_argument("-o", "--output", type=Path, default=None)
@@ -238,6 +242,15 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from rig.analysis.sweep import run_sweep  # noqa: PLC0415
+
+    res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True))
+    bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]
+    print(f"{len(res.rows)} points; unstable: {', '.join(bad) if bad else 'none'}")
+    return 0
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from rig.record import recover  # noqa: PLC0415
 
@@ -260,7 +273,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
-            "estimate-length": cmd_estimate_length, "recover": cmd_recover, "profile": cmd_profile}
+            "estimate-length": cmd_estimate_length, "sweep": cmd_sweep, "recover": cmd_recover, "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,0 +1,118 @@
+"""The study's figures from a sweep's rows (seed Figures 7.19-7.23), as PNG files.
+
+Each figure plots what the rig measured; the thesis's Jetson Nano figures are printed in
+the caption for comparison, never drawn as if they were this rig's data.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+VERDICT_COLOR = {"stable": "tab:green", "marginal": "tab:orange", "unstable": "tab:red"}
+THESIS = {
+    "cpu_vs_q": "thesis (Jetson Nano, Ts 30 ms): q=50 82.8 %, q=70 98.7 % (unstable)",
+    "cpu_vs_ts": "thesis (Jetson Nano, q=50): Ts 20 ms 98.6 % (unstable), 30 ms stable, 40 ms unstable",
+    "ram_vs_q": "thesis: < 1 % of the companion's RAM even at q=70",
+}
+
+
+def _key(rows: list[dict[str, Any]], suffix: str) -> str | None:
+    for k in rows[0]:
+        if k.endswith(suffix) and k not in ("point",):
+            return k
+    return None
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _xy_plot(rows, xkey, ycols, ylabel, title, path, *, xscale=1.0, xlabel=None, caption="", hline=None):
+    fig = Figure(figsize=(7.5, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    x = np.array([float(r[xkey]) * xscale for r in rows])
+    order = np.argsort(x)
+    for col, style in ycols:
+        y = np.array([np.nan if r.get(col) in (None, "") else float(r[col]) for r in rows])
+        ax.plot(x[order], y[order], style, label=col.replace("companion_", "").replace("_", " "))
+    for r, xi in zip(rows, x):
+        ys = [r.get(c) for c, _ in ycols if r.get(c) not in (None, "")]
+        if ys:
+            ax.scatter([xi], [float(ys[0])], s=60, color=VERDICT_COLOR.get(r["verdict"], "gray"), zorder=3)
+    if hline is not None:
+        ax.axhline(hline[0], color="k", linestyle=":", linewidth=1, label=hline[1])
+    ax.set_xlabel(xlabel or xkey)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if caption:
+        fig.text(0.01, 0.01, caption + "   (marker colour: verdict green stable / orange marginal / red unstable)",
+                 fontsize=7)
+    return _save(fig, path)
+
+
+def make_figures(cfg: Any, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    figs: list[Path] = []
+    qk, tk = _key(rows, ".q"), _key(rows, "companion.ts_s")
+    for name in cfg.figures:
+        if name == "cpu_vs_q" and qk:
+            figs.append(_xy_plot(rows, qk, [("companion_cpu_mean", "o-"), ("companion_cpu_max", "s--")],
+                                 "%CPU of the companion (100 % = one core)", "Companion %CPU against model size q",
+                                 out / "cpu_vs_q.png", xlabel="q", caption=THESIS["cpu_vs_q"]))
+        elif name == "ram_vs_q" and qk:
+            figs.append(_xy_plot(rows, qk, [("companion_ram_max", "o-")], "%RAM max of the companion",
+                                 "Companion %RAM against model size q", out / "ram_vs_q.png", xlabel="q",
+                                 caption=THESIS["ram_vs_q"]))
+        elif name == "cpu_vs_ts" and tk:
+            figs.append(_xy_plot(rows, tk, [("companion_cpu_mean", "o-"), ("companion_cpu_max", "s--")],
+                                 "%CPU of the companion (100 % = one core)", "Companion %CPU against sample time",
+                                 out / "cpu_vs_ts.png", xscale=1e3, xlabel="Ts [ms]", caption=THESIS["cpu_vs_ts"]))
+        elif name == "solve_vs_q" and qk:
+            figs.append(_xy_plot(rows, qk, [("solve_p50_ms", "o-"), ("solve_p99_ms", "s--"), ("solve_max_ms", "^:")],
+                                 "solve time [ms]", "QP solve time against q", out / "solve_vs_q.png", xlabel="q"))
+        elif name == "step_overlay":
+            figs += _overlay(rows, out)
+        elif name == "stability_map":
+            figs.append(_stability_map(cfg, rows, out / "stability_map.png"))
+    return figs
+
+
+def _overlay(rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    from rig.analysis.extract import trace_from_recording  # noqa: PLC0415
+    from rig.analysis.plots import plot_overlay  # noqa: PLC0415
+    from rig.record import load_recording  # noqa: PLC0415
+
+    traces = {}
+    for r in rows:
+        try:
+            traces[r["point"]] = trace_from_recording(load_recording(Path(r["run_dir"])))
+        except Exception:  # noqa: BLE001 - a failed point is simply not overlaid
+            continue
+    return plot_overlay(traces, out, prefix="overlay_") if traces else []
+
+
+def _stability_map(cfg: Any, rows: list[dict[str, Any]], path: Path) -> Path:
+    keys = list(cfg.grid)
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    kx = keys[0]
+    ky = keys[1] if len(keys) > 1 else None
+    for r in rows:
+        x = float(r[kx]) if not isinstance(r[kx], str) else r[kx]
+        y = float(r[ky]) if ky and not isinstance(r[ky], str) else (r[ky] if ky else 0.0)
+        ax.scatter([x], [y], s=250, color=VERDICT_COLOR.get(r["verdict"], "gray"), marker="s")
+        ax.annotate(r["verdict"][0].upper(), (x, y), ha="center", va="center", color="white", fontsize=9)
+    ax.set_xlabel(kx)
+    ax.set_ylabel(ky or "")
+    ax.set_title("Stability map (S stable, M marginal, U unstable)")
+    ax.grid(True, alpha=0.3)
+    return _save(fig, path)

@@ -1,0 +1,243 @@
+"""Sweeps: a base profile and a grid of overrides, run one point at a time, resumable.
+
+A sweep file::
+
+    name: sweep_q
+    base: step_mpc.yaml                     # relative to the sweep file
+    mode: realtime                          # realtime (processes, %CPU) | lockstep
+    set: [duration_s=20]                    # fixed overrides for every point
+    grid:                                   # every combination is one run
+      nodes.companion.mpc.q: [10, 20, 30, 40, 50, 60, 70]
+    figures: [cpu_vs_q, ram_vs_q]           # see FIGURES
+
+`run_sweep(path)` writes `recordings/sweeps/<name>/`: one folder per point (skipped when
+its summary.json exists, so an interrupted sweep resumes), `results.csv`, the figures and
+`report.md`.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rig.errors import ProfileError, RigError
+from rig.profile import load_profile
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+FIGURES = ("cpu_vs_q", "ram_vs_q", "cpu_vs_ts", "solve_vs_q", "step_overlay", "stability_map")
+
+
+@dataclass
+class SweepCfg:
+    name: str
+    base: Path
+    mode: str = "realtime"
+    set: list[str] = field(default_factory=list)
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    figures: list[str] = field(default_factory=list)
+    expect: dict[str, str] = field(default_factory=dict)  # point label -> verdict (CI)
+
+
+def load_sweep(path: Path) -> SweepCfg:
+    if not path.is_file():
+        raise ProfileError(f"{path}: no such sweep file")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ProfileError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict):
+        raise ProfileError(f"{path}: expected a mapping at the top level")
+    known = {f.name for f in dataclasses.fields(SweepCfg)}
+    for k in data:
+        if k not in known:
+            raise ProfileError(f"{path}: {k}: unknown key (known: {', '.join(sorted(known))})")
+    if "base" not in data:
+        raise ProfileError(f"{path}: base: missing (the profile every point starts from)")
+    base = (path.parent / str(data["base"])).resolve()
+    if not base.is_file():
+        raise ProfileError(f"{path}: base: {data['base']}: no such profile")
+    mode = data.get("mode", "realtime")
+    if mode not in ("realtime", "lockstep"):
+        raise ProfileError(f"{path}: mode: expected realtime or lockstep, got {mode!r}")
+    grid = data.get("grid") or {}
+    if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
+        raise ProfileError(f"{path}: grid: expected a mapping of key.path -> non-empty list")
+    figs = data.get("figures") or []
+    for f in figs:
+        if f not in FIGURES:
+            raise ProfileError(f"{path}: figures: unknown figure {f!r} (known: {', '.join(FIGURES)})")
+    sets = data.get("set") or []
+    if not isinstance(sets, list):
+        raise ProfileError(f"{path}: set: expected a list of key.path=value")
+    cfg = SweepCfg(name=str(data.get("name", path.stem)), base=base, mode=mode, set=[str(s) for s in sets],
+                   grid={str(k): list(v) for k, v in grid.items()}, figures=list(figs),
+                   expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()})
+    for point in points(cfg):  # validate every point's profile before running any
+        try:
+            load_profile(cfg.base, cfg.set + point_overrides(point))
+        except ProfileError as exc:
+            raise ProfileError(f"{path}: point {label(point)}: {exc}") from None
+    return cfg
+
+
+def points(cfg: SweepCfg) -> list[dict[str, Any]]:
+    keys = list(cfg.grid)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(cfg.grid[k] for k in keys))]
+
+
+def point_overrides(point: dict[str, Any]) -> list[str]:
+    return [f"{k}={json.dumps(v)}" for k, v in point.items()]
+
+
+def label(point: dict[str, Any]) -> str:
+    return ",".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in point.items()) or "base"
+
+
+def _dirname(point: dict[str, Any]) -> str:
+    return "_".join(f"{k.rsplit('.', 1)[-1]}{v}" for k, v in point.items()).replace("/", "-") or "base"
+
+
+@dataclass
+class SweepResult:
+    out_dir: Path
+    rows: list[dict[str, Any]]
+    csv: Path
+    figures: list[Path]
+    report: Path
+
+
+ROW_FIELDS = ("verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max", "companion_rss_mb",
+              "solve_p50_ms", "solve_p99_ms", "solve_max_ms", "deadline_misses", "deadline_miss_frac",
+              "fallbacks", "swing_rms_deg", "swing_peak_deg", "swing_settling_s", "rise_s", "settling_s",
+              "overshoot_pct", "realtime_factor")
+
+
+def summary_row(s: dict[str, Any]) -> dict[str, Any]:
+    comp = s.get("resources", {}).get("companion", {})
+    c = s.get("compute", {})
+    sw = s.get("swing") or {}
+    st = s.get("step") or {}
+    return {
+        "verdict": s["verdict"], "companion_cpu_mean": comp.get("cpu_mean"),
+        "companion_cpu_max": comp.get("cpu_max"), "companion_ram_max": comp.get("ram_max_percent"),
+        "companion_rss_mb": comp.get("rss_max_mb"), "solve_p50_ms": c.get("solve_p50_ms"),
+        "solve_p99_ms": c.get("solve_p99_ms"), "solve_max_ms": c.get("solve_max_ms"),
+        "deadline_misses": c.get("deadline_misses"), "deadline_miss_frac": c.get("deadline_miss_frac"),
+        "fallbacks": s.get("fallbacks"), "swing_rms_deg": sw.get("rms_deg"), "swing_peak_deg": sw.get("peak_deg"),
+        "swing_settling_s": sw.get("settling_time_s"), "rise_s": st.get("rise_time_s"),
+        "settling_s": st.get("settling_time_s"), "overshoot_pct": st.get("overshoot_pct"),
+        "realtime_factor": s.get("realtime_factor"),
+    }
+
+
+def run_point(cfg: SweepCfg, point: dict[str, Any], run_dir: Path, say: Callable[[str], None]) -> dict[str, Any]:
+    """One point: prepare the companion, run (realtime or lockstep), summarize."""
+    from rig.control.companion import prepare_companion, stage_model  # noqa: PLC0415
+    from rig.launch import LaunchOptions, launch  # noqa: PLC0415
+    from rig.lockstep import run_lockstep  # noqa: PLC0415
+    from rig.profile import to_dict  # noqa: PLC0415
+    from rig.summary import analyze_recording  # noqa: PLC0415
+
+    prof = load_profile(cfg.base, cfg.set + point_overrides(point))
+    prepare_companion(prof, say=say)
+    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
+    stage_model(prof, run_dir)
+    if cfg.mode == "lockstep":
+        run_lockstep(prof, run_dir)
+        launch_info: dict[str, Any] = {"exit_code": 0, "reason": "lockstep"}
+    else:
+        res = launch(prof, run_dir, f"sw{int(time.time() * 1e3) % 10**9}", LaunchOptions())
+        launch_info = {"exit_code": res.exit_code, "reason": res.reason, "failed_node": res.failed_node}
+    try:
+        s = analyze_recording(run_dir, prof)
+    except RigError as exc:
+        s = {"verdict": "unstable", "verdict_reasons": [f"no analysis: {exc}"], "verdict_as_expected": False}
+    s["launch"] = launch_info
+    if launch_info["exit_code"] not in (0,):
+        s["verdict"] = "unstable" if launch_info.get("failed_node") else s["verdict"]
+        s.setdefault("verdict_reasons", []).append(f"run ended: {launch_info['reason']}")
+    (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
+    return s
+
+
+def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], None] = print) -> SweepResult:
+    cfg = load_sweep(path)
+    out = (out_root or REPO_ROOT / "recordings" / "sweeps") / cfg.name
+    out.mkdir(parents=True, exist_ok=True)
+    pts = points(cfg)
+    rows: list[dict[str, Any]] = []
+    t0 = time.monotonic()
+    done_times: list[float] = []
+    for i, point in enumerate(pts):
+        run_dir = out / _dirname(point)
+        summary_path = run_dir / "summary.json"
+        eta = ""
+        if done_times:
+            per = sum(done_times) / len(done_times)
+            eta = f", ETA {per * (len(pts) - i) / 60:.1f} min"
+        bar = "#" * int(20 * i / len(pts))
+        if summary_path.is_file():
+            say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: done before, skipped")
+            s = json.loads(summary_path.read_text())
+        else:
+            say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: running{eta}")
+            t1 = time.monotonic()
+            s = run_point(cfg, point, run_dir, say)
+            done_times.append(time.monotonic() - t1)
+            say(f"    -> {s['verdict']}")
+        row = {"point": label(point), **point, **summary_row(s), "run_dir": str(run_dir)}
+        rows.append(row)
+    csv_path = out / "results.csv"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        w.writerows(rows)
+    from rig.analysis.study_figures import make_figures  # noqa: PLC0415
+
+    figs = make_figures(cfg, rows, out)
+    report = write_sweep_report(cfg, rows, figs, out, time.monotonic() - t0)
+    say(f"results: {csv_path}\nreport: {report}")
+    return SweepResult(out, rows, csv_path, figs, report)
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def markdown_table(rows: list[dict[str, Any]], cols: list[str]) -> str:
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Path], out: Path,
+                       wall_s: float) -> Path:
+    from rig.sysinfo import cpu_model, git_commit  # noqa: PLC0415
+
+    cols = ["point", "verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max",
+            "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
+    text = [f"# Sweep {cfg.name}", "",
+            f"Base profile `{cfg.base.name}`, mode {cfg.mode}, overrides {cfg.set or 'none'}; "
+            f"grid {json.dumps(cfg.grid)}.", "",
+            f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} runs in {wall_s / 60:.1f} min.", "",
+            markdown_table(rows, cols), ""]
+    for f in figs:
+        text += [f"![{f.stem}]({f.name})", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(text))
+    return path
