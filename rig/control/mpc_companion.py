@@ -46,13 +46,20 @@ def model_path(profile: Profile) -> Path:
         p = Path(mpc.model)
         return p if p.is_absolute() else REPO_ROOT / p
     ms = round(profile.nodes.companion.ts_s * 1e3)
-    return REPO_ROOT / "models" / f"{mpc.method}_q{mpc.q}_ts{ms}_{plant_key(profile)}.npz"
+    # The name changes with the plant and with the training profile, so a stale model is
+    # never picked up after either changes.
+    return REPO_ROOT / "models" / f"{mpc.method}_q{mpc.q}_ts{ms}_{plant_key(profile)}{training_key()}.npz"
 
 
 def check_model(profile: Profile, path: Path) -> LinearModel:
     model = LinearModel.load(path)
     model.check_compatible(profile.nodes.companion.ts_s, OUTPUTS, INPUTS)
     return model
+
+
+def training_key() -> str:
+    """A short hash of the training profile: a changed profile means a new training flight."""
+    return hashlib.sha256(TRAINING_PROFILE.read_bytes()).hexdigest()[:6]
 
 
 def ensure_model(profile: Profile, say: Callable[[str], None] = print) -> Path:
@@ -64,14 +71,14 @@ def ensure_model(profile: Profile, say: Callable[[str], None] = print) -> Path:
     if profile.nodes.companion.mpc.model:
         raise ModelFileError(f"model {path}: no such file (nodes.companion.mpc.model); "
                              f"build it with `rig identify`")
-    from rig.launch import LaunchOptions, launch  # noqa: PLC0415
+    from rig.lockstep import run_lockstep  # noqa: PLC0415
     from rig.sysid.workflow import identify  # noqa: PLC0415
 
-    rec_dir = REPO_ROOT / "recordings" / "training" / plant_key(profile)
+    rec_dir = REPO_ROOT / "recordings" / "training" / f"{plant_key(profile)}_{training_key()}"
     rec = rec_dir / "run.mcap"
     if not rec.exists():
         say(f"model {path.name} not found: flying the training profile {TRAINING_PROFILE.name} "
-            f"(120 s of sim time at 2x real time) ...")
+            f"in lockstep (120 s of sim time, about 15 s) ...")
         d = to_dict(profile)
         train = load_profile(TRAINING_PROFILE, [
             f"{k}={json.dumps(d[k])}" for k in ("vehicle", "payload", "wind", "noise")])
@@ -79,9 +86,10 @@ def ensure_model(profile: Profile, say: Callable[[str], None] = print) -> Path:
         import yaml  # noqa: PLC0415
 
         (rec_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(train), sort_keys=False))
-        res = launch(train, rec_dir, f"train{plant_key(profile)}", LaunchOptions())
-        if res.exit_code != 0 or not rec.exists():
-            raise ModelFileError(f"training flight failed ({res.reason}); see {rec_dir / 'logs'}")
+        # The training flight is the PID pass-through: nothing to measure in real time, so it
+        # runs in lockstep (same cores, deterministic). `rig up profiles/train_pid.yaml` flies
+        # the same thing with processes.
+        run_lockstep(train, rec_dir, compute_delay=False)
     mpc = profile.nodes.companion.mpc
     say(f"identifying {mpc.method} q={mpc.q} at Ts={profile.nodes.companion.ts_s * 1e3:.0f} ms from {rec}")
     res = identify([rec], method=mpc.method, q=mpc.q, p=None, ts_s=profile.nodes.companion.ts_s,
