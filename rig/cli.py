@@ -85,6 +85,28 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("sweep", type=Path)
     sw.add_argument("--out", type=Path, default=None, help="sweeps folder (default recordings/sweeps)")
 
+    cp = sub.add_parser("compare", help="overlay runs and tabulate their metrics")
+    cp.add_argument("runs", type=Path, nargs="+")
+    cp.add_argument("-o", "--output", type=Path, default=Path("recordings/compare"))
+
+    rp = sub.add_parser("replay", help="republish a recording over Zenoh, or feed it to a controller")
+    rp.add_argument("recording", type=Path)
+    rp.add_argument("--speed", type=float, default=1.0)
+    rp.add_argument("--topics", default="", help="comma-separated topics (default: all)")
+    rp.add_argument("--loop", action="store_true")
+    rp.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                    help="publish into this router (default: host one on a free loopback port)")
+    rp.add_argument("--ns", default="replay", help="namespace to publish under (rig/<ns>/...)")
+    rp.add_argument("--open-loop", type=Path, default=None, metavar="PROFILE",
+                    help="instead: feed the recorded odometry to this profile's companion controller")
+    rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
+    bn = sub.add_parser("bench", help="benchmarks: rig | replay | mpc | sysid")
+    bn.add_argument("what", choices=["rig", "replay", "mpc", "sysid"])
+    bn.add_argument("--duration", type=float, default=60.0, help="rig: seconds of real time")
+    bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")
+    bn.add_argument("--out", type=Path, default=REPO_ROOT / "recordings" / "bench")
+
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
     rc.add_argument("-o", "--output", type=Path, default=None)
@@ -248,6 +270,62 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True))
     bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]
     print(f"{len(res.rows)} points; unstable: {', '.join(bad) if bad else 'none'}")
+    missed = [f"{r['point']} ({r['verdict']}, expected {r['expected']})" for r in res.rows
+              if r.get("as_expected") is False]
+    if missed:
+        print("not as expected: " + "; ".join(missed))
+        return 1
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from rig.analysis.compare import compare  # noqa: PLC0415
+    from rig.analysis.sweep import markdown_table  # noqa: PLC0415
+
+    res = compare(args.runs, args.output)
+    print(markdown_table(res.rows, list(res.rows[0].keys())))
+    print(f"report: {res.report}")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
+    from rig.replay import replay_bus, replay_open_loop  # noqa: PLC0415
+
+    if args.open_loop:
+        prof = load_profile(args.open_loop, args.set)
+        b = replay_open_loop(args.recording, prof)
+        print(f"{prof.nodes.companion.controller} on {b.ticks} recorded inputs: solve p50 {b.solve_p50_ms:.3f} ms, "
+              f"p99 {b.solve_p99_ms:.3f} ms, max {b.solve_max_ms:.3f} ms; %CPU {b.cpu_percent:.1f}; "
+              f"fallbacks {b.fallbacks}; statuses {b.statuses}")
+        return 0
+    topics = [t for t in args.topics.split(",") if t] or None
+    if args.connect:
+        bus = Bus(args.ns, "replay", connect=args.connect, allow_remote=True)
+    else:
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        bus = open_router(args.ns, [ep])
+        print(f"replaying on {ep} under rig/{args.ns}/ (connect a client there)", flush=True)
+    with bus:
+        time.sleep(0.5)
+        st = replay_bus(args.recording, bus, speed=args.speed, topics=topics, loop=args.loop)
+    print(f"replayed {st.messages} messages over {st.duration_s:.1f} s ({st.loops} pass(es)); "
+          f"send error p50 {st.send_error_p50_ms:.3f} ms p99 {st.send_error_p99_ms:.3f} ms; "
+          f"interval error p50 {st.interval_error_p50_ms:.3f} ms p99 {st.interval_error_p99_ms:.3f} ms")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from rig import bench  # noqa: PLC0415
+
+    if args.what == "rig":
+        bench.bench_rig(args.duration, args.out)
+    elif args.what == "replay":
+        bench.bench_replay(args.out)
+    elif args.what == "mpc":
+        return bench.run_script("bench_mpc.py", ["--quick"] if args.quick else [])
+    else:
+        return bench.run_script("bench_sysid.py", [])
     return 0
 
 
@@ -273,7 +351,8 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
-            "estimate-length": cmd_estimate_length, "sweep": cmd_sweep, "recover": cmd_recover, "profile": cmd_profile}
+            "estimate-length": cmd_estimate_length, "sweep": cmd_sweep,
+            "compare": cmd_compare, "replay": cmd_replay, "bench": cmd_bench, "recover": cmd_recover, "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -9,6 +9,11 @@ A sweep file::
     grid:                                   # every combination is one run
       nodes.companion.mpc.q: [10, 20, 30, 40, 50, 60, 70]
     figures: [cpu_vs_q, ram_vs_q]           # see FIGURES
+    expect:                                 # optional: point label -> verdict (CI checks it)
+      q=50: stable
+
+The grid may also vary the base profile itself: `base: [step_pid.yaml, step_mpc.yaml]`
+(paths relative to the sweep file), e.g. to overlay MPC and PID.
 
 `run_sweep(path)` writes `recordings/sweeps/<name>/`: one folder per point (skipped when
 its summary.json exists, so an interrupted sweep resumes), `results.csv`, the figures and
@@ -45,6 +50,7 @@ class SweepCfg:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     figures: list[str] = field(default_factory=list)
     expect: dict[str, str] = field(default_factory=dict)  # point label -> verdict (CI)
+    path: Path = Path(".")
 
 
 def load_sweep(path: Path) -> SweepCfg:
@@ -60,11 +66,14 @@ def load_sweep(path: Path) -> SweepCfg:
     for k in data:
         if k not in known:
             raise ProfileError(f"{path}: {k}: unknown key (known: {', '.join(sorted(known))})")
-    if "base" not in data:
+    grid_in = data.get("grid") or {}
+    if "base" not in data and not (isinstance(grid_in, dict) and "base" in grid_in):
         raise ProfileError(f"{path}: base: missing (the profile every point starts from)")
-    base = (path.parent / str(data["base"])).resolve()
-    if not base.is_file():
-        raise ProfileError(f"{path}: base: {data['base']}: no such profile")
+    base = (path.parent / str(data.get("base", grid_in["base"][0] if isinstance(grid_in.get("base"), list) and grid_in["base"] else ""))).resolve()
+    bases = [base] + ([(path.parent / str(b)).resolve() for b in grid_in["base"]] if isinstance(grid_in, dict) and isinstance(grid_in.get("base"), list) else [])
+    for b in bases:
+        if not b.is_file():
+            raise ProfileError(f"{path}: base: {b.name}: no such profile")
     mode = data.get("mode", "realtime")
     if mode not in ("realtime", "lockstep"):
         raise ProfileError(f"{path}: mode: expected realtime or lockstep, got {mode!r}")
@@ -80,10 +89,17 @@ def load_sweep(path: Path) -> SweepCfg:
         raise ProfileError(f"{path}: set: expected a list of key.path=value")
     cfg = SweepCfg(name=str(data.get("name", path.stem)), base=base, mode=mode, set=[str(s) for s in sets],
                    grid={str(k): list(v) for k, v in grid.items()}, figures=list(figs),
-                   expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()})
+                   expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()}, path=path)
+    for k, v in cfg.expect.items():
+        if v not in ("any", "stable", "marginal", "unstable", "not_stable"):
+            raise ProfileError(f"{path}: expect.{k}: expected stable, marginal, unstable, not_stable or any, got {v!r}")
+    labels = {label(p) for p in points(cfg)}
+    for k in cfg.expect:
+        if k not in labels:
+            raise ProfileError(f"{path}: expect.{k}: no such point (points: {', '.join(sorted(labels))})")
     for point in points(cfg):  # validate every point's profile before running any
         try:
-            load_profile(cfg.base, cfg.set + point_overrides(point))
+            load_profile(point_base(cfg, point), cfg.set + point_overrides(point))
         except ProfileError as exc:
             raise ProfileError(f"{path}: point {label(point)}: {exc}") from None
     return cfg
@@ -94,16 +110,25 @@ def points(cfg: SweepCfg) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo)) for combo in itertools.product(*(cfg.grid[k] for k in keys))]
 
 
+def point_base(cfg: SweepCfg, point: dict[str, Any]) -> Path:
+    """The profile a point starts from (the grid may vary `base`)."""
+    return (cfg.path.parent / str(point["base"])).resolve() if "base" in point else cfg.base
+
+
 def point_overrides(point: dict[str, Any]) -> list[str]:
-    return [f"{k}={json.dumps(v)}" for k, v in point.items()]
+    return [f"{k}={json.dumps(v)}" for k, v in point.items() if k != "base"]
+
+
+def _short(k: str, v: Any) -> str:
+    return f"{k.rsplit('.', 1)[-1]}={Path(str(v)).stem if k == 'base' else v}"
 
 
 def label(point: dict[str, Any]) -> str:
-    return ",".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in point.items()) or "base"
+    return ",".join(_short(k, v) for k, v in point.items()) or "base"
 
 
 def _dirname(point: dict[str, Any]) -> str:
-    return "_".join(f"{k.rsplit('.', 1)[-1]}{v}" for k, v in point.items()).replace("/", "-") or "base"
+    return label(point).replace("=", "").replace(",", "_").replace("/", "-")
 
 
 @dataclass
@@ -147,7 +172,7 @@ def run_point(cfg: SweepCfg, point: dict[str, Any], run_dir: Path, say: Callable
     from rig.profile import to_dict  # noqa: PLC0415
     from rig.summary import analyze_recording  # noqa: PLC0415
 
-    prof = load_profile(cfg.base, cfg.set + point_overrides(point))
+    prof = load_profile(point_base(cfg, point), cfg.set + point_overrides(point))
     prepare_companion(prof, say=say)
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
@@ -196,10 +221,17 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
             done_times.append(time.monotonic() - t1)
             say(f"    -> {s['verdict']}")
         row = {"point": label(point), **point, **summary_row(s), "run_dir": str(run_dir)}
+        want = cfg.expect.get(label(point))
+        if want:
+            row["expected"] = want
+            row["as_expected"] = verdict_matches(s["verdict"], want)
         rows.append(row)
     csv_path = out / "results.csv"
     with open(csv_path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        names: list[str] = []
+        for r in rows:
+            names += [k for k in r if k not in names]
+        w = csv.DictWriter(f, fieldnames=names, restval="")
         w.writeheader()
         w.writerows(rows)
     from rig.analysis.study_figures import make_figures  # noqa: PLC0415
@@ -208,6 +240,10 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
     report = write_sweep_report(cfg, rows, figs, out, time.monotonic() - t0)
     say(f"results: {csv_path}\nreport: {report}")
     return SweepResult(out, rows, csv_path, figs, report)
+
+
+def verdict_matches(verdict: str, want: str) -> bool:
+    return want == "any" or verdict == want or (want == "not_stable" and verdict != "stable")
 
 
 def _fmt(v: Any) -> str:
@@ -231,6 +267,8 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
 
     cols = ["point", "verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max",
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
+    if any("expected" in r for r in rows):
+        cols[2:2] = ["expected", "as_expected"]
     text = [f"# Sweep {cfg.name}", "",
             f"Base profile `{cfg.base.name}`, mode {cfg.mode}, overrides {cfg.set or 'none'}; "
             f"grid {json.dumps(cfg.grid)}.", "",

@@ -1,0 +1,136 @@
+"""`rig bench`: the measured claims, not timed tests. Each prints a table and writes JSON.
+
+    rig bench rig [--duration 60]    sim+fc+monitor+recorder %CPU, state->actuator latency, RTF
+    rig bench replay                 replay timing: inter-message intervals at a subscriber
+    rig bench mpc [--quick]          solve time and %CPU against q (benchmarks/bench_mpc.py)
+    rig bench sysid                  DMDc identification time at q = 50 (benchmarks/bench_sysid.py)
+
+This machine is shared and noisy: figures are medians and percentiles of one run, and
+ratios are measured side by side in the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+PIPELINE = ("sim", "fc", "monitor", "recorder")
+
+
+def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
+    """A real-time step_pid run with processes; the issue-2 budgets checked on it."""
+    from rig.launch import LaunchOptions, launch  # noqa: PLC0415
+    from rig.profile import load_profile, to_dict  # noqa: PLC0415
+    from rig.summary import analyze_recording  # noqa: PLC0415
+
+    import yaml  # noqa: PLC0415
+
+    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
+    run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-"))
+    (run_dir / "logs").mkdir()
+    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
+    res = launch(prof, run_dir, f"bench{int(time.time()) % 100000}", LaunchOptions())
+    s = analyze_recording(run_dir, prof)
+    cpu = {n: s["resources"].get(n, {}).get("cpu_mean") for n in PIPELINE}
+    total = sum(v for v in cpu.values() if v is not None)
+    sta = s["state_to_actuator_ms"]
+    gaps = sum(t["gaps"] for t in s["topics"].values())
+    result = {
+        "duration_s": duration_s, "exit_code": res.exit_code,
+        "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": 60.0,
+        "state_to_actuator_p50_ms": sta["p50"], "state_to_actuator_p99_ms": sta["p99"],
+        "latency_budget_p99_ms": 2.0, "realtime_factor": s["realtime_factor"],
+        "rtf_error_percent": abs(s["realtime_factor"] - 1.0) * 100 if s["realtime_factor"] else None,
+        "seq_gaps": gaps, "run_dir": str(run_dir),
+    }
+    _print(result, [
+        ("sim + fc + monitor + recorder %CPU (mean, 100 % = one core)", f"{total:.1f} % (budget < 60 %)"),
+        *[(f"  {n}", f"{v:.1f} %" if v is not None else "-") for n, v in cpu.items()],
+        ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms (budget p99 < 2 ms)"),
+        (f"sim real-time factor over {duration_s:g} s", f"{s['realtime_factor']:.5f} (budget within 1 %)"),
+        ("seq gaps in the recording", str(gaps)),
+    ])
+    _write(out, "bench_rig.json", result)
+    return result
+
+
+def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str, Any]:
+    """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber."""
+    from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
+    from rig.lockstep import run_lockstep  # noqa: PLC0415
+    from rig.messages import SimState  # noqa: PLC0415
+    from rig.profile import load_profile  # noqa: PLC0415
+    from rig.record import load_recording  # noqa: PLC0415
+    from rig.replay import replay_bus  # noqa: PLC0415
+
+    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
+    run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-replay-"))
+    run_lockstep(prof, run_dir)
+    rec = load_recording(run_dir, topics=["sim/state"])
+    expected = np.diff(rec.log_times["sim/state"]).astype(float) / 1e6
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    got: list[int] = []
+    with open_router("rb", [ep]) as router, Bus("rb", "probe", connect=[ep]) as probe:
+        sub = probe.subscribe("sim/state", SimState, maxsize=100000)
+        time.sleep(0.5)
+        import threading  # noqa: PLC0415
+
+        done = threading.Event()
+
+        def collect() -> None:
+            while not done.is_set():
+                try:
+                    _raw, recv_ns = sub._queue.get(timeout=0.1)
+                except Exception:  # noqa: BLE001 - queue.Empty
+                    continue
+                got.append(recv_ns)
+
+        th = threading.Thread(target=collect, daemon=True)
+        th.start()
+        st = replay_bus(run_dir / "run.mcap", router, topics=["sim/state"])
+        time.sleep(0.5)
+        done.set()
+        th.join(timeout=2)
+    recv = np.diff(np.asarray(got, dtype=float)) / 1e6
+    n = min(len(recv), len(expected))
+    ierr = np.abs(recv[:n] - expected[:n])
+    result = {"messages_sent": st.messages, "messages_received": len(got),
+              "sender_interval_error_p50_ms": st.interval_error_p50_ms,
+              "sender_interval_error_p99_ms": st.interval_error_p99_ms,
+              "subscriber_interval_error_p50_ms": float(np.percentile(ierr, 50)),
+              "subscriber_interval_error_p99_ms": float(np.percentile(ierr, 99)),
+              "budget_p99_ms": 1.0}
+    _print(result, [
+        ("messages sent / received", f"{st.messages} / {len(got)}"),
+        ("interval error at the sender p50 / p99", f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
+        ("interval error at a subscriber p50 / p99",
+         f"{result['subscriber_interval_error_p50_ms']:.3f} / {result['subscriber_interval_error_p99_ms']:.3f} ms "
+         "(budget p99 < 1 ms)"),
+    ])
+    _write(out, "bench_replay.json", result)
+    return result
+
+
+def run_script(name: str, args: list[str]) -> int:
+    return subprocess.call([sys.executable, str(REPO_ROOT / "benchmarks" / name), *args])
+
+
+def _print(result: dict[str, Any], rows: list[tuple[str, str]]) -> None:
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+
+
+def _write(out: Path | None, name: str, result: dict[str, Any]) -> None:
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(json.dumps(result, indent=2))
+        print(f"written: {out / name}")

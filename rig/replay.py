@@ -1,0 +1,129 @@
+"""Replay a recording: republish it over Zenoh with its timing, or feed it to a controller.
+
+    stats = replay_bus("run.mcap", bus, speed=1.0, topics=None)     # live tools, analysis nodes
+    bench = replay_open_loop("run.mcap", profile)                    # a companion on fixed inputs
+
+`replay_bus` sends each message at `t0 + (log_time - first_log_time) / speed` on the
+monotonic clock (absolute deadlines, so errors do not accumulate) and reports how far each
+send was from its schedule and how well the inter-message intervals were reproduced.
+
+`replay_open_loop` drives the profile's companion controller (e.g. the MPC) with the
+recorded odometry at its own Ts on sim time, in one process: the same inputs every run, so
+solve time and CPU can be compared across machines, q, formulations or emulation settings.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rig.errors import RecordingError
+from rig.record import iter_raw
+
+
+@dataclass
+class ReplayStats:
+    messages: int
+    duration_s: float
+    send_error_p50_ms: float
+    send_error_p99_ms: float
+    interval_error_p50_ms: float
+    interval_error_p99_ms: float
+    loops: int
+
+
+def _schedule(path: Path, topics: list[str] | None) -> list[tuple[str, int, bytes]]:
+    msgs = [(topic, m.log_time, bytes(m.data)) for topic, m in iter_raw(path, topics)]
+    if not msgs:
+        raise RecordingError(f"{path}: no messages to replay" + (f" on {', '.join(topics)}" if topics else ""))
+    return msgs
+
+
+def replay_bus(path: str | Path, bus: Any, *, speed: float = 1.0, topics: list[str] | None = None,
+               loop: bool = False, max_loops: int = 1000, stop: Any = None) -> ReplayStats:
+    """Publish the recording on `bus` (a rig.bus.Bus) with its original timing / speed."""
+    if speed <= 0:
+        raise RecordingError(f"--speed: expected a number > 0, got {speed:g}")
+    msgs = _schedule(Path(path), topics)
+    t_first = msgs[0][1]
+    errors: list[int] = []
+    sent_at: list[int] = []
+    sched: list[int] = []
+    loops = 0
+    while True:
+        t0 = time.monotonic_ns() + 50_000_000  # 50 ms to settle
+        for topic, log_time, data in msgs:
+            due = t0 + int((log_time - t_first) / speed)
+            while True:
+                now = time.monotonic_ns()
+                remaining = due - now
+                if remaining <= 0:
+                    break
+                # Sleep until 1.5 ms before, then yield-spin: time.sleep overshoots.
+                time.sleep((remaining - 1_500_000) / 1e9 if remaining > 2_000_000 else 0)
+            bus.put_raw(topic, data)
+            now = time.monotonic_ns()
+            errors.append(now - due)
+            sent_at.append(now)
+            sched.append(due)
+            if stop is not None and stop():
+                break
+        loops += 1
+        if not loop or loops >= max_loops or (stop is not None and stop()):
+            break
+    err = np.abs(np.asarray(errors, dtype=float)) / 1e6
+    d_sent = np.diff(np.asarray(sent_at, dtype=float))
+    d_sched = np.diff(np.asarray(sched, dtype=float))
+    ierr = np.abs(d_sent - d_sched) / 1e6 if len(d_sent) else np.zeros(1)
+    return ReplayStats(messages=len(errors), duration_s=(sent_at[-1] - sent_at[0]) / 1e9,
+                       send_error_p50_ms=float(np.percentile(err, 50)),
+                       send_error_p99_ms=float(np.percentile(err, 99)),
+                       interval_error_p50_ms=float(np.percentile(ierr, 50)),
+                       interval_error_p99_ms=float(np.percentile(ierr, 99)), loops=loops)
+
+
+@dataclass
+class OpenLoopBench:
+    ticks: int
+    solve_p50_ms: float
+    solve_p99_ms: float
+    solve_max_ms: float
+    cpu_percent: float  # CPU time of the controller / (ticks * Ts) * 100
+    fallbacks: int
+    statuses: dict[str, int]
+
+
+def replay_open_loop(path: str | Path, profile: Any, run_dir: Path | None = None) -> OpenLoopBench:
+    """Feed the recorded fc/odometry to the profile's companion controller at its Ts."""
+    from rig.control.companion import make_controller, prepare_companion  # noqa: PLC0415
+    from rig.record import load_recording  # noqa: PLC0415
+    from rig.scenario import make_reference  # noqa: PLC0415
+
+    rec = load_recording(path, topics=["fc/odometry"])
+    odom = rec.get("fc/odometry")
+    if len(odom) < 10:
+        raise RecordingError(f"{path}: no fc/odometry to feed the controller")
+    prepare_companion(profile, say=lambda s: None)
+    ctl = make_controller(profile, run_dir or Path("/nonexistent"))
+    ref = make_reference(profile.scenario, seed=profile.seed, duration_s=profile.duration_s)
+    ts_ns = round(profile.nodes.companion.ts_s * 1e9)
+    stamps = np.array([m.stamp_ns for m in odom])
+    solves, statuses = [], {}
+    cpu0 = time.process_time()
+    fallbacks = 0
+    for t_ns in range(int(stamps[0]), int(stamps[-1]), ts_ns):
+        i = int(np.searchsorted(stamps, t_ns, side="right")) - 1
+        out = ctl.update(odom[max(0, i)], ref(t_ns / 1e9), t_ns / 1e9)
+        solves.append(out.solve_wall_s)
+        statuses[out.status] = statuses.get(out.status, 0) + 1
+        fallbacks = out.fallbacks
+    cpu = time.process_time() - cpu0
+    s = np.asarray(solves) * 1e3
+    return OpenLoopBench(ticks=len(solves), solve_p50_ms=float(np.percentile(s, 50)),
+                         solve_p99_ms=float(np.percentile(s, 99)), solve_max_ms=float(s.max()),
+                         cpu_percent=100.0 * cpu / (len(solves) * profile.nodes.companion.ts_s),
+                         fallbacks=fallbacks, statuses=statuses)
