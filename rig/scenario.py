@@ -4,6 +4,9 @@
     ref(7.5)     # North velocity reference at sim time 7.5 s, m/s
 
 - `step`: hover (0 m/s) until `step_time_s`, then `step_velocity_mps` North.
+- `accel_pulse`: no velocity reference; `make_accel_pulse` gives the North acceleration the
+  pass-through sends (a pulse, then zero: the frame is force-driven and the payload swings
+  freely at the free-floating frequency, which `rig estimate-length` assumes).
 - `random_steps`: seeded piecewise-constant velocities, both signs, amplitudes uniform in
   [-amplitude, amplitude] with |v| >= amplitude/4, holds uniform in [hold_min, hold_max]
   (training flights: they excite the swing mode again at every step).
@@ -30,6 +33,8 @@ class PiecewiseReference:
 
 
 def make_reference(cfg: ScenarioCfg, *, seed: int, duration_s: float) -> Callable[[float], float]:
+    if cfg.kind == "accel_pulse":  # no velocity reference: the companion flies accelerations
+        return lambda t_s: 0.0
     if cfg.kind == "step":
         return PiecewiseReference((0.0, cfg.step_time_s), (0.0, cfg.step_velocity_mps))
     rng = np.random.default_rng(seed)
@@ -56,3 +61,9 @@ def make_dither(cfg: ScenarioCfg, *, seed: int, duration_s: float) -> Callable[[
     signs = np.where(rng.uniform(size=n) < 0.5, -1.0, 1.0)
     times = tuple(float(x) for x in np.arange(n) * cfg.dither_hold_s)
     return PiecewiseReference(times, tuple(float(v) for v in signs * cfg.dither_mps2))
+
+
+def make_accel_pulse(cfg: ScenarioCfg) -> Callable[[float], float]:
+    """accel_pulse: `pulse_mps2` North from step_time_s for pulse_s, zero otherwise."""
+    t0, t1 = cfg.step_time_s, cfg.step_time_s + cfg.pulse_s
+    return lambda t_s: cfg.pulse_mps2 if t0 <= t_s < t1 else 0.0

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
-from rig.scenario import make_dither
+from rig.scenario import make_accel_pulse, make_dither
 
 
 @dataclass
@@ -38,9 +38,13 @@ class VelocityPassThrough:
     def __init__(self, profile: Profile) -> None:
         self.dither = make_dither(profile.scenario, seed=profile.seed, duration_s=profile.duration_s)
         self.with_dither = profile.scenario.dither_mps2 > 0
+        self.pulse = make_accel_pulse(profile.scenario) if profile.scenario.kind == "accel_pulse" else None
 
     def update(self, odom: VehicleOdometry, r_mps: float, t_s: float) -> CompanionOutput:
         del odom
+        if self.pulse is not None:  # acceleration only: the North axis is force-driven
+            a = self.pulse(t_s)
+            return CompanionOutput(setpoint=TrajectorySetpoint(acceleration=[a, None, None]), u=[a])
         acc = self.dither(t_s) if self.with_dither else None
         sp = TrajectorySetpoint(velocity=[r_mps, None, None], acceleration=[acc, None, None])
         return CompanionOutput(setpoint=sp, u=[r_mps])
