@@ -69,7 +69,9 @@ class NoiseCfg:
 
 @dataclass
 class ScenarioCfg:
-    kind: Literal["step", "random_steps"] = _f("step", "velocity scenario driven by the companion")
+    kind: Literal["step", "random_steps", "accel_pulse"] = _f(
+        "step", "scenario driven by the companion; accel_pulse: a North acceleration pulse, then "
+        "zero acceleration (a force-driven free swing, for rig estimate-length)")
     hover_alt_m: float = _f(2.0, "hover altitude above the start, m", gt=0, le=100)
     step_time_s: float = _f(5.0, "step: time of the North step, s", ge=0)
     step_velocity_mps: float = _f(1.0, "step: North velocity after the step, m/s", ge=-12, le=12)
@@ -80,6 +82,8 @@ class ScenarioCfg:
                             "m/s^2; excitation independent of the feedback, for identification",
                             ge=0, le=5)
     dither_hold_s: float = _f(0.3, "pid: dither switching period, s", gt=0, le=10)
+    pulse_mps2: float = _f(1.0, "accel_pulse: North acceleration of the pulse, m/s^2", ge=-5, le=5)
+    pulse_s: float = _f(0.5, "accel_pulse: pulse length, s", gt=0, le=10)
 
 
 @dataclass
@@ -158,6 +162,50 @@ class ZenohCfg:
     config_file: str = _f("", "Zenoh JSON5 config merged under ours (TLS, access control)")
 
 
+RESTARTABLE = Literal["companion", "monitor"]
+
+
+@dataclass
+class SuperviseCfg:
+    """What `rig up` does when a node fails (the per-node `restart` / `on_failure` policy).
+
+    Default (both lists empty): `restart: never` and the run ends with exit 3. A companion
+    failure ends it after the fc's offboard timeout (+0.5 s), so the failsafe is recorded.
+    """
+
+    restart: list[RESTARTABLE] = _f([], "nodes restarted when they fail (restart: on-failure); "
+                                    "offboard then re-engages under PX4's rules")
+    continue_on_failure: list[RESTARTABLE] = _f(
+        [], "nodes whose failure is reported but does not end the run (on_failure: continue), "
+        "e.g. companion: observe the fc holding position")
+    max_restarts: int = _f(3, "restarts per node before its failure ends the run", ge=0, le=100)
+    restart_delay_s: float = _f(0.2, "wait before restarting a failed node, s", ge=0, le=60)
+
+
+@dataclass
+class LinkCfg:
+    """How the companion talks to the fc (issue 6; rig/mavlink/). Default: Zenoh topics."""
+
+    mode: Literal["zenoh", "mavlink"] = _f("zenoh", "zenoh: fc/odometry + fc/setpoint topics; "
+                                           "mavlink: PX4 MAVLink (ODOMETRY in, "
+                                           "SET_POSITION_TARGET_LOCAL_NED out)")
+    transport: Literal["udp", "uart"] = _f("udp", "mavlink: udp on 127.0.0.1, or a uart (an "
+                                           "emulated pty pair throttled to baud, or `device`)")
+    baud: int = _f(921600, "uart: baud rate (10 bits a byte: capacity baud/10 bytes/s)",
+                   ge=300, le=20000000)
+    device: str = _f("", "uart: real serial device for the fc (e.g. /dev/ttyUSB0); empty: "
+                     "rig up makes a pseudo-terminal pair")
+    buffer_bytes: int = _f(4096, "uart emulation: per-direction buffer; bytes beyond it are "
+                           "dropped (and counted)", ge=64, le=16777216)
+    fc_url: str = _f("", "udp: the fc's endpoint (pymavlink URL, e.g. udpout:127.0.0.1:14540); "
+                     "empty: a free loopback port")
+    companion_url: str = _f("", "udp: the companion's endpoint; empty: the peer of fc_url")
+    gcs_url: str = _f("", "second fc endpoint for a ground station, e.g. "
+                      "udpout:127.0.0.1:14550 (empty: none)")
+    odometry_hz: float = _f(100.0, "ODOMETRY (and swing DEBUG_VECT) rate the companion "
+                            "requests with SET_MESSAGE_INTERVAL", gt=0, le=250)
+
+
 @dataclass
 class ExpectCfg:
     verdict: Literal["any", "stable", "marginal", "unstable", "not_stable"] = _f(
@@ -176,6 +224,8 @@ class Profile:
     scenario: ScenarioCfg = _f(ScenarioCfg, "velocity scenario")
     nodes: NodesCfg = _f(NodesCfg, "per-node settings")
     zenoh: ZenohCfg = _f(ZenohCfg, "Zenoh endpoints")
+    link: LinkCfg = _f(LinkCfg, "companion <-> fc link (zenoh or mavlink)")
+    supervise: SuperviseCfg = _f(SuperviseCfg, "node failure policy (restart / continue)")
     expect: ExpectCfg = _f(ExpectCfg, "expected outcome")
 
 

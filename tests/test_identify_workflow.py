@@ -1,0 +1,130 @@
+"""Identification on the rig's own recordings: training flight -> DMDc/HAVOKc -> model file;
+cable length from a free swing; the CLI's errors on bad input.
+
+Recordings are made with the lockstep runner (the same cores as the processes, on sim time,
+a few seconds each), so these tests are deterministic and fast.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig.lockstep import run_lockstep
+from rig.profile import load_profile
+from rig.sysid.data import load_id_data
+from rig.sysid.length import free_floating_omega
+from rig.sysid.model import LinearModel
+from rig.sysid.workflow import estimate_length_from_recording, identify, pareto
+
+REPO = Path(__file__).resolve().parents[1]
+PROFILES = REPO / "profiles"
+
+
+def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "rig.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=REPO)
+
+
+@pytest.fixture(scope="module")
+def training(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The shipped training flight (120 s of sim time), flown in lockstep."""
+    run = tmp_path_factory.mktemp("train")
+    run_lockstep(load_profile(PROFILES / "train_pid.yaml"), run, compute_delay=False)
+    return run
+
+
+def test_training_data_resampled_to_ts(training: Path) -> None:
+    data = load_id_data([training], ts_s=0.03)
+    assert data.y.shape[1] == 2 and data.u.shape[1] == 1
+    assert np.allclose(np.diff(data.t), 0.03)
+    # 120 s flight minus the first second of take-over, at 30 ms
+    assert abs(len(data.t) * 0.03 - 119.0) < 0.1
+    train, test = data.split(50.0)
+    assert abs(len(test.t) * 0.03 - 50.0) < 0.031
+
+
+def test_dmdc_q50_on_training_flight(training: Path, tmp_path: Path) -> None:
+    res = identify([training], method="dmdc", q=50, p=None, ts_s=0.03, out=tmp_path / "m.npz")
+    model = LinearModel.load(tmp_path / "m.npz")
+    assert model.q == 50 and model.A.shape == (100, 100)
+    assert model.sources and len(model.sources[0]["sha256"]) == 64
+    nm = res.model.fit["test"]["nmae"]
+    # Held-out 50 s, open loop from the initial condition with the input only (the thesis's
+    # metric). The velocity is predicted within 5 %; see README for the swing figure.
+    assert nm["v_n"] < 0.05, nm
+    # The swing mode of the model against the free-floating pendulum: within 2 %.
+    f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
+    assert res.swing_freq_hz is not None
+    assert abs(res.swing_freq_hz / f_true - 1) < 0.02, (res.swing_freq_hz, f_true)
+    assert (tmp_path / "m.png").stat().st_size > 1000
+
+
+def test_havokc_within_1_5x_of_dmdc(training: Path, tmp_path: Path) -> None:
+    d = identify([training], method="dmdc", q=50, p=None, ts_s=0.03, out=tmp_path / "d.npz", plot=False)
+    h = identify([training], method="havokc", q=50, p=60, ts_s=0.03, out=tmp_path / "h.npz", plot=False)
+    ed = d.model.fit["test"]["nmae_mean"]
+    eh = h.model.fit["test"]["nmae_mean"]
+    assert eh <= 1.5 * ed, (eh, ed)
+    assert np.max(np.abs(h.model.eigvals())) < 1.0
+
+
+def test_pareto_grid(training: Path, tmp_path: Path) -> None:
+    res = pareto([training], method="dmdc", qs=[5, 10, 20], ps=None, ts_s=0.03, out_dir=tmp_path)
+    assert res.front and res.knee in res.front
+    assert res.csv.read_text().count("\n") == len(res.points) + 1
+    assert res.png.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("length_m", [0.3, 0.6, 1.0])
+def test_cable_length_from_free_swing(tmp_path: Path, length_m: float) -> None:
+    prof = load_profile(PROFILES / "length_probe.yaml", [f"payload.length_m={length_m}", "duration_s=45"])
+    run_lockstep(prof, tmp_path, compute_delay=False)
+    rep = estimate_length_from_recording(tmp_path / "run.mcap")
+    # within 5 % (the issue's bar); measured ~0.2 %: 0.01 Hz FFT bins, interpolated peak
+    assert abs(rep.estimate.length_m / length_m - 1) < 0.05, rep.estimate
+    # the naive fixed-pivot formula g / omega^2 is off by the mass ratio M / (M + m)
+    assert rep.estimate.naive_length_m < 0.85 * length_m
+
+
+def test_double_pendulum_reports_dominant_mode(tmp_path: Path) -> None:
+    prof = load_profile(PROFILES / "length_probe.yaml",
+                        ["payload.kind=double", "payload.mass_kg=0.2", "payload.length_m=0.5",
+                         "payload.mass2_kg=0.1", "payload.length2_m=0.6", "duration_s=45"])
+    run_lockstep(prof, tmp_path, compute_delay=False)
+    rep = estimate_length_from_recording(tmp_path / "run.mcap")
+    assert "dominant mode" in rep.mode_note
+    assert 0.2 <= rep.estimate.length_m <= 3.0
+
+
+def test_cli_identify_and_errors(training: Path, tmp_path: Path) -> None:
+    out = tmp_path / "cli.npz"
+    r = cli("identify", str(training), "--q", "20", "--ts", "0.03", "-o", str(out), "--no-plot")
+    assert r.returncode == 0, r.stderr
+    assert "NMAE" in r.stdout and out.is_file()
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"not an mcap at all")
+    for args in (["identify", str(tmp_path / "missing.mcap")],
+                 ["identify", str(garbage)],
+                 ["identify", str(training), "--q", "abc"],
+                 ["identify", str(training), "--ts", "-1"],
+                 ["estimate-length", str(garbage)]):
+        r = cli(*args)
+        assert r.returncode == 2, (args, r.returncode, r.stderr)
+        assert "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_mpc_refuses_mismatched_model(training: Path, tmp_path: Path) -> None:
+    """A model identified at another Ts is refused before anything flies."""
+    wrong = tmp_path / "ts20.npz"
+    identify([training], method="dmdc", q=20, p=None, ts_s=0.02, out=wrong, plot=False)
+    r = cli("up", str(PROFILES / "step_mpc.yaml"), "--set", f"nodes.companion.mpc.model={wrong}",
+            "--out", str(tmp_path / "rec"), "--quiet")
+    assert r.returncode == 2, r.stderr
+    assert "Ts" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "rec").exists() or not any((tmp_path / "rec").iterdir())
