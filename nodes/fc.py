@@ -6,18 +6,27 @@ velocity loop when due), and `fc/actuators` goes back to the sim at once. Offboa
 arrive on `fc/setpoint`; `fc/odometry` (with the cable-angle sensor) goes to the companion,
 `fc/acc_setpoint` carries the acceleration setpoint actually applied, `fc/status` the mode,
 and `fc/event` failsafes and rejections.
+
+With `link.mode: mavlink` (issue 6) the fc also speaks PX4's MAVLink on `link` endpoints
+(rig/mavlink/fc_endpoint.py): the companion's endpoint and, if `link.gcs_url` is set, a
+ground station's. Each state sample: non-blocking receive -> setpoints / modes / commands,
+then the streams that are due. Offboard must then be requested (DO_SET_MODE), as on PX4.
+Recorded on Zenoh: every received setpoint on `mavlink/setpoint`, link statistics once a
+second on `mavlink/fc` and `mavlink/gcs`.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
 from rig.control.px4 import Estimate, FcParams, FlightController, Mode, Setpoint
 from rig.messages import (AccSetpoint, ActuatorMotors, FcStatus, PayloadState, SimState,
                           TrajectorySetpoint, VehicleOdometry)
-from rig.node import NodeContext, run_node
+from rig.badinput import BadInputReporter, bad_input_report
+from rig.node import NodeContext, log, run_node
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
 from rig.profile import Profile
 
@@ -54,10 +63,88 @@ def to_plant_state(s: SimState, pl: PayloadState | None) -> PlantState:
                       motor_thrust_n=np.array(s.motor_thrust))
 
 
+class _MavlinkSide:
+    """The fc's MAVLink endpoints wired to pymavlink connections (link.mode mavlink)."""
+
+    def __init__(self, ctx: NodeContext, fc: FlightController) -> None:
+        from rig.mavlink import px4  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415
+        from rig.mavlink.io import MavIO  # noqa: PLC0415
+        from rig.mavlink.link import resolve  # noqa: PLC0415
+        from rig.messages import LinkStats, MavlinkSetpoint  # noqa: PLC0415
+
+        urls = resolve(ctx.profile, ctx.run_dir)
+        self.ends = []
+        cap = urls.capacity_bytes_per_s
+        io = MavIO.open(urls.fc, source_system=px4.SYSID, source_component=px4.COMPID, side="fc",
+                        baud=urls.baud, capacity_bytes_per_s=cap)
+        self.ends.append((FcEndpoint(fc, name="companion"), io))
+        if urls.gcs:
+            gio = MavIO.open(urls.gcs, source_system=px4.SYSID, source_component=px4.COMPID, side="gcs")
+            self.ends.append((FcEndpoint(fc, name="gcs", rates_hz=dict(px4.GCS_RATES_HZ)), gio))
+        log(f"mavlink: fc on {urls.fc}" + (f", ground station on {urls.gcs}" if urls.gcs else ""))
+        self.pub_sp = ctx.bus.publisher("mavlink/setpoint", MavlinkSetpoint)
+        self.pub_stats = {io.side: ctx.bus.publisher(f"mavlink/{io.side}", LinkStats) for _, io in self.ends}
+        self._sp_type = MavlinkSetpoint
+        self._sample_type = VehicleSample
+        self._last_stats = time.monotonic()
+        self._gaps0 = {io.side: (0, 0) for _, io in self.ends}
+
+    def receive(self, t_ns: int) -> None:
+        for ep, io in self.ends:
+            for msg in io.poll():
+                ep.handle(t_ns, msg)
+
+    def send(self, t_ns: int, est: PlantState, events: list) -> None:  # type: ignore[type-arg]
+        sample = self._sample_type(t_ns, est.pos_ned, est.vel_ned, est.quat, est.omega_frd,
+                                   est.swing_n, est.swing_e)
+        for ep, io in self.ends:
+            ep.on_events(events)
+            io.send_all(ep.tick(t_ns, sample))
+            for rec in ep.setpoint_log:
+                sp = rec.decoded.setpoint
+                vel = acc = [None, None, None]
+                yaw = None
+                if sp is not None:
+                    vel = [None if v != v else float(v) for v in sp.velocity]
+                    acc = [None if a != a else float(a) for a in sp.acceleration]
+                    yaw = None if sp.yaw != sp.yaw else float(sp.yaw)
+                self.pub_sp.put(self._sp_type(stamp_ns=rec.t_ns, type_mask=rec.decoded.type_mask,
+                                              coordinate_frame=rec.decoded.frame, velocity=vel,
+                                              acceleration=acc, yaw=yaw, accepted=rec.accepted,
+                                              reason=rec.reason, sender=ep.name))
+            ep.setpoint_log.clear()
+        now = time.monotonic()
+        if now - self._last_stats >= 1.0:
+            self._last_stats = now
+            for ep, io in self.ends:
+                io.ignored_msgs = sum(ep.ignored.values())
+                refused = sum(ep.setpoints_refused.values())
+                st = io.stats(detail=(
+                    f"setpoints accepted {ep.setpoints_accepted} refused {refused}; "
+                    f"peer {'seen' if ep.peer_seen else 'not seen'}"))
+                st.stamp_ns = t_ns
+                g0, r0 = self._gaps0[io.side]
+                got = io.rx_msgs - r0
+                lost = io.seq_gaps - g0
+                ep.drop_rate_permille = round(1000 * lost / max(1, got + lost))
+                ep.errors_comm = io.bad_frames + io.unknown_msgs
+                self._gaps0[io.side] = (io.seq_gaps, io.rx_msgs)
+                self.pub_stats[io.side].put(st)
+
+    def close(self) -> None:
+        for _, io in self.ends:
+            io.close()
+
+
 def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     bus = ctx.bus
-    fc = FlightController(fc_params(prof), initial_pos_ned=(0.0, 0.0, -prof.scenario.hover_alt_m))
+    mavlink_mode = prof.link.mode == "mavlink"
+    # Over MAVLink offboard is requested explicitly (DO_SET_MODE), as on PX4.
+    fc = FlightController(fc_params(prof), initial_pos_ned=(0.0, 0.0, -prof.scenario.hover_alt_m),
+                          auto_offboard=not mavlink_mode)
+    mav = _MavlinkSide(ctx, fc) if mavlink_mode else None
     n = prof.noise
     noise = SensorNoise(pos_m=n.pos_m, vel_mps=n.vel_mps, att_rad=n.att_rad, rate_radps=n.rate_radps,
                         swing_rad=n.swing_rad, seed=prof.seed + 1)
@@ -73,16 +160,29 @@ def run(ctx: NodeContext) -> None:
     last_status_ns = -status_every_ns
     payload: PayloadState | None = None
     k = 0
+    reporter = BadInputReporter(ctx)
+    own_rejects: dict[str, dict[str, int]] = {"sim/state": {}}
+    last_stamp: int | None = None
     bus.announce()
     while not ctx.stopping:
         ctx.beat()
+        reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0)
         state = states.wait(timeout=0.2)
         if state is None:
             continue
+        # Sim time only moves forward, and by less than a second between samples: anything
+        # else is a forged or replayed state and must not reach the cascade.
+        if last_stamp is not None and not (last_stamp < state.stamp_ns <= last_stamp + 1_000_000_000):
+            r = own_rejects["sim/state"]
+            r["stamp_out_of_order"] = r.get("stamp_out_of_order", 0) + 1
+            continue
+        last_stamp = state.stamp_ns
         t_ns = state.stamp_ns
         payload = payloads.latest() or payload
         for sp in setpoints.drain():
             fc.submit_setpoint(t_ns, to_setpoint(sp))
+        if mav is not None:
+            mav.receive(t_ns)
         est = noise.apply(to_plant_state(state, payload))
         last_vel = fc._last_vel_ns
         motors = fc.update(t_ns, Estimate(est.pos_ned, est.vel_ned, est.quat, est.omega_frd))
@@ -98,8 +198,11 @@ def run(ctx: NodeContext) -> None:
             pub_acc.put(AccSetpoint(stamp_ns=t_ns, acceleration=st.acc_sp.tolist(),
                                     velocity_setpoint=np.nan_to_num(st.vel_sp).tolist(),
                                     thrust=st.thrust, source=st.mode.value))
-        for ev in fc.pop_events():
+        events = fc.pop_events()
+        for ev in events:
             ctx.event(ev.kind, ev.detail, stamp_ns=ev.t_ns)
+        if mav is not None:
+            mav.send(t_ns, est, events)
         if t_ns - last_status_ns >= status_every_ns:
             last_status_ns = t_ns
             st = fc.status()
@@ -108,6 +211,9 @@ def run(ctx: NodeContext) -> None:
                                     offboard_active=st.mode in (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL),
                                     rejected_setpoints=sum(st.rejected.values()),
                                     bad_messages=sum(bus.bad_counts().values())))
+    reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0, force=True)
+    if mav is not None:
+        mav.close()
 
 
 def main() -> None:

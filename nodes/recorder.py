@@ -1,16 +1,45 @@
-"""recorder node: every message under rig/<ns>/** into `run.mcap` (zstd, flushed every second)."""
+"""recorder node: every message under rig/<ns>/** into `run.mcap` (zstd, flushed every second).
+
+Everything that arrives is recorded. A message that does not decode or validate as its
+topic's type, or whose `seq` is not plausible for its topic (see `SeqGate`), is written to
+the channel `_quarantine/<topic>` instead (first 64 KiB of it), so `rig analyze` reads only
+the real stream and the seq-gap accounting stays exact. Counts per key and reason are
+reported as a `recorder/event` "bad_input" (rig/fuzz.py describes the policy).
+"""
 
 from __future__ import annotations
 
+import json
 import queue
 
+import msgspec
 import yaml
 
 from rig import __version__
+from rig.badinput import BadInputReporter, SeqGate
+from rig.messages import decoder_for, type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
 from rig.record import McapRecorder
 from rig.sysinfo import git_commit, host_facts
+
+QUARANTINE = "_quarantine/"
+QUARANTINE_MAX_BYTES = 64 * 1024
+
+
+def classify(topic: str, payload: bytes, gate: SeqGate) -> str:
+    """'' if the message belongs in its topic's channel, else the quarantine reason."""
+    msg_type = type_for_topic(topic)
+    if msg_type is None:
+        return ""  # a topic the rig does not know: recorded as-is
+    if len(payload) > QUARANTINE_MAX_BYTES:
+        return "oversize"
+    try:
+        msg = decoder_for(msg_type).decode(payload)
+        msg.validate()
+    except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError):
+        return "malformed"
+    return gate.check(topic, msg.seq, msg.sent_ns)
 
 
 def run(ctx: NodeContext) -> None:
@@ -23,11 +52,27 @@ def run(ctx: NodeContext) -> None:
         "host": host_facts(),
     }
     inbox = ctx.bus.subscribe_raw("**")
+    gate = SeqGate()
+    rejected: dict[str, dict[str, int]] = {}
+    reporter = BadInputReporter(ctx)
     with McapRecorder(ctx.run_dir / "run.mcap", metadata=metadata,
                       chunk_size=cfg.chunk_kib * 1024, flush_s=cfg.flush_s) as rec:
         model = ctx.run_dir / "model.npz"
         if model.is_file():
             rec.attach("model.npz", model.read_bytes())
+
+        def write(sample) -> None:
+            topic = sample.key.removeprefix(prefix)
+            data = sample.payload
+            reason = classify(topic, data, gate)
+            if reason:
+                r = rejected.setdefault(topic, {})
+                r[reason] = r.get(reason, 0) + 1
+                topic = QUARANTINE + topic
+                data = data[:QUARANTINE_MAX_BYTES]
+            rec.write(topic, data, log_time_ns=sample.recv_ns,
+                      publish_time_ns=_sent_ns(data, sample.recv_ns))
+
         ctx.bus.announce()
         while not ctx.stopping:
             try:
@@ -35,18 +80,22 @@ def run(ctx: NodeContext) -> None:
             except queue.Empty:
                 rec.maybe_flush()
                 ctx.beat()
+                reporter.maybe(rejected)
                 continue
-            rec.write(sample.key.removeprefix(prefix), sample.payload,
-                      log_time_ns=sample.recv_ns, publish_time_ns=_sent_ns(sample.payload, sample.recv_ns))
+            write(sample)
             ctx.beat()
+            reporter.maybe(rejected)
         # Drain what arrived before the stop, then finish (index + rename).
         while True:
             try:
                 sample = inbox.get_nowait()
             except queue.Empty:
                 break
-            rec.write(sample.key.removeprefix(prefix), sample.payload,
-                      log_time_ns=sample.recv_ns, publish_time_ns=_sent_ns(sample.payload, sample.recv_ns))
+            write(sample)
+        if rejected:
+            log(f"quarantined: {rejected}")
+            # also in the file itself: the recorder cannot record its own last event
+            rec._writer.add_metadata("bad_input", {"recorder": json.dumps(rejected, sort_keys=True)})
         log(f"recorded {rec.count} messages")
 
 
@@ -59,7 +108,10 @@ def _sent_ns(payload: bytes, default: int) -> int:
     k = j
     while k < len(payload) and payload[k:k + 1].isdigit():
         k += 1
-    return int(payload[j:k]) if k > j else default
+    if k == j or k - j > 19:
+        return default
+    v = int(payload[j:k])
+    return v if v < 2 ** 63 else default
 
 
 def main() -> None:

@@ -41,6 +41,16 @@ from rig.messages import Message, decoder_for, encode
 M = TypeVar("M", bound=Message)
 
 LOOPBACK = "127.0.0.1"
+BLOCK_CLOSE_US = 300_000
+"""A link that has blocked a publisher this long (0.3 s) is closed rather than stalling the
+router: zenoh's default is 5 s, which a hovering quadrotor does not survive."""
+LEASE_MS = 3000
+"""A peer silent this long is gone (zenoh's default is 10 s)."""
+MAX_FIRST_SEQ = 100_000_000
+"""A first message may come from a publisher that has run for a while (a late or restarted
+subscriber), but not from one claiming more messages than a run can hold."""
+MAX_SEQ_JUMP = 1_000_000
+"""Beyond this forward jump a seq is forged or corrupt (250 Hz for 66 minutes)."""
 
 
 def free_port(host: str = LOOPBACK) -> int:
@@ -105,6 +115,14 @@ def make_config(
     else:
         conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
+    # Every topic is reliable and blocks under congestion (the recorder must see every
+    # message). A peer that stops reading (a cut link, a hung process) must not stall the
+    # rest for long: a link blocked for BLOCK_CLOSE_US is closed, and a silent peer is
+    # declared gone after LEASE_MS (keep-alives every LEASE_MS / 4).
+    conf.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                      str(BLOCK_CLOSE_US))
+    conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    conf.insert_json5("transport/link/tx/keep_alive", "4")
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(listen))
@@ -114,6 +132,77 @@ def make_config(
         conf.insert_json5("connect/timeout_ms", "10000")
         conf.insert_json5("connect/exit_on_failure", "true")
     return conf
+
+
+def tls_config(ca: str | Path, cert: str | Path, key_file: str | Path, *, mtls: bool = True) -> dict[str, Any]:
+    """Zenoh 1.x `transport/link/tls` settings: this side's certificate and key (used both to
+    listen and to connect) and the CA that signs the peers'. `mtls`: both sides must present
+    a certificate signed by `ca` (a client without one cannot connect)."""
+    ca, cert, key_file = str(ca), str(cert), str(key_file)
+    return {"transport": {"link": {"tls": {
+        "root_ca_certificate": ca,
+        "listen_certificate": cert, "listen_private_key": key_file,
+        "connect_certificate": cert, "connect_private_key": key_file,
+        "enable_mtls": mtls, "verify_name_on_connect": True,
+    }}}}
+
+
+COMPANION_PUBLISHES = ("fc/setpoint", "companion/**")
+"""What a companion may put on the bus (its heartbeat and events are under companion/)."""
+
+
+def companion_acl(*, companion_cn: str = "companion",
+                  trusted_cns: tuple[str, ...] = ("desktop", "sim", "fc", "monitor", "recorder", "rig"),
+                  ns: str = "*", may_publish: tuple[str, ...] = COMPANION_PUBLISHES) -> dict[str, Any]:
+    """Zenoh 1.x `access_control` for the router (default deny; zenoh gives deny precedence
+    over allow, so each subject gets only allow rules):
+    - subjects whose TLS certificate common name is in `trusted_cns`: everything;
+    - the companion (`companion_cn`): put only on `may_publish` (under rig/<ns>/), and
+      subscribe / query / liveliness anywhere (it must see fc/odometry); any other put from
+      it is refused at the router.
+    Anyone else (no certificate or another CN) can do nothing."""
+    keys = [key(ns, t) for t in may_publish]
+    everything = ["rig/**", "@/**"]
+    reads = ["declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+             "declare_liveliness_subscriber", "liveliness_query"]
+    return {"access_control": {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": [
+            {"id": "all", "permission": "allow", "flows": ["ingress", "egress"],
+             "messages": ["put", "delete", *reads], "key_exprs": everything},
+            {"id": "companion_puts", "permission": "allow", "flows": ["ingress", "egress"],
+             "messages": ["put", "delete"], "key_exprs": keys},
+            {"id": "companion_reads", "permission": "allow", "flows": ["ingress", "egress"],
+             "messages": reads, "key_exprs": everything},
+            {"id": "to_companion", "permission": "allow", "flows": ["egress"],
+             "messages": ["put", "delete"], "key_exprs": everything},
+        ],
+        "subjects": [{"id": "trusted", "cert_common_names": list(trusted_cns)},
+                     {"id": "companion", "cert_common_names": [companion_cn]}],
+        "policies": [{"id": "trusted_policy", "rules": ["all"], "subjects": ["trusted"]},
+                     {"id": "companion_policy", "rules": ["companion_puts", "companion_reads",
+                                                          "to_companion"],
+                      "subjects": ["companion"]}],
+    }}
+
+
+def write_zenoh_config(path: str | Path, *parts: dict[str, Any]) -> Path:
+    """Merge config fragments (tls_config, companion_acl, ...) into a JSON5 file for the
+    profile's `zenoh.config_file` (merged under the rig's own settings by make_config)."""
+    merged: dict[str, Any] = {}
+
+    def merge(dst: dict[str, Any], src: dict[str, Any]) -> None:
+        for k, v in src.items():
+            if isinstance(v, dict) and isinstance(dst.get(k), dict):
+                merge(dst[k], v)
+            else:
+                dst[k] = v
+    for part in parts:
+        merge(merged, part)
+    p = Path(path)
+    p.write_text(json.dumps(merged, indent=2))
+    return p
 
 
 @dataclass
@@ -127,15 +216,18 @@ class Subscription(Generic[M]):
     bad: int = 0
     overflow: int = 0
     last_error: str = ""
-    _queue: queue.Queue[tuple[bytes, int]] = field(init=False)
+    reasons: dict[str, int] = field(default_factory=dict)  # why messages were dropped
+    _queue: queue.Queue[tuple[bytes, int, str]] = field(init=False)
     _decoder: msgspec.json.Decoder[M] = field(init=False)
+    _last_seq: dict[str, tuple[int, int]] = field(init=False)  # key -> (seq, sent_ns)
 
     def __post_init__(self) -> None:
         self._queue = queue.Queue(maxsize=self.maxsize)
         self._decoder = decoder_for(self.msg_type)
+        self._last_seq = {}
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        item = (sample.payload.to_bytes(), time.time_ns())
+        item = (sample.payload.to_bytes(), time.time_ns(), str(sample.key_expr))
         try:
             self._queue.put_nowait(item)
         except queue.Full:
@@ -147,16 +239,41 @@ class Subscription(Generic[M]):
             except (queue.Empty, queue.Full):
                 pass
 
-    def _decode(self, raw: bytes) -> M | None:
+    def _drop(self, reason: str, detail: str) -> None:
+        self.bad += 1
+        self.reasons[reason] = self.reasons.get(reason, 0) + 1
+        self.last_error = detail[:200]
+
+    def _decode(self, raw: bytes, key_expr: str = "") -> M | None:
         self.received += 1
         try:
             msg = self._decoder.decode(raw)
             msg.validate()
-            return msg
         except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError) as exc:
-            self.bad += 1
-            self.last_error = str(exc).splitlines()[0][:200]
+            self._drop("malformed", str(exc).splitlines()[0])
             return None
+        reason = self._seq_check(key_expr, msg.seq, msg.sent_ns)
+        if reason:
+            self._drop(reason, f"{key_expr}: seq {msg.seq}")
+            return None
+        return msg
+
+    def _seq_check(self, key_expr: str, seq: int, sent_ns: int) -> str:
+        """Per publishing key: a seq must move forward by at most MAX_SEQ_JUMP (a replayed or
+        stale message is dropped); seq 0 with a newer sent_ns is a restarted publisher."""
+        prev = self._last_seq.get(key_expr)
+        if prev is None:
+            ok, reason = seq <= MAX_FIRST_SEQ, "seq_implausible"
+        else:
+            last_seq, last_sent = prev
+            if last_seq < seq <= last_seq + MAX_SEQ_JUMP or (seq == 0 and sent_ns > last_sent):
+                ok, reason = True, ""
+            else:
+                ok, reason = False, "stale_seq" if seq <= last_seq else "seq_implausible"
+        if ok:
+            self._last_seq[key_expr] = (seq, sent_ns)
+            return ""
+        return reason
 
     def wait(self, timeout: float | None) -> M | None:
         """Block up to `timeout` s for the next valid message (None on timeout)."""
@@ -164,10 +281,10 @@ class Subscription(Generic[M]):
         while True:
             remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
             try:
-                raw, _ = self._queue.get(timeout=remaining)
+                raw, _, key_expr = self._queue.get(timeout=remaining)
             except queue.Empty:
                 return None
-            msg = self._decode(raw)
+            msg = self._decode(raw, key_expr)
             if msg is not None:
                 return msg
 
@@ -176,10 +293,10 @@ class Subscription(Generic[M]):
         out: list[M] = []
         while True:
             try:
-                raw, _ = self._queue.get_nowait()
+                raw, _, key_expr = self._queue.get_nowait()
             except queue.Empty:
                 return out
-            msg = self._decode(raw)
+            msg = self._decode(raw, key_expr)
             if msg is not None:
                 out.append(msg)
 
@@ -311,8 +428,12 @@ class Bus:
         self._session.put(key(self.ns, topic), payload)
 
     def bad_counts(self) -> dict[str, int]:
-        """Malformed messages dropped, per subscribed topic."""
+        """Bad messages dropped (malformed, stale or implausible seq), per subscribed topic."""
         return {s.topic: s.bad for s, _ in self._subs if s.bad}
+
+    def bad_reasons(self) -> dict[str, dict[str, int]]:
+        """Per subscribed topic: {reason: count} of dropped messages."""
+        return {s.topic: dict(s.reasons) for s, _ in self._subs if s.reasons}
 
     # -- presence -----------------------------------------------------------------------
     def announce(self) -> None:
@@ -353,4 +474,4 @@ def wait_for(predicate: Any, timeout: float, interval: float = 0.05) -> bool:
 
 
 __all__ = ["Bus", "Publisher", "Subscription", "RawSample", "open_router", "free_port", "key",
-           "make_config", "wait_for"]
+           "make_config", "wait_for", "tls_config", "companion_acl", "write_zenoh_config"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import secrets
 import sys
 import time
@@ -54,6 +55,8 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                     help="connect to another host's router instead of hosting one")
     up.add_argument("--ns", default="", help="run namespace (default: a fresh id)")
+    up.add_argument("--host-tag", default="", help="multi-host: tag this host's monitor "
+                    "(monitor_<tag>/...) so two hosts' monitors do not collide")
     up.add_argument("--quiet", action="store_true", help="no live progress")
     up.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     up.add_argument("--lockstep", action="store_true",
@@ -106,6 +109,10 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--duration", type=float, default=60.0, help="rig: seconds of real time")
     bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")
     bn.add_argument("--out", type=Path, default=REPO_ROOT / "recordings" / "bench")
+
+    fz = sub.add_parser("fuzz", help="publish bad messages into a running rig (robustness test)",
+                        add_help=False)
+    fz.add_argument("fuzz_args", nargs=argparse.REMAINDER)
 
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
@@ -182,6 +189,8 @@ def cmd_up(args: argparse.Namespace) -> int:
 
     opts = LaunchOptions(nodes=nodes, listen=args.listen, connect=args.connect,
                          allow_remote=bool(args.listen or args.connect), progress=progress)
+    if args.host_tag:
+        os.environ["RIG_HOST_TAG"] = args.host_tag
     result = launch(profile, run_dir, ns, opts)
     if tty and not args.quiet:
         print()
@@ -190,6 +199,9 @@ def cmd_up(args: argparse.Namespace) -> int:
         if result.log_tail:
             print(f"--- last lines of {run_dir / 'logs' / (result.failed_node or '')}.log:\n{result.log_tail}",
                   file=sys.stderr)
+    if "recorder" not in nodes:  # multi-host: the recording (and its summary) is elsewhere
+        print(f"done ({result.reason}); the recorder runs on the other host")
+        return result.exit_code
     summary_code = summarize_run(run_dir, profile, result, plots=not args.no_plots)
     return result.exit_code if result.exit_code != 0 else summary_code
 
@@ -329,6 +341,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fuzz(args: argparse.Namespace) -> int:
+    from rig import fuzz  # noqa: PLC0415
+
+    fuzz.main(args.fuzz_args)
+    return 0
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from rig.record import recover  # noqa: PLC0415
 
@@ -352,10 +371,16 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
             "estimate-length": cmd_estimate_length, "sweep": cmd_sweep,
-            "compare": cmd_compare, "replay": cmd_replay, "bench": cmd_bench, "recover": cmd_recover, "profile": cmd_profile}
+            "compare": cmd_compare, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["fuzz"]:  # its own argument parser (rig/fuzz.py)
+        from rig import fuzz  # noqa: PLC0415
+
+        fuzz.main(argv[1:])
+        sys.exit(0)
     args = _parser().parse_args(argv)
     try:
         code = COMMANDS[args.cmd](args)

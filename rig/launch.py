@@ -25,7 +25,7 @@ from pathlib import Path
 
 from rig.bus import Bus, free_port, open_router
 from rig.errors import RigError
-from rig.messages import CompanionStats, ProcessStats, RunControl, SimClock
+from rig.messages import CompanionStats, Event, ProcessStats, RunControl, SimClock
 from rig.profile import Profile
 from rig.record import PART_SUFFIX, recover
 
@@ -51,6 +51,7 @@ class NodeProc:
     name: str
     proc: subprocess.Popen[bytes]
     log_path: Path
+    failed_seen: bool = False
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -71,6 +72,8 @@ class LaunchResult:
     sim_time_s: float = 0.0
     endpoint: str = ""
     pids: dict[str, int] = field(default_factory=dict)
+    restarts: dict[str, int] = field(default_factory=dict)  # node -> times restarted
+    failures: list[str] = field(default_factory=list)  # every node failure seen, one line each
 
 
 class _Interrupted(Exception):
@@ -93,7 +96,7 @@ def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: La
     env.setdefault("OMP_NUM_THREADS", "1")
     repo = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = repo + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    with open(log_path, "wb") as log:
+    with open(log_path, "ab") as log:  # append: a restarted node keeps its first run's log
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 start_new_session=True, env=env, cwd=repo)
     return NodeProc(name, proc, log_path)
@@ -130,6 +133,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
     connect = opts.connect or profile.zenoh.connect
     listen = opts.listen or profile.zenoh.listen
     router: Bus | None = None
+    link = None  # MAVLink endpoints / emulated UART (rig/mavlink/link.py), if link.mode mavlink
     procs: dict[str, NodeProc] = {}
     t_start = time.monotonic()
     result = LaunchResult(EXIT_OK, "finished")
@@ -139,6 +143,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
     def on_sigint(_signum: int, _frame: object) -> None:
         interrupted["flag"] = True
 
+    old_nice = os.getpriority(os.PRIO_PROCESS, 0)
     old_int = signal.signal(signal.SIGINT, on_sigint)
     old_term = signal.signal(signal.SIGTERM, on_sigint)
     try:
@@ -149,14 +154,20 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             endpoint = list(listen) if listen else [f"tcp/127.0.0.1:{free_port()}"]
         result.endpoint = endpoint[0]
         dial = endpoint if connect else [ep.replace("0.0.0.0", "127.0.0.1") for ep in endpoint]
+        from rig.mavlink.link import start_link  # noqa: PLC0415 - pymavlink only when needed
+
+        link = start_link(profile, run_dir, opts.nodes)
         for name in opts.nodes:
             procs[name] = _start_node(name, ns, dial, run_dir, opts, zcfg)
         result.pids = {n: p.proc.pid for n, p in procs.items()}
+        _raise_priority()  # the router is on every message's path
         if connect:
             router = Bus(ns, "rig", connect=connect, allow_remote=opts.allow_remote,
                          config_file=zcfg or None)
         else:
             router = open_router(ns, endpoint, config_file=zcfg or None, allow_remote=opts.allow_remote)
+        if link is not None:
+            link.attach(router)  # the emulated UART's stats on mavlink/uart
         say(f"router on {endpoint[0]}; starting {', '.join(opts.nodes)}")
 
         _wait_ready(router, procs, opts, result, interrupted)
@@ -169,23 +180,48 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         start_pub = router.publisher("ctl", RunControl)
         start_pub.put(RunControl(command="start"))
         say("all nodes ready; running")
-        _supervise(profile, procs, opts, result, interrupted, clock, stats, mon, start_pub, say, t_start)
+        events = router.publisher("rig/event", Event)
+
+        def restart(name: str) -> NodeProc:
+            p = _start_node(name, ns, dial, run_dir, opts, zcfg)
+            procs[name] = p
+            result.pids[name] = p.proc.pid
+            return p
+
+        _supervise(profile, procs, opts, result, interrupted, clock, stats, mon, start_pub, say, t_start,
+                   events=events, restart=restart, journal=run_dir / "logs" / "rig.log")
         return result
     except _Interrupted:
         result.exit_code, result.reason = EXIT_NODE_FAILED, "interrupted"
         return result
     finally:
         stop_nodes(procs, opts.grace_s)
+        if link is not None:
+            link.close()
         if router is not None:
             router.close()
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, old_nice)
+        except (OSError, PermissionError):
+            pass
         result.wall_s = time.monotonic() - t_start
         part = run_dir / ("run.mcap" + PART_SUFFIX)
         if part.exists() and not (run_dir / "run.mcap").exists():
             rr = recover(part)
             say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
+            _journal(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
             part.unlink(missing_ok=True)
+
+
+def _raise_priority() -> None:
+    """The router runs in this process: give it the control path's priority (see
+    rig.node.NICENESS) where we may; restored when launch() returns."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, -10)
+    except (OSError, PermissionError):
+        pass
 
 
 def _wait_ready(router: Bus, procs: dict[str, NodeProc], opts: LaunchOptions,
@@ -220,9 +256,28 @@ def _fail(result: LaunchResult, name: str, reason: str, p: NodeProc, at_s: float
     result.log_tail = p.tail()
 
 
+def _journal(path: Path | None, line: str) -> None:
+    """One line with the Unix time in `logs/rig.log` (what the launcher saw, when)."""
+    if path is None:
+        return
+    try:
+        with open(path, "a") as f:
+            f.write(f"{time.time():.3f} {line}\n")
+    except OSError:
+        pass
+
+
 def _supervise(profile: Profile, procs: dict[str, NodeProc], opts: LaunchOptions, result: LaunchResult,
-               interrupted: dict[str, bool], clock, stats, mon, start_pub, say, t_start: float) -> None:
+               interrupted: dict[str, bool], clock, stats, mon, start_pub, say, t_start: float,
+               events=None, restart=None, journal: Path | None = None) -> None:
+    """Watch the run. A node's death is seen within one loop (50 ms) and handled by the
+    profile's `supervise` policy: restart (on-failure), continue, or (default) end the run
+    with exit 3 -- for the companion only after the fc's offboard timeout + 0.5 s, so that
+    the failsafe it triggers is recorded."""
     duration = profile.duration_s
+    policy = profile.supervise
+    done_ns = round(duration * 1e9) - 2_000_000  # a `done` before this is not the sim's
+    linger_until: float | None = None
     wall_limit = duration * 2.0 + 30.0
     t_run = time.monotonic()
     last_print = 0.0
@@ -236,18 +291,50 @@ def _supervise(profile: Profile, procs: dict[str, NodeProc], opts: LaunchOptions
             result.exit_code, result.reason = EXIT_NODE_FAILED, "interrupted (Ctrl-C)"
             result.sim_time_s = sim_t
             return
-        for name, p in procs.items():
-            if p.proc.poll() is not None:
-                code = p.proc.returncode
-                how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
-                _fail(result, name, f"node {name} {how} at sim t={sim_t:.2f} s", p, sim_t)
-                result.sim_time_s = sim_t
-                return
+        if linger_until is not None and time.monotonic() >= linger_until:
+            result.sim_time_s = sim_t
+            return
+        for name, p in list(procs.items()):
+            if p.failed_seen or p.proc.poll() is None:
+                continue
+            p.failed_seen = True
+            code = p.proc.returncode
+            how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
+            line = f"node {name} {how} at sim t={sim_t:.2f} s"
+            result.failures.append(line)
+            _journal(journal, "failed " + line)
+            if events is not None:
+                events.put(Event(stamp_ns=round(sim_t * 1e9), node="rig", kind="node_failed",
+                                 detail=line))
+            n = result.restarts.get(name, 0)
+            if name in policy.restart and n < policy.max_restarts and restart is not None:
+                say(f"{line}; restarting it ({n + 1}/{policy.max_restarts})")
+                time.sleep(policy.restart_delay_s)
+                restart(name)
+                result.restarts[name] = n + 1
+                _journal(journal, f"restarted {name} ({n + 1})")
+                if events is not None:
+                    events.put(Event(stamp_ns=round(sim_t * 1e9), node="rig", kind="node_restarted",
+                                     detail=f"{name} ({n + 1}/{policy.max_restarts})"))
+                continue
+            if result.failed_node is None:
+                _fail(result, name, line, p, sim_t)
+            if name in policy.continue_on_failure:
+                result.reason = f"{result.reason} (run continued: on_failure continue)"
+                say(f"{line}; continuing (on_failure: continue)")
+                continue
+            if name == "companion" and "fc" in procs and "sim" in procs and linger_until is None:
+                # Let the fc's offboard timeout expire, so the failsafe is in the record.
+                linger_until = time.monotonic() + profile.nodes.fc.offboard_timeout_s + 0.5
+                say(f"{line}; stopping after the fc failsafe")
+                continue
+            result.sim_time_s = sim_t
+            return
         msg = clock.latest()
         if msg is not None:
             sim_t, rtf = msg.stamp_ns / 1e9, msg.realtime_factor
             last_clock = time.monotonic()
-            if msg.done:
+            if msg.done and msg.stamp_ns >= done_ns:
                 result.sim_time_s = sim_t
                 return
         for s in stats.drain():

@@ -217,9 +217,57 @@ TOPICS: dict[str, type[Message]] = {
     "monitor/host": HostStats,
     "*/event": Event,
     "*/heartbeat": Heartbeat,
+    "*/host": HostStats,  # monitor/host, and a second host's monitor_<tag>/host
     "monitor/*": ProcessStats,  # after */event and */heartbeat: the monitor has those too
     "ctl": RunControl,
 }
+
+
+# -- mavlink link (issue 6): appended; see rig/mavlink/ -----------------------------------
+class LinkStats(Message, kw_only=True):
+    """`mavlink/<side>` once a second: one end of a MAVLink link (fc, gcs, companion) or the
+    emulated UART between them (uart). Rates are over the last `window_s` of wall time."""
+
+    side: str  # "fc", "gcs", "companion" or "uart"
+    url: str  # pymavlink-style endpoint, or "fc->companion" for the uart relay
+    window_s: float
+    tx_bytes: int  # totals since the link opened
+    rx_bytes: int
+    tx_msgs: int
+    rx_msgs: int
+    tx_bytes_per_s: float
+    rx_bytes_per_s: float
+    tx_msgs_per_s: float
+    rx_msgs_per_s: float
+    bad_frames: int  # CRC / framing errors (malformed frames), counted and skipped
+    unknown_msgs: int  # frames with a message id this end cannot decode
+    ignored_msgs: int  # decoded but not handled here (or not addressed to us)
+    seq_gaps: int  # frames lost: gaps in the peer's MAVLink seq (uart: frames the relay dropped)
+    dropped_bytes: int = 0  # uart relay: bytes dropped because its buffer was full
+    capacity_bytes_per_s: float = 0.0  # baud / 10 on a UART; 0 = not limited (UDP)
+    utilization: float = 0.0  # offered bytes/s / capacity (busiest direction); 0 if unlimited
+    saturated: bool = False  # offered load above 95 % of capacity, or bytes dropped
+    latency_ms: float = 0.0  # companion: TIMESYNC round trip / 2 (median over the window)
+    latency_n: int = 0  # samples behind latency_ms (0 = not measured)
+    detail: str = ""  # what the numbers mean for this side (e.g. why it is saturated)
+
+
+class MavlinkSetpoint(Message, kw_only=True):
+    """`mavlink/setpoint`: every SET_POSITION_TARGET_LOCAL_NED the fc received, decoded."""
+
+    type_mask: int
+    coordinate_frame: int
+    velocity: OptVec3  # null where the type_mask ignores it (or the value was NaN)
+    acceleration: OptVec3
+    yaw: float | None = None
+    accepted: bool = True
+    reason: str = ""  # why it was refused (type_mask / frame / range)
+    sender: str = ""  # "companion" or "gcs": the endpoint it came in on
+
+
+TOPICS["mavlink/setpoint"] = MavlinkSetpoint
+TOPICS["mavlink/*"] = LinkStats
+TOPICS["companion/odometry"] = VehicleOdometry  # what the companion got over the link
 
 
 def type_for_topic(topic: str) -> type[Message] | None:

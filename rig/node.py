@@ -87,6 +87,19 @@ def _die_with_parent() -> None:
         pass
 
 
+#: Scheduling niceness per node: the control path (sim, fc) ahead of the bookkeeping
+#: (recorder's zstd chunks, monitor), so a compression burst does not delay a motor command.
+#: Negative values need root (or CAP_SYS_NICE); without it the node keeps its priority.
+NICENESS = {"sim": -10, "fc": -10, "companion": -5, "monitor": 5, "recorder": 5}
+
+
+def _set_priority(name: str) -> None:
+    try:
+        os.nice(NICENESS.get(name, 0))
+    except (OSError, PermissionError):
+        pass
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser()
     ap.add_argument("--ns", required=True, help="run namespace (keys under rig/<ns>/)")
@@ -100,6 +113,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | None = None) -> None:
     """Set up a node process, run `body(ctx)`, and exit 0 on a clean stop, 3 on failure."""
     _die_with_parent()
+    _set_priority(name)
     args = parse_args(argv)
     ppid = os.getppid()
     ctx_holder: list[NodeContext] = []

@@ -118,6 +118,17 @@ class MpcCfg:
     w_input: float = _f(0.1, "input weight", ge=0)
     w_input_rate: float = _f(10.0, "input rate weight", ge=0)
     solve_time_frac: float = _f(0.5, "solver time limit as a fraction of Ts", gt=0, le=1)
+    estimator: Literal["kalman", "history"] = _f(
+        "kalman", "state estimate fed to the MPC: kalman (steady-state Kalman filter on the delay "
+        "model, sensor noise std from `noise`) or history (raw measured outputs)")
+    disturbance_model: Literal["input", "outputs", "velocity"] = _f(
+        "input", "offset-free disturbance: input (bias on the acceleration input, E = B; needs "
+        "kalman), outputs or velocity (on the newest output rows)")
+    dist_std: float = _f(0.003, "kalman: per-step random-walk std of the disturbance "
+                         "(m/s^2 for input): how fast the bias estimate may move", gt=0)
+    proc_std: list[float] = _f([0.002, 0.001], "kalman: model one-step error std per step "
+                               "[v m/s, swing rad] (model mismatch)")
+    disturbance_gain: float = _f(0.1, "history: gain L of the disturbance update", gt=0, le=1)
 
 
 @dataclass

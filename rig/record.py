@@ -137,6 +137,7 @@ class Recording:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     undecodable: dict[str, int] = field(default_factory=dict)
+    quarantined: dict[str, int] = field(default_factory=dict)  # bad input set aside by the recorder
 
     def get(self, topic: str) -> list[Any]:
         return self.topics.get(topic, [])
@@ -193,6 +194,9 @@ def load_recording(path: str | Path, topics: list[str] | None = None) -> Recordi
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
     times: dict[str, list[int]] = {}
     for topic, message in iter_raw(p, topics):
+        if topic.startswith("_quarantine/"):  # what the recorder set aside as bad input
+            rec.quarantined[topic] = rec.quarantined.get(topic, 0) + 1
+            continue
         msg_type = type_for_topic(topic)
         if msg_type is None:
             continue

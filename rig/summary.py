@@ -20,6 +20,7 @@ from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator
 from rig.analysis.metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.verdict import verdict
 from rig.errors import RecordingError
+from rig.mavlink.summary import link_summary
 from rig.profile import Profile
 from rig.record import Recording, load_recording
 
@@ -77,9 +78,30 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
                "modes": sorted({s.nav_state for s in status})},
         "events": events,
         "undecodable": rec.undecodable,
+        "quarantined": rec.quarantined,
+        "bad_input": bad_input(rec),
+        "link": link_summary(rec),
         "metadata": {k: v for k, v in rec.metadata.items() if k != "profile"},
     }
     return clean_json(summary)
+
+
+def bad_input(rec: Recording) -> dict[str, Any]:
+    """Bad messages dropped, per node and key: the nodes' last `bad_input` events, the
+    recorder's count (metadata) and its quarantine channels."""
+    out: dict[str, Any] = {}
+    for topic, msgs in rec.topics.items():
+        if topic.endswith("/event"):
+            for e in msgs:
+                if e.kind == "bad_input":
+                    try:
+                        out[e.node] = json.loads(e.detail)
+                    except ValueError:
+                        out[e.node] = e.detail
+    md = rec.metadata.get("bad_input")
+    if md:
+        out["recorder"] = {k: (int(v) if str(v).isdigit() else v) for k, v in md.items()}
+    return out
 
 
 def _f(x: Any, fmt: str = ".2f", unit: str = "") -> str:
@@ -122,6 +144,14 @@ def format_summary(s: dict[str, Any]) -> str:
     fc = s["fc"]
     lines.append(f"fc          modes {', '.join(fc['modes'])}  failsafe {'yes' if fc['failsafe_seen'] else 'no'}"
                  f"  rejected setpoints {fc['rejected_setpoints']}  bad messages {fc['bad_messages']}")
+    link = s.get("link") or {}
+    if link.get("mode", "zenoh") != "zenoh":
+        lines.append(f"link        {link.get('mode')} " + "; ".join(link.get("reasons", [])))
+    if s.get("bad_input"):
+        total = sum(sum(v.values()) if isinstance(v, dict) and all(isinstance(x, int) for x in v.values())
+                    else 0 for node in s["bad_input"].values() if isinstance(node, dict) for v in [node])
+        lines.append(f"bad input  dropped and counted: {json.dumps(s['bad_input'])[:300]}"
+                     + (f" (total {total})" if total else ""))
     for e in s["events"][:10]:
         lines.append(f"  event t={e['t_s']:.2f} s {e['node']}: {e['kind']} {e['detail']}")
     return "\n".join(lines)
@@ -143,7 +173,8 @@ def summarize_run(run_dir: Path, profile: Profile, result: Any, plots: bool = Tr
         return EXIT_VERDICT
     s["launch"] = {"exit_code": result.exit_code, "reason": result.reason,
                    "failed_node": result.failed_node, "failed_at_s": result.failed_at_s,
-                   "wall_s": result.wall_s}
+                   "wall_s": result.wall_s, "restarts": getattr(result, "restarts", {}),
+                   "failures": getattr(result, "failures", [])}
     (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
     if plots:
         write_plots(run_dir / "run.mcap", run_dir / "plots")

@@ -24,7 +24,10 @@ from rig.profile import Profile, apply_overrides, load_profile, profile_from_dic
 
 from conftest import REPO_ROOT
 
-PROFILES = sorted((REPO_ROOT / "profiles").glob("*.yaml"))
+ALL_YAML = sorted((REPO_ROOT / "profiles").glob("*.yaml"))
+# Sweep files (a base profile and a grid) live beside the profiles; they are checked below.
+SWEEPS = [p for p in ALL_YAML if "grid" in (yaml.safe_load(p.read_text()) or {})]
+PROFILES = [p for p in ALL_YAML if p not in SWEEPS]
 
 
 # -- defaults, overrides, round trip -----------------------------------------------------
@@ -363,3 +366,12 @@ def test_validate_print_gives_resolved_profile(cli, tmp_path: Path) -> None:
     data = yaml.safe_load(res.stdout)
     assert data["seed"] == 9
     assert profile_from_dict(data) == load_profile(REPO_ROOT / "profiles/step_pid.yaml", ["seed=9"])
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=lambda p: p.stem)
+def test_shipped_sweep_validates(path: Path) -> None:
+    """Every shipped sweep file loads, and every point's profile validates."""
+    from rig.analysis.sweep import load_sweep, points
+
+    cfg = load_sweep(path)
+    assert points(cfg)

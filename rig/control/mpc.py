@@ -44,6 +44,19 @@ Offset-free scheme (the thesis' "unmeasured input disturbance on v", made to wor
     leftover swing-row prediction error stays in the loop and leaves a velocity offset (on the
     test plant with 0.3 m/s^2 bias: -3.2 m/s offset with "velocity", 0 with "outputs").
 
+Kalman estimator (``estimator="kalman"``, rig/control/observer.py): instead of the raw measured
+    history and the first-order update above, a steady-state Kalman filter on the delay model
+    estimates the noise-free history x and d together (``meas_std``: sensor noise std per
+    output; ``proc_std``: model one-step error per output; ``dist_std``: random walk of d per
+    step). With sensor noise the raw history feeds the swing-rate cost a differentiated noise
+    of the size of a 1 deg swing; the filter removes that. ``disturbance_model="input"``
+    (``E = B``: a bias on the applied acceleration, MATLAB's default input disturbance) needs
+    the filter. Limitation: a bias that acts on v *without* the swing lean an input would
+    cause (a pure force on the frame in the test plant) is not in the span of ``E = B`` and
+    leaves a velocity offset with "input"; in the rig flights (thrust/mean mismatch) it is
+    offset-free. ``dist_std`` sets the bias estimator's speed: 0.003 m/s^2 per step
+    (~0.02 m/s^2 per s) is stable on the rig; 0.03 made the loop oscillate at ~1.4 Hz.
+
 Deadline discipline: OSQP ``time_limit = solve_time_limit_frac * Ts``. If a solve does not end
 "solved" / "solved inaccurate", the previous plan shifted by one step is applied (fallback,
 counted in ``stats.fallbacks``); the returned input is always clipped to ``[-u_max, u_max]``.
@@ -63,6 +76,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from rig.control.mpc_qp import CondensedQp, QpProblem, QpResult, SparseQp
+from rig.control.observer import DelayKalman, ObserverError
 from rig.errors import RigError
 
 __all__ = [
@@ -110,7 +124,11 @@ class MpcConfig:
     warm_start: bool = True
     offset_free: bool = True
     disturbance_gain: float = 0.1  # L in d_k = d_{k-1} + L e_k
-    disturbance_model: Literal["outputs", "velocity"] = "outputs"  # see the module docstring
+    disturbance_model: Literal["outputs", "velocity", "input"] = "outputs"  # see the module docstring
+    estimator: Literal["history", "kalman"] = "history"  # see the module docstring
+    meas_std: tuple[float, ...] = (0.01, 0.002)  # kalman: sensor noise std per output (y units)
+    proc_std: tuple[float, ...] = (0.002, 0.001)  # kalman: model one-step error std per output
+    dist_std: float = 0.01  # kalman: per-step random-walk std of d (input units for "input")
     eps_abs: float = 1e-4
     eps_rel: float = 1e-4
     max_iter: int = 4000
@@ -255,12 +273,27 @@ class MpcController:
             raise MpcConfigError("MpcConfig: all output weights are zero")
         self.Cz = np.vstack(rows)
         # disturbance directions: newest-output entries of the state update
-        self.d_idx = [vi] if cfg.disturbance_model == "velocity" else list(range(ny))
-        nd = len(self.d_idx)
-        E = np.zeros((n, nd))
-        E[self.d_idx, np.arange(nd)] = 1.0
+        if cfg.disturbance_model == "input":
+            self.d_idx: list[int] = []
+            nd = nu
+            E = B.copy()
+        else:
+            self.d_idx = [vi] if cfg.disturbance_model == "velocity" else list(range(ny))
+            nd = len(self.d_idx)
+            E = np.zeros((n, nd))
+            E[self.d_idx, np.arange(nd)] = 1.0
         self.E = E
         self.nd = nd
+        self.observer: DelayKalman | None = None
+        if cfg.estimator == "kalman":
+            try:
+                self.observer = DelayKalman(
+                    A, B, E if cfg.offset_free else np.zeros((n, 0)), ny,
+                    meas_std=np.asarray(cfg.meas_std, dtype=float),
+                    proc_std=np.asarray(cfg.proc_std, dtype=float),
+                    dist_std=np.full(nd if cfg.offset_free else 0, cfg.dist_std))
+            except ObserverError as exc:
+                raise MpcConfigError(f"MpcConfig (estimator='kalman'): {exc}") from None
         self.u_lo = -cfg.u_max - self.u_mean
         self.u_hi = cfg.u_max - self.u_mean
 
@@ -303,10 +336,17 @@ class MpcController:
                 raise MpcConfigError(f"MpcConfig.{name}: must be >= 0, got {w}")
         if not (cfg.u_max > 0):
             raise MpcConfigError(f"MpcConfig.u_max: must be positive, got {cfg.u_max}")
-        if cfg.disturbance_model not in ("outputs", "velocity"):
+        if cfg.disturbance_model not in ("outputs", "velocity", "input"):
             raise MpcConfigError(
-                f"MpcConfig.disturbance_model: {cfg.disturbance_model!r} is not 'outputs' or "
-                f"'velocity'")
+                f"MpcConfig.disturbance_model: {cfg.disturbance_model!r} is not 'outputs', "
+                f"'velocity' or 'input'")
+        if cfg.estimator not in ("history", "kalman"):
+            raise MpcConfigError(
+                f"MpcConfig.estimator: {cfg.estimator!r} is not 'history' or 'kalman'")
+        if cfg.estimator == "history" and cfg.disturbance_model == "input":
+            raise MpcConfigError(
+                "MpcConfig.disturbance_model: 'input' needs estimator='kalman' (the history "
+                "estimator cannot separate an input disturbance from the one-step errors)")
         if not (0 < cfg.disturbance_gain <= 1):
             raise MpcConfigError(
                 f"MpcConfig.disturbance_gain: must be in (0, 1], got {cfg.disturbance_gain}")
@@ -356,6 +396,8 @@ class MpcController:
         self._u_prev = np.clip(up, -self.config.u_max, self.config.u_max) - self.u_mean
         self._x: np.ndarray | None = None
         self._d = np.zeros(self.nd)
+        if self.observer is not None:
+            self.observer.reset()
         self._plan: np.ndarray | None = None  # (Nc, nu) model coordinates
         self._last_t_ns: int | None = None
         self.stats = MpcStats()
@@ -380,6 +422,11 @@ class MpcController:
         return self._ku_d @ d + self._ku_r * r_tilde
 
     def _push(self, y_t: np.ndarray, u_applied: np.ndarray) -> None:
+        if self.observer is not None:
+            self._x, d = self.observer.update(y_t, u_applied)
+            if self.config.offset_free:
+                self._d = d
+            return
         if self._x is None:
             self._x = np.tile(y_t, self.q)
             return

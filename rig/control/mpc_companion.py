@@ -31,6 +31,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 OUTPUTS = ("v_n", "swing_n")
 INPUTS = ("acc_sp_n",)
 TRAINING_PROFILE = REPO_ROOT / "profiles" / "train_pid.yaml"
+MEAS_STD_FLOOR = (1e-4, 2e-5)  # m/s, rad: Kalman measurement std when the profile has no noise
 
 
 def plant_key(profile: Profile) -> str:
@@ -102,11 +103,19 @@ def ensure_model(profile: Profile, say: Callable[[str], None] = print) -> Path:
 def mpc_config(profile: Profile) -> MpcConfig:
     m = profile.nodes.companion.mpc
     slow = profile.nodes.companion.emulation.slowdown
+    # The Kalman filter's measurement noise is the sensor noise the fc's estimate carries
+    # (profile `noise`: the same numbers the sensor model draws with), floored so that a
+    # noise-free run still has a well-posed filter (it then trusts the samples almost fully).
+    n = profile.noise
+    meas = (max(n.vel_mps, MEAS_STD_FLOOR[0]), max(n.swing_rad, MEAS_STD_FLOOR[1]))
     return MpcConfig(ts_s=profile.nodes.companion.ts_s, horizon_s=m.horizon_s,
                      control_horizon_s=m.control_horizon_s, w_velocity=m.w_velocity,
                      w_swing_rate=m.w_swing_rate, w_swing=m.w_swing, w_input=m.w_input,
                      w_input_rate=m.w_input_rate, u_max=FcParams().acc_hor_max,
-                     formulation=m.formulation, solve_time_limit_frac=m.solve_time_frac / slow)
+                     formulation=m.formulation, solve_time_limit_frac=m.solve_time_frac / slow,
+                     estimator=m.estimator, disturbance_model=m.disturbance_model,
+                     disturbance_gain=m.disturbance_gain, meas_std=meas,
+                     proc_std=tuple(float(x) for x in m.proc_std), dist_std=m.dist_std)
 
 
 class MpcCompanion:

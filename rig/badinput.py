@@ -1,0 +1,94 @@
+"""Bad input: counting what a node dropped and why, and reporting it as a `bad_input` event.
+
+    reporter = BadInputReporter(ctx)
+    reporter.maybe(bad_input_report(ctx.bus, {"fc/actuators": gate.rejected}), t_ns)
+
+`bad_input_report` merges the bus's per-topic drop reasons (malformed, stale_seq,
+seq_implausible: rig/bus.py) with a node's own checks; the summary reads the last report of
+each node. `SeqGate` is the same seq plausibility rule for callers outside the bus.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+
+def bad_input_report(bus: Any, node_rejects: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """Per subscribed key: {reason: count} of dropped messages (bus decode + node checks)."""
+    out: dict[str, dict[str, int]] = {}
+    for topic, reasons in bus.bad_reasons().items():
+        for r, n in reasons.items():
+            out.setdefault(topic, {})[r] = n
+    for topic, reasons in node_rejects.items():
+        for r, n in reasons.items():
+            if n:
+                out.setdefault(topic, {})[r] = out.get(topic, {}).get(r, 0) + n
+    return out
+
+
+class BadInputReporter:
+    """Publishes `<node>/event` kind "bad_input" (detail: JSON {key: {reason: n}}) when the
+    counts changed, at most every `every_s`, and once more at the end (`force`)."""
+
+    def __init__(self, ctx: Any, every_s: float = 2.0) -> None:
+        self.ctx = ctx
+        self.every_s = every_s
+        self._last = 0.0
+        self._sent: dict[str, dict[str, int]] = {}
+
+    def maybe(self, counts: dict[str, dict[str, int]], stamp_ns: int = 0, force: bool = False) -> None:
+        now = time.monotonic()
+        if counts == self._sent or (not force and now - self._last < self.every_s):
+            return
+        self._last = now
+        self._sent = {k: dict(v) for k, v in counts.items()}
+        self.ctx.event("bad_input", json.dumps(counts, sort_keys=True), stamp_ns=stamp_ns)
+
+
+def bad_input_from_events(events: list[Any]) -> dict[str, dict[str, dict[str, int]]]:
+    """The last `bad_input` report of each node: {node: {key: {reason: count}}}."""
+    out: dict[str, dict[str, dict[str, int]]] = {}
+    for e in events:
+        if getattr(e, "kind", "") == "bad_input":
+            try:
+                out[e.node] = json.loads(e.detail)
+            except ValueError:
+                pass
+    return out
+
+
+class SeqGate:
+    """Per-topic plausibility of `seq`: newer than the last accepted one and at most
+    `max_jump` ahead (the first one: at most `max_jump`). A restartable publisher
+    (`resettable(topic)`) may start again at seq 0 if its `sent_ns` is newer than the last
+    accepted message's. `check` returns '' (accepted) or the reason it was not."""
+
+    RESETTABLE_PREFIXES = ("companion/", "fc/setpoint", "monitor/", "rig/")
+
+    def __init__(self, max_jump: int = 1_000_000) -> None:
+        self.max_jump = max_jump
+        self.last: dict[str, tuple[int, int]] = {}  # topic -> (seq, sent_ns)
+
+    @classmethod
+    def resettable(cls, topic: str) -> bool:
+        return topic.startswith(cls.RESETTABLE_PREFIXES) or topic.endswith(("/heartbeat", "/event"))
+
+    def check(self, topic: str, seq: int, sent_ns: int) -> str:
+        prev = self.last.get(topic)
+        if prev is None:
+            reason = "" if 0 <= seq <= self.max_jump else "seq_implausible"
+        else:
+            last_seq, last_sent = prev
+            if last_seq < seq <= last_seq + self.max_jump:
+                reason = ""
+            elif seq == 0 and sent_ns > last_sent and self.resettable(topic):
+                reason = ""  # a restarted publisher
+            elif seq <= last_seq:
+                reason = "stale_seq"
+            else:
+                reason = "seq_implausible"
+        if not reason:
+            self.last[topic] = (seq, sent_ns)
+        return reason

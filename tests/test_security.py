@@ -1,0 +1,174 @@
+"""Security: loopback by default, remote only when asked, mutual TLS, access control.
+
+- `rig up --listen tcp/0.0.0.0:X` is the only way to listen beyond loopback: the same
+  endpoint from a profile without the flag is refused before anything starts;
+- mutual TLS (certificates made here with `cryptography`): a client with a certificate
+  from the rig's CA connects and exchanges messages; one without a certificate, or with a
+  certificate from another CA, cannot;
+- access control at the router: the companion (certificate CN "companion") may publish
+  fc/setpoint and companion/*, and a publish of sim/state or fc/actuators from it is refused.
+(tests/test_rig_up.py::test_loopback_only checks the sockets of a default run.)
+"""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import time
+from pathlib import Path
+
+import pytest
+from cryptography import x509
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import NameOID
+
+from rig.bus import (Bus, companion_acl, free_port, make_config, open_router, tls_config, wait_for,
+                     write_zenoh_config)
+from rig.errors import RigError
+from rig.messages import SimState, TrajectorySetpoint
+
+
+# -- certificates -----------------------------------------------------------------------------
+def _name(cn: str) -> x509.Name:
+    return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+
+def _write(path: Path, cert: x509.Certificate, key) -> tuple[Path, Path]:
+    c, k = path.with_suffix(".crt"), path.with_suffix(".key")
+    c.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    k.write_bytes(key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                                    serialization.NoEncryption()))
+    return c, k
+
+
+def _ca(cn: str):
+    key = ec.generate_private_key(ec.SECP256R1())
+    now = datetime.datetime.now(datetime.timezone.utc)
+    cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(_name(cn))
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
+            .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=True, crl_sign=True,
+                                         content_commitment=False, key_encipherment=False,
+                                         data_encipherment=False, key_agreement=False,
+                                         encipher_only=False, decipher_only=False), critical=True)
+            .sign(key, hashes.SHA256()))
+    return cert, key
+
+
+def _leaf(cn: str, ca_cert, ca_key):
+    key = ec.generate_private_key(ec.SECP256R1())
+    now = datetime.datetime.now(datetime.timezone.utc)
+    cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(ca_cert.subject)
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.SubjectAlternativeName([x509.DNSName("localhost"),
+                                                        x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
+                           critical=False)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .sign(ca_key, hashes.SHA256()))
+    return cert, key
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory) -> dict[str, tuple[Path, Path, Path]]:
+    """name -> (ca.crt, cert, key) for: router ("desktop"), companion, fc, and a rogue
+    companion whose certificate is signed by another CA."""
+    d = tmp_path_factory.mktemp("pki")
+    ca_cert, ca_key = _ca("hitl-rig test CA")
+    ca_path, _ = _write(d / "ca", ca_cert, ca_key)
+    out = {}
+    for cn in ("desktop", "companion", "fc"):
+        c, k = _write(d / cn, *_leaf(cn, ca_cert, ca_key))
+        out[cn] = (ca_path, c, k)
+    rogue_ca, rogue_key = _ca("rogue CA")
+    c, k = _write(d / "rogue", *_leaf("companion", rogue_ca, rogue_key))
+    out["rogue"] = (ca_path, c, k)
+    return out
+
+
+def _cfg(tmp: Path, name: str, pki, *extra) -> str:
+    ca, c, k = pki[name]
+    return str(write_zenoh_config(tmp / f"{name}.json5", tls_config(ca, c, k), *extra))
+
+
+# -- loopback by default ----------------------------------------------------------------------
+def test_non_loopback_listen_needs_the_flag(cli, tmp_path: Path) -> None:
+    port = free_port()
+    r = cli(["up", "profiles/step_pid.yaml", "--set", f"zenoh.listen=[tcp/0.0.0.0:{port}]",
+             "--out", tmp_path, "--quiet"], timeout=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "not loopback" in r.stderr and "--listen" in r.stderr and "Traceback" not in r.stderr
+    assert not any(tmp_path.iterdir()), "nothing may be created before the check"
+    with pytest.raises(RigError, match="not loopback"):
+        make_config("router", listen=[f"tcp/0.0.0.0:{port}"])
+    with pytest.raises(RigError, match="not loopback"):
+        make_config("client", connect=["tcp/10.200.0.1:7447"])
+    make_config("router", listen=[f"tcp/0.0.0.0:{port}"], allow_remote=True)  # the flag allows it
+
+
+# -- mutual TLS -------------------------------------------------------------------------------
+def test_mutual_tls(tmp_path: Path, pki) -> None:
+    ep = f"tls/localhost:{free_port()}"
+    with open_router("sec", [ep], config_file=_cfg(tmp_path, "desktop", pki)) as router:
+        got = router.subscribe("fc/setpoint", TrajectorySetpoint)
+        with Bus("sec", "companion", connect=[ep], config_file=_cfg(tmp_path, "companion", pki)) as comp:
+            pub = comp.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+            assert wait_for(lambda: (pub.put(TrajectorySetpoint(velocity=[1.0, None, None])),
+                                     got.wait(0.2))[1] is not None, 10.0), "mTLS client got nothing through"
+    # a client without a certificate / with a certificate from another CA cannot connect
+    with open_router("sec", [ep], config_file=_cfg(tmp_path, "desktop", pki)):
+        for who in ("none", "rogue"):
+            if who == "none":
+                ca = pki["desktop"][0]
+                cfg = write_zenoh_config(tmp_path / "nocert.json5", {"transport": {"link": {"tls": {
+                    "root_ca_certificate": str(ca), "enable_mtls": True}}}})
+            else:
+                cfg = _cfg(tmp_path, "rogue", pki)
+            conf = make_config("client", connect=[ep], config_file=str(cfg))
+            conf.insert_json5("connect/timeout_ms", "2000")
+            import zenoh
+
+            t0 = time.monotonic()
+            with pytest.raises(zenoh.ZError):
+                zenoh.open(conf).close()
+            assert time.monotonic() - t0 < 15
+
+
+# -- access control ---------------------------------------------------------------------------
+def test_acl_companion_may_publish_only_its_keys(tmp_path: Path, pki) -> None:
+    ep = f"tls/localhost:{free_port()}"
+    router_cfg = _cfg(tmp_path, "desktop", pki, companion_acl())
+    with open_router("acl", [ep], config_file=router_cfg), \
+            Bus("acl", "fc", connect=[ep], config_file=_cfg(tmp_path, "fc", pki)) as fc, \
+            Bus("acl", "companion", connect=[ep], config_file=_cfg(tmp_path, "companion", pki)) as comp:
+        sp_in = fc.subscribe("fc/setpoint", TrajectorySetpoint)
+        state_in = fc.subscribe("sim/state", SimState)
+        raw_in = fc.subscribe_raw("**")
+        sp = comp.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        forged = comp.publisher("sim/state", SimState, control=True)
+        state = SimState(position=[0, 0, -2], velocity=[0, 0, 0], acceleration=[0, 0, 0],
+                         q=[1, 0, 0, 0], angular_velocity=[0, 0, 0], motor_thrust=[1, 1, 1, 1])
+        time.sleep(0.5)
+        ok = wait_for(lambda: (sp.put(TrajectorySetpoint(velocity=[1.0, None, None])),
+                               sp_in.wait(0.2))[1] is not None, 10.0)
+        assert ok, "the companion's allowed publish (fc/setpoint) did not arrive"
+        for _ in range(20):
+            forged.put(state)
+            comp.put_raw("fc/actuators", b'{"control": [1, 1, 1, 1], "state_seq": 1}')
+            comp.put_raw("companion/stats", b"{}")  # allowed key (content aside)
+            time.sleep(0.02)
+        time.sleep(0.5)
+        assert state_in.wait(0.5) is None, "a forbidden publish (sim/state) got through"
+        keys = set()
+        while not raw_in.empty():
+            keys.add(raw_in.get_nowait().key)
+        assert "rig/acl/fc/actuators" not in keys and "rig/acl/sim/state" not in keys, keys
+        assert "rig/acl/companion/stats" in keys, keys
+        # the fc itself (another subject) may publish sim/state-like keys
+        fc_pub = fc.publisher("sim/state", SimState, control=True)
+        probe = comp.subscribe("sim/state", SimState)
+        assert wait_for(lambda: (fc_pub.put(state), probe.wait(0.2))[1] is not None, 10.0)
