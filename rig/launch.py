@@ -144,6 +144,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         interrupted["flag"] = True
 
     old_nice = os.getpriority(os.PRIO_PROCESS, 0)
+    old_affinity = os.sched_getaffinity(0)
     old_int = signal.signal(signal.SIGINT, on_sigint)
     old_term = signal.signal(signal.SIGTERM, on_sigint)
     try:
@@ -159,6 +160,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         link = start_link(profile, run_dir, opts.nodes)
         for name in opts.nodes:
             procs[name] = _start_node(name, ns, dial, run_dir, opts, zcfg)
+        _isolate_companion(profile, procs)
         result.pids = {n: p.proc.pid for n, p in procs.items()}
         _raise_priority()  # the router is on every message's path
         if connect:
@@ -204,6 +206,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         signal.signal(signal.SIGTERM, old_term)
         try:
             os.setpriority(os.PRIO_PROCESS, 0, old_nice)
+            os.sched_setaffinity(0, old_affinity)
         except (OSError, PermissionError):
             pass
         result.wall_s = time.monotonic() - t_start
@@ -213,6 +216,24 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
             _journal(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
             part.unlink(missing_ok=True)
+
+
+def _isolate_companion(profile: Profile, procs: dict[str, NodeProc]) -> None:
+    """emulation.isolate: the companion's CPUs are its own; everyone else (this process, the
+    router, included) runs on the rest, as when the companion is a separate computer."""
+    emu = profile.nodes.companion.emulation
+    if not emu.isolate or "companion" not in procs:
+        return
+    rest = os.sched_getaffinity(0) - set(emu.cpu_affinity)
+    if not rest:
+        raise RigError("nodes.companion.emulation.isolate: no CPU left for the other nodes")
+    for name, p in procs.items():
+        if name != "companion":
+            try:
+                os.sched_setaffinity(p.proc.pid, rest)
+            except OSError:
+                pass
+    os.sched_setaffinity(0, rest)
 
 
 def _raise_priority() -> None:

@@ -118,6 +118,8 @@ class MpcCfg:
     w_input: float = _f(0.1, "input weight", ge=0)
     w_input_rate: float = _f(10.0, "input rate weight", ge=0)
     solve_time_frac: float = _f(0.5, "solver time limit as a fraction of Ts", gt=0, le=1)
+    adaptive_rho: bool = _f(False, "OSQP re-tunes rho during solves (a refactorisation: an "
+                            "occasional long solve); off: the same cost every tick", )
     estimator: Literal["kalman", "history"] = _f(
         "kalman", "state estimate fed to the MPC: kalman (steady-state Kalman filter on the delay "
         "model, sensor noise std from `noise`) or history (raw measured outputs)")
@@ -134,8 +136,14 @@ class MpcCfg:
 @dataclass
 class EmulationCfg:
     cpu_affinity: list[int] = _f([], "CPUs the companion may run on (empty: any)")
+    isolate: bool = _f(False, "keep every other node (and the router) off the companion's "
+                       "cpu_affinity CPUs, as if the companion were its own computer")
     cpu_quota_percent: float = _f(0.0, "cgroup CPU quota, % of one core (0: none)", ge=0, le=100)
     slowdown: float = _f(1.0, "spin (slowdown - 1) x solve CPU time after each solve", ge=1, le=100)
+    basis: Literal["work", "cpu"] = _f(
+        "work", "what slowdown multiplies: work = solver iterations x this machine's low-percentile "
+        "CPU time per iteration (the slow CPU's cost of the same work); cpu = each solve's measured "
+        "CPU time (also multiplies this machine's jitter)")
 
 
 @dataclass
@@ -219,7 +227,7 @@ class LinkCfg:
 
 @dataclass
 class ExpectCfg:
-    verdict: Literal["any", "stable", "marginal", "unstable", "not_stable"] = _f(
+    verdict: Literal["any", "stable", "marginal", "unstable", "not_stable", "not_unstable"] = _f(
         "any", "verdict this run is expected to reach (exit 1 if not)")
 
 
@@ -367,6 +375,9 @@ def _check_cross_fields(p: Profile) -> None:
     mpc = p.nodes.companion.mpc
     if mpc.control_horizon_s > mpc.horizon_s:
         raise ProfileError("nodes.companion.mpc.control_horizon_s: must not exceed horizon_s")
+    emu = p.nodes.companion.emulation
+    if emu.isolate and not emu.cpu_affinity:
+        raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")
     for i, cpu in enumerate(p.nodes.companion.emulation.cpu_affinity):
         if cpu < 0:
             raise ProfileError(f"nodes.companion.emulation.cpu_affinity[{i}]: expected a CPU index >= 0, got {cpu}")

@@ -50,7 +50,8 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
     status = rec.get("fc/status")
     stats = rec.get("companion/stats")
     expected = prof.expect.verdict
-    ok = (expected == "any" or v.label == expected or (expected == "not_stable" and v.label != "stable"))
+    ok = (expected == "any" or v.label == expected or (expected == "not_stable" and v.label != "stable")
+          or (expected == "not_unstable" and v.label != "unstable"))
     summary = {
         "recording": str(rec.path),
         "profile": prof.name,

@@ -91,8 +91,9 @@ def load_sweep(path: Path) -> SweepCfg:
                    grid={str(k): list(v) for k, v in grid.items()}, figures=list(figs),
                    expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()}, path=path)
     for k, v in cfg.expect.items():
-        if v not in ("any", "stable", "marginal", "unstable", "not_stable"):
-            raise ProfileError(f"{path}: expect.{k}: expected stable, marginal, unstable, not_stable or any, got {v!r}")
+        if v not in ("any", "stable", "marginal", "unstable", "not_stable", "not_unstable"):
+            raise ProfileError(f"{path}: expect.{k}: expected stable, marginal, unstable, not_stable, "
+                               f"not_unstable or any, got {v!r}")
     labels = {label(p) for p in points(cfg)}
     for k in cfg.expect:
         if k not in labels:
@@ -243,7 +244,8 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
 
 
 def verdict_matches(verdict: str, want: str) -> bool:
-    return want == "any" or verdict == want or (want == "not_stable" and verdict != "stable")
+    return (want == "any" or verdict == want or (want == "not_stable" and verdict != "stable")
+            or (want == "not_unstable" and verdict != "unstable"))
 
 
 def _fmt(v: Any) -> str:

@@ -13,6 +13,8 @@ Rules, checked in this order (constants below, each with its reason):
   * crash: altitude below `CRASH_ALT_M` or tilt above `CRASH_TILT_DEG` at any time;
   * stale data: a gap between successive samples longer than `STALE_GAP_S`, or the trace
     ending more than `STALE_GAP_S` before `trace.expected_end_s`;
+  * lost control: at the end (last `SETTLE_HOLD_S`), velocity error above
+    `LOST_VEL_ERROR_MPS` or swing above `LOST_SWING_DEG`;
   * a growing oscillation after the step: `growth_rate` of the velocity error
     (vel_n - vel_ref) or of the swing angle above `GROWTH_RATE_LIMIT`, counting only half
     cycles above the noise floor (`VEL_NOISE_MPS`, `SWING_NOISE_DEG` amplitude).
@@ -23,7 +25,8 @@ Rules, checked in this order (constants below, each with its reason):
   * the swing does not settle: |swing| is not below `SWING_SETTLE_DEG` for the last
     `SETTLE_HOLD_S` of the run;
   * the swing is lightly damped: damping ratio below `MIN_DAMPING_RATIO` (a sustained,
-    barely decaying oscillation), judged only if the swing peak reached `SWING_SETTLE_DEG`;
+    barely decaying oscillation), judged only if the swing peak reached `SWING_SETTLE_DEG`
+    and the swing has not settled below it for good;
   * deadline misses on more than `MAX_DEADLINE_MISS_FRAC` of the controller ticks.
 
 **stable** otherwise.
@@ -80,6 +83,14 @@ MIN_DAMPING_RATIO = 0.05
 """Swing damping ratio below this is a lightly damped, sustained oscillation."""
 DAMPING_NOISE_DEG = 0.2
 """deg amplitude. Peaks smaller than this are ignored when fitting the swing damping."""
+SETTLED_PERCENTILE = 95.0
+"""%. "Settled by the end" for the velocity: this share of the last SETTLE_HOLD_S is inside
+the band (a few samples of ripple, e.g. from sensor noise through the loop, do not undo a
+settled step; a sustained oscillation does)."""
+LOST_VEL_ERROR_MPS = 1.0
+"""m/s. A velocity error this large at the end of a 1 m/s step is not a slow settle."""
+LOST_SWING_DEG = 30.0
+"""deg. A swing this large at the end is a payload out of control."""
 MAX_DEADLINE_MISS_FRAC = 0.05
 """Fraction of ticks. More misses than this and the controller is not running at its Ts."""
 
@@ -120,6 +131,7 @@ def verdict(trace: Trace, *, compute: ComputeMetrics | None = None) -> Verdict:
     out = Verdict("unstable", [], compute=compute)
     if finite:
         unstable += _check_growth(trace, out)
+        unstable += _check_lost_control(trace)
         marginal = _check_marginal(trace, out)
     else:
         marginal = []
@@ -229,6 +241,22 @@ def _max_amplitude(t: np.ndarray, y: np.ndarray, noise: float) -> float:
 # --------------------------------------------------------------------------- marginal
 
 
+def _check_lost_control(tr: Trace) -> list[str]:
+    """Far off at the end: the controller has lost the vehicle even if nothing crashed and
+    the oscillation is too irregular for a growth fit."""
+    tail = tr.t >= tr.t[-1] - SETTLE_HOLD_S
+    reasons = []
+    err = float(np.max(np.abs(tr.vel_n[tail] - tr.vel_ref[tail]))) if tail.any() else 0.0
+    sw = float(np.degrees(np.max(np.abs(tr.swing_n[tail])))) if tail.any() else 0.0
+    if err > LOST_VEL_ERROR_MPS:
+        reasons.append(f"lost control: velocity error {err:.2f} m/s in the last {SETTLE_HOLD_S:g} s "
+                       f"(limit {LOST_VEL_ERROR_MPS:g})")
+    if sw > LOST_SWING_DEG:
+        reasons.append(f"lost control: payload swing {sw:.1f} deg in the last {SETTLE_HOLD_S:g} s "
+                       f"(limit {LOST_SWING_DEG:g})")
+    return reasons
+
+
 def _check_marginal(tr: Trace, out: Verdict) -> list[str]:
     reasons: list[str] = []
     t_step, after = _after_step(tr)
@@ -241,14 +269,16 @@ def _check_marginal(tr: Trace, out: Verdict) -> list[str]:
         tr.t, tr.swing_n, t_step, settle_deg=SWING_SETTLE_DEG, noise_deg=DAMPING_NOISE_DEG
     )
     sw = out.swing
-    if not _settled_by_end(sw.settling_time_s, t_step, t_end):
+    settled = _settled_by_end(sw.settling_time_s, t_step, t_end)
+    if not settled:
         tail = np.degrees(np.abs(tr.swing_n[tr.t >= t_end - SETTLE_HOLD_S]))
         reasons.append(
             f"payload swing not below {SWING_SETTLE_DEG:g} deg by the end "
             f"(up to {tail.max():.1f} deg in the last {SETTLE_HOLD_S:g} s)"
         )
     if (
-        sw.damping_ratio is not None
+        not settled  # once below SWING_SETTLE_DEG for good, residual wiggles are not a swing
+        and sw.damping_ratio is not None
         and sw.damping_ratio < MIN_DAMPING_RATIO
         and sw.peak_deg >= SWING_SETTLE_DEG
     ):
@@ -281,10 +311,9 @@ def _check_velocity_settled(tr: Trace, t_step: float, t_end: float, out: Verdict
     else:
         band = VEL_BAND_MIN_MPS
         err = np.abs(tr.vel_n - tr.vel_ref)
-        hold = tr.t >= t_end - SETTLE_HOLD_S
-        if err[hold].max() <= band:
-            return []
     tail = err[tr.t >= t_end - SETTLE_HOLD_S]
+    if tail.size and np.percentile(tail, SETTLED_PERCENTILE) <= band:
+        return []  # inside the band but for a few samples of ripple
     return [
         f"velocity not settled within {band:.2f} m/s of the reference by the end "
         f"(error up to {tail.max():.2f} m/s in the last {SETTLE_HOLD_S:g} s)"

@@ -4,8 +4,10 @@ Three knobs (profile `nodes.companion.emulation`), applied by the companion node
 - `cpu_affinity`: pin the process to these CPUs (`os.sched_setaffinity`).
 - `cpu_quota_percent`: a CFS bandwidth limit through a cgroup (v2 `cpu.max`, or v1
   `cpu.cfs_quota_us`), where this machine lets us create one; otherwise a clear error.
-- `slowdown`: after each solve, spin for (slowdown - 1) x the solve's CPU time, so compute
-  costs `slowdown` times what it costs here. The solver's time limit is divided by the same
+- `slowdown`: after each solve, spin so that the solve costs `slowdown` times what it costs
+  here: by default times the *work* (iterations x calibrated CPU per iteration, `basis:
+  work`), or times the measured CPU time (`basis: cpu`, the literal design, which also
+  scales this machine's jitter). The solver's time limit is divided by the same
   factor, so the solver gives up when a slow CPU would have. Reported %CPU (the monitor's)
   and the solve times in `companion/stats` are then the emulated ones.
 """
@@ -14,8 +16,11 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from rig.errors import RigError
 from rig.profile import EmulationCfg
@@ -34,16 +39,41 @@ def spin_cpu(seconds: float) -> None:
         pass
 
 
+WORK_WINDOW = 200
+"""Solves over which the CPU time per solver iteration is calibrated (basis "work")."""
+WORK_PERCENTILE = 20.0
+"""The calibration takes this low percentile of CPU per iteration: what the work costs when
+this shared VM does not steal time or evict caches, i.e. the work itself."""
+
+
 @dataclass
 class Emulation:
     slowdown: float = 1.0
+    basis: str = "work"
     cgroup: Path | None = None
+    _per_iter: deque[float] = field(default_factory=lambda: deque(maxlen=WORK_WINDOW))
 
-    def after_solve(self, solve_cpu_s: float) -> float:
-        """Spin for the extra CPU a slower companion would need; return it (s)."""
-        extra = (self.slowdown - 1.0) * solve_cpu_s
-        spin_cpu(extra)
-        return extra
+    def emulated_cpu_s(self, solve_cpu_s: float, iterations: int) -> float:
+        """CPU time the slow companion spends on this solve.
+
+        basis "cpu": slowdown x the measured CPU time. That also multiplies this machine's own
+        jitter (a 2x hiccup here becomes 2x of a 55x slower solve). basis "work": slowdown x
+        iterations x the low-percentile CPU time per iteration seen so far here, so the slow
+        CPU's time depends on the work (iterations) as a real slower CPU's would, not on
+        this VM's noise."""
+        if self.basis == "cpu" or iterations <= 0:
+            return self.slowdown * solve_cpu_s
+        self._per_iter.append(solve_cpu_s / iterations)
+        c_ref = float(np.percentile(self._per_iter, WORK_PERCENTILE))
+        return self.slowdown * c_ref * iterations
+
+    def after_solve(self, solve_cpu_s: float, iterations: int = 0) -> float:
+        """Spin for the extra CPU a slower companion would need; return the emulated CPU (s)."""
+        if self.slowdown <= 1.0:
+            return solve_cpu_s
+        target = self.emulated_cpu_s(solve_cpu_s, iterations)
+        spin_cpu(target - solve_cpu_s)
+        return target
 
     def release(self) -> None:
         """Remove the cgroup (move ourselves back to the root first)."""
@@ -90,4 +120,4 @@ def apply_emulation(cfg: EmulationCfg, name: str) -> Emulation:
                            f"exist here (available: {sorted(avail)})")
         os.sched_setaffinity(0, cpus)
     group = _quota_cgroup(name, cfg.cpu_quota_percent) if cfg.cpu_quota_percent > 0 else None
-    return Emulation(slowdown=cfg.slowdown, cgroup=group)
+    return Emulation(slowdown=cfg.slowdown, basis=cfg.basis, cgroup=group)

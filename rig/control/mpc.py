@@ -134,6 +134,7 @@ class MpcConfig:
     max_iter: int = 4000
     polishing: bool = False
     check_termination: int = 10  # OSQP: check convergence every this many iterations
+    adaptive_rho: bool = True  # OSQP: re-tune rho (and refactorise) during a solve
     velocity_index: int = 0  # index of v_n in y
     swing_index: int = 1  # index of swing_n in y
     horizon_rounding_tol: float = 0.01  # max relative rounding error of a horizon
@@ -147,6 +148,7 @@ class MpcConfig:
             "polishing": bool(self.polishing),
             "warm_starting": bool(self.warm_start),
             "check_termination": int(self.check_termination),
+            "adaptive_rho": bool(self.adaptive_rho),
         }
         if self.solve_time_limit_frac > 0:
             s["time_limit"] = float(self.solve_time_limit_frac * self.ts_s)

@@ -115,7 +115,8 @@ def mpc_config(profile: Profile) -> MpcConfig:
                      formulation=m.formulation, solve_time_limit_frac=m.solve_time_frac / slow,
                      estimator=m.estimator, disturbance_model=m.disturbance_model,
                      disturbance_gain=m.disturbance_gain, meas_std=meas,
-                     proc_std=tuple(float(x) for x in m.proc_std), dist_std=m.dist_std)
+                     proc_std=tuple(float(x) for x in m.proc_std), dist_std=m.dist_std,
+                     adaptive_rho=m.adaptive_rho)
 
 
 class MpcCompanion:
@@ -132,9 +133,8 @@ class MpcCompanion:
     def update(self, odom: VehicleOdometry, r_mps: float, t_s: float) -> CompanionOutput:
         w0 = time.perf_counter()
         out = self.mpc.update(int(t_s * 1e9), [odom.velocity[0], odom.swing_n], r_mps)
-        self.emulation.after_solve(out.solve_cpu_s)
-        wall = out.solve_wall_s + (time.perf_counter() - w0 - out.solve_wall_s)  # incl. emulation
-        cpu = out.solve_cpu_s * self.emulation.slowdown
+        cpu = self.emulation.after_solve(out.solve_cpu_s, out.iterations)
+        wall = time.perf_counter() - w0  # the whole controller update, emulation included
         sp = TrajectorySetpoint(acceleration=[out.u, None, None])
         obj = out.objective if math.isfinite(out.objective) else 0.0
         return CompanionOutput(setpoint=sp, u=[out.u], status=out.status, iterations=out.iterations,

@@ -1,0 +1,20 @@
+# The MPC step on an emulated slower companion (thesis: a Jetson Nano at 82.8 % CPU for
+# q = 50, Ts = 30 ms). Each solve is made `slowdown` times as costly: the companion spins
+# after the solve until it has used slowdown x (iterations x this machine's low-percentile
+# CPU per iteration) (`basis: work`), and the solver's time limit is divided by the factor,
+# so it gives up when the slow CPU would. The companion runs alone on CPU 1 (`isolate`),
+# everything else on CPU 0, as if it were its own computer. slowdown 40 makes the q = 50
+# solve ~20 ms (median, measured in companion/stats on the 2-core development machine);
+# the companion then uses ~64 % of its core at Ts = 30 ms and ~95 % at Ts = 20 ms.
+name: companion_slow
+duration_s: 20
+seed: 1
+payload: {kind: single, mass_kg: 0.2, length_m: 0.5, damping_nms: 0.003}
+scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
+nodes:
+  companion:
+    controller: mpc
+    ts_s: 0.03
+    mpc: {q: 50, method: dmdc, formulation: condensed, solve_time_frac: 1.0}
+    emulation: {slowdown: 40, basis: work, cpu_affinity: [1], isolate: true}
+expect: {verdict: stable}
