@@ -25,6 +25,19 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 PIPELINE = ("sim", "fc", "monitor", "recorder")
 
 
+def sleep_jitter(n: int = 2000, period_s: float = 0.0025) -> dict[str, float]:
+    """The machine's own floor: how late a bare `time.sleep(2.5 ms)` wakes (ms). Every
+    latency figure of the rig sits on top of this; it is measured in the same run."""
+    late = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        time.sleep(period_s)
+        late.append((time.perf_counter() - t0 - period_s) * 1e3)
+    p = np.percentile(late, [50, 99, 99.9])
+    return {"sleep_late_p50_ms": float(p[0]), "sleep_late_p99_ms": float(p[1]),
+            "sleep_late_p999_ms": float(p[2])}
+
+
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes; the issue-2 budgets checked on it."""
     from rig.launch import LaunchOptions, launch  # noqa: PLC0415
@@ -43,7 +56,9 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     total = sum(v for v in cpu.values() if v is not None)
     sta = s["state_to_actuator_ms"]
     gaps = sum(t["gaps"] for t in s["topics"].values())
+    floor = sleep_jitter()
     result = {
+        **floor,
         "duration_s": duration_s, "exit_code": res.exit_code,
         "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": 60.0,
         "state_to_actuator_p50_ms": sta["p50"], "state_to_actuator_p99_ms": sta["p99"],
@@ -57,6 +72,8 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
         ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms (budget p99 < 2 ms)"),
         (f"sim real-time factor over {duration_s:g} s", f"{s['realtime_factor']:.5f} (budget within 1 %)"),
         ("seq gaps in the recording", str(gaps)),
+        ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
+         f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
     ])
     _write(out, "bench_rig.json", result)
     return result
@@ -99,6 +116,7 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str,
         time.sleep(0.5)
         done.set()
         th.join(timeout=2)
+    floor = sleep_jitter()
     recv = np.diff(np.asarray(got, dtype=float)) / 1e6
     n = min(len(recv), len(expected))
     ierr = np.abs(recv[:n] - expected[:n])
@@ -107,13 +125,15 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str,
               "sender_interval_error_p99_ms": st.interval_error_p99_ms,
               "subscriber_interval_error_p50_ms": float(np.percentile(ierr, 50)),
               "subscriber_interval_error_p99_ms": float(np.percentile(ierr, 99)),
-              "budget_p99_ms": 1.0}
+              "budget_p99_ms": 1.0, **floor}
     _print(result, [
         ("messages sent / received", f"{st.messages} / {len(got)}"),
         ("interval error at the sender p50 / p99", f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
         ("interval error at a subscriber p50 / p99",
          f"{result['subscriber_interval_error_p50_ms']:.3f} / {result['subscriber_interval_error_p99_ms']:.3f} ms "
          "(budget p99 < 1 ms)"),
+        ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
+         f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
     ])
     _write(out, "bench_replay.json", result)
     return result

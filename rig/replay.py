@@ -14,6 +14,7 @@ solve time and CPU can be compared across machines, q, formulations or emulation
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,19 @@ def replay_bus(path: str | Path, bus: Any, *, speed: float = 1.0, topics: list[s
         raise RecordingError(f"--speed: expected a number > 0, got {speed:g}")
     msgs = _schedule(Path(path), topics)
     t_first = msgs[0][1]
+    # Zenoh's threads take the GIL to deliver samples; by default a thread waits up to 5 ms
+    # to get it back, which would show up as whole-period send errors. 0.2 ms keeps the
+    # schedule; restored on return.
+    old_switch = sys.getswitchinterval()
+    sys.setswitchinterval(0.0002)
+    try:
+        return _replay(msgs, t_first, bus, speed, loop, max_loops, stop)
+    finally:
+        sys.setswitchinterval(old_switch)
+
+
+def _replay(msgs: list[tuple[str, int, bytes]], t_first: int, bus: Any, speed: float, loop: bool,
+            max_loops: int, stop: Any) -> ReplayStats:
     errors: list[int] = []
     sent_at: list[int] = []
     sched: list[int] = []
