@@ -6,6 +6,7 @@ the caption for comparison, never drawn as if they were this rig's data.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,8 @@ def _key(rows: list[dict[str, Any]], suffix: str) -> str | None:
 
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
-    fig.tight_layout()
+    if not fig.texts:
+        fig.tight_layout()
     fig.savefig(path, dpi=120)
     return path
 
@@ -55,8 +57,9 @@ def _xy_plot(rows, xkey, ycols, ylabel, title, path, *, xscale=1.0, xlabel=None,
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     if caption:
-        fig.text(0.01, 0.01, caption + "   (marker colour: verdict green stable / orange marginal / red unstable)",
-                 fontsize=7)
+        text = caption + " (markers: verdict, green stable / orange marginal / red unstable)"
+        fig.text(0.01, 0.005, textwrap.fill(text, 110), fontsize=7, va="bottom")
+        fig.tight_layout(rect=(0, 0.06, 1, 1))
     return _save(fig, path)
 
 
