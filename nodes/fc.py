@@ -166,7 +166,8 @@ def run(ctx: NodeContext) -> None:
     bus.announce()
     while not ctx.stopping:
         ctx.beat()
-        reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0)
+        if reporter.due():  # not every sample: this loop runs at 250 Hz
+            reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0)
         state = states.wait(timeout=0.2)
         if state is None:
             continue

@@ -36,10 +36,17 @@ class BadInputReporter:
         self.ctx = ctx
         self.every_s = every_s
         self._last = 0.0
+        self._checked = 0.0
         self._sent: dict[str, dict[str, int]] = {}
+
+    def due(self) -> bool:
+        """Whether a `maybe` call could publish now (so a hot loop builds the counts only
+        every `every_s`)."""
+        return time.monotonic() - self._checked >= self.every_s
 
     def maybe(self, counts: dict[str, dict[str, int]], stamp_ns: int = 0, force: bool = False) -> None:
         now = time.monotonic()
+        self._checked = now
         if counts == self._sent or (not force and now - self._last < self.every_s):
             return
         self._last = now
