@@ -137,6 +137,28 @@ class _MavlinkSide:
             io.close()
 
 
+def odometry_msg(t_ns: int, est: PlantState) -> VehicleOdometry:
+    """What the fc sends the companion: its estimate and the cable-angle sensor."""
+    return VehicleOdometry(stamp_ns=t_ns, position=est.pos_ned.tolist(), q=est.quat.tolist(),
+                           velocity=est.vel_ned.tolist(), angular_velocity=est.omega_frd.tolist(),
+                           swing_n=est.swing_n, swing_e=est.swing_e)
+
+
+def acc_setpoint_msg(t_ns: int, fc: FlightController) -> AccSetpoint:
+    """The acceleration setpoint the velocity loop applied (the identification input)."""
+    st = fc.status()
+    return AccSetpoint(stamp_ns=t_ns, acceleration=st.acc_sp.tolist(),
+                       velocity_setpoint=np.nan_to_num(st.vel_sp).tolist(), thrust=st.thrust,
+                       source=st.mode.value)
+
+
+def status_msg(t_ns: int, fc: FlightController, bad_messages: int) -> FcStatus:
+    st = fc.status()
+    return FcStatus(stamp_ns=t_ns, nav_state=st.mode.value, armed=st.armed, failsafe=st.failsafe,
+                    offboard_active=st.mode in (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL),
+                    rejected_setpoints=sum(st.rejected.values()), bad_messages=bad_messages)
+
+
 def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     bus = ctx.bus
@@ -189,16 +211,10 @@ def run(ctx: NodeContext) -> None:
         motors = fc.update(t_ns, Estimate(est.pos_ned, est.vel_ned, est.quat, est.omega_frd))
         pub_act.put(ActuatorMotors(stamp_ns=t_ns, control=motors.tolist(), state_seq=state.seq))
         if k % odom_every == 0:
-            pub_odom.put(VehicleOdometry(stamp_ns=t_ns, position=est.pos_ned.tolist(), q=est.quat.tolist(),
-                                         velocity=est.vel_ned.tolist(),
-                                         angular_velocity=est.omega_frd.tolist(),
-                                         swing_n=est.swing_n, swing_e=est.swing_e))
+            pub_odom.put(odometry_msg(t_ns, est))
         k += 1
         if fc._last_vel_ns != last_vel:  # the velocity loop ran on this sample
-            st = fc.status()
-            pub_acc.put(AccSetpoint(stamp_ns=t_ns, acceleration=st.acc_sp.tolist(),
-                                    velocity_setpoint=np.nan_to_num(st.vel_sp).tolist(),
-                                    thrust=st.thrust, source=st.mode.value))
+            pub_acc.put(acc_setpoint_msg(t_ns, fc))
         events = fc.pop_events()
         for ev in events:
             ctx.event(ev.kind, ev.detail, stamp_ns=ev.t_ns)
@@ -206,12 +222,7 @@ def run(ctx: NodeContext) -> None:
             mav.send(t_ns, est, events)
         if t_ns - last_status_ns >= status_every_ns:
             last_status_ns = t_ns
-            st = fc.status()
-            pub_status.put(FcStatus(stamp_ns=t_ns, nav_state=st.mode.value, armed=st.armed,
-                                    failsafe=st.failsafe,
-                                    offboard_active=st.mode in (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL),
-                                    rejected_setpoints=sum(st.rejected.values()),
-                                    bad_messages=sum(bus.bad_counts().values())))
+            pub_status.put(status_msg(t_ns, fc, sum(bus.bad_counts().values())))
     reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0, force=True)
     if mav is not None:
         mav.close()

@@ -76,10 +76,6 @@ class LaunchResult:
     failures: list[str] = field(default_factory=list)  # every node failure seen, one line each
 
 
-class _Interrupted(Exception):
-    pass
-
-
 def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: LaunchOptions,
                 zenoh_config: str) -> NodeProc:
     log_path = run_dir / "logs" / f"{name}.log"
@@ -190,11 +186,8 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             result.pids[name] = p.proc.pid
             return p
 
-        _supervise(profile, procs, opts, result, interrupted, clock, stats, mon, start_pub, say, t_start,
+        _supervise(profile, procs, opts, result, interrupted, clock, stats, mon, say, t_start,
                    events=events, restart=restart, journal=run_dir / "logs" / "rig.log")
-        return result
-    except _Interrupted:
-        result.exit_code, result.reason = EXIT_NODE_FAILED, "interrupted"
         return result
     finally:
         stop_nodes(procs, opts.grace_s)
@@ -289,7 +282,7 @@ def _journal(path: Path | None, line: str) -> None:
 
 
 def _supervise(profile: Profile, procs: dict[str, NodeProc], opts: LaunchOptions, result: LaunchResult,
-               interrupted: dict[str, bool], clock, stats, mon, start_pub, say, t_start: float,
+               interrupted: dict[str, bool], clock, stats, mon, say, t_start: float,
                events=None, restart=None, journal: Path | None = None) -> None:
     """Watch the run. A node's death is seen within one loop (50 ms) and handled by the
     profile's `supervise` policy: restart (on-failure), continue, or (default) end the run

@@ -22,13 +22,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from nodes.fc import fc_params, to_plant_state, to_setpoint
+from nodes.fc import acc_setpoint_msg, fc_params, odometry_msg, status_msg, to_plant_state, to_setpoint
 from nodes.sim import build_plant, state_msgs
 from rig import __version__
 from rig.control.companion import make_controller
-from rig.control.px4 import Estimate, FlightController, Mode
-from rig.messages import (AccSetpoint, ActuatorMotors, CompanionStats, FcStatus, Message, SimClock,
-                          VehicleOdometry, encode)
+from rig.control.px4 import Estimate, FlightController
+from rig.messages import ActuatorMotors, CompanionStats, Message, SimClock, VehicleOdometry, encode
 from rig.physics import SensorNoise
 from rig.profile import Profile, to_dict
 from rig.record import McapRecorder
@@ -103,25 +102,16 @@ def run_lockstep(profile: Profile, run_dir: Path, *, compute_delay: bool = True,
                 out.put("fc/actuators", ActuatorMotors(stamp_ns=t_ns, control=cmd.tolist(),
                                                        state_seq=state.seq))
                 if k_state % odom_every == 0:
-                    odom = VehicleOdometry(stamp_ns=t_ns, position=est.pos_ned.tolist(), q=est.quat.tolist(),
-                                           velocity=est.vel_ned.tolist(), angular_velocity=est.omega_frd.tolist(),
-                                           swing_n=est.swing_n, swing_e=est.swing_e)
+                    odom = odometry_msg(t_ns, est)
                     out.put("fc/odometry", odom)
                 k_state += 1
                 if fc._last_vel_ns != last_vel:
-                    st = fc.status()
-                    out.put("fc/acc_setpoint", AccSetpoint(stamp_ns=t_ns, acceleration=st.acc_sp.tolist(),
-                                                           velocity_setpoint=np.nan_to_num(st.vel_sp).tolist(),
-                                                           thrust=st.thrust, source=st.mode.value))
+                    out.put("fc/acc_setpoint", acc_setpoint_msg(t_ns, fc))
                 for ev in fc.pop_events():
                     out.put("fc/event", _event(ev))
                 if t_ns - last_status >= status_ns:
                     last_status = t_ns
-                    st = fc.status()
-                    out.put("fc/status", FcStatus(stamp_ns=t_ns, nav_state=st.mode.value, armed=st.armed,
-                                                  failsafe=st.failsafe,
-                                                  offboard_active=st.mode in (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL),
-                                                  rejected_setpoints=sum(st.rejected.values()), bad_messages=0))
+                    out.put("fc/status", status_msg(t_ns, fc, bad_messages=0))
             # companion: every Ts of sim time (later if the last solve overran)
             if t_ns >= next_tick_ns and odom is not None:
                 r = reference(t_ns / 1e9)
