@@ -7,8 +7,10 @@ the native binding: its wheel ships libmavsdk, no separate server). Timeouts fai
 
 Tolerances for "same behaviour as over Zenoh" (PID velocity step, 1 m/s North at t = 3 s):
 rise time +-0.15 s, overshoot +-6 percentage points, payload swing peak +-2 deg, RMS error
-after settling +-0.02 m/s (when both settled within the run); the verdict must be the same. They cover run-to-run scatter of
-the real-time rig (sensor noise is seeded, but scheduling is not).
+after settling +-0.02 m/s (when both settled within the run); the verdict must be the same, except
+that the PID's all-but-undamped swing may be "marginal" in one run and "unstable" in another if
+the swing damping ratios agree within 0.02 (see `_same_undamped_swing`). They cover run-to-run
+scatter of the real-time rig (sensor noise is seeded, but scheduling is not).
 """
 
 from __future__ import annotations
@@ -257,7 +259,8 @@ def _run_dir(out: Path) -> Path:
 def _metrics(run_dir: Path) -> dict:
     s = json.loads((run_dir / "summary.json").read_text())
     return {"verdict": s["verdict"], "rise": s["step"]["rise_time_s"], "overshoot": s["step"]["overshoot_pct"],
-            "rms": s["step"]["rms_error_after_settling"], "swing_peak": s["swing"]["peak_deg"]}
+            "rms": s["step"]["rms_error_after_settling"], "swing_peak": s["swing"]["peak_deg"],
+            "damping": s["swing"]["damping_ratio"]}
 
 
 def _close(a: dict, b: dict) -> list[str]:
@@ -271,9 +274,19 @@ def _close(a: dict, b: dict) -> list[str]:
             tol = max(tol, 0.1 * a[key])
         if a[key] is None or b[key] is None or abs(a[key] - b[key]) > tol:
             bad.append(f"{key}: {a[key]} vs {b[key]} (tolerance {tol})")
-    if a["verdict"] != b["verdict"]:
+    if a["verdict"] != b["verdict"] and not _same_undamped_swing(a, b):
         bad.append(f"verdict {a['verdict']} vs {b['verdict']}")
     return bad
+
+
+def _same_undamped_swing(a: dict, b: dict) -> bool:
+    """The PID leaves the swing all but undamped (damping ratio ~0): its verdict sits on the
+    growth limit (0.05 1/s, a damping ratio of -0.01 at 0.8 Hz) and sensor noise tips a 14 s
+    run to "marginal" or "unstable". Neither is "stable", and if the damping ratios agree within
+    0.02 (the scatter of a fit over ~8 noisy swing peaks) the two runs behave the same."""
+    if "stable" in (a["verdict"], b["verdict"]) or a["damping"] is None or b["damping"] is None:
+        return False
+    return abs(a["damping"] - b["damping"]) <= 0.02
 
 
 # ------------------------------------------------------------------------ integration: clients
