@@ -15,7 +15,10 @@ nodes:
     # Estimator: steady-state Kalman filter on the delay model with an input (acceleration)
     # disturbance (MpcCfg defaults estimator=kalman, disturbance_model=input): with the
     # default sensor noise the raw-history estimator leaves a ~1.6 Hz, poorly damped loop.
-    # Weights: the thesis's. Their velocity rise time is ~2.1 s (2x the PID's, also
-    # noise-free); w_velocity 3-4 brings it to ~1.45-1.6 s at the cost of a lightly damped
-    # residual swing on some seeds (see tests/test_mpc_closed_loop.py).
+    # Weights: the thesis's (velocity 1.5, swing rate 15, input 0.1, input rate 10) except
+    # the velocity weight, 3.75 here (MpcCfg's default), with a Kalman that trusts the model
+    # more (proc_std [0.001, 0.0005]). With the thesis's 1.5 the velocity rises ~2.0x slower
+    # than the PID's (profiles/step_mpc_thesis.yaml); 3.75 rises ~1.45x slower with the swing
+    # RMS ~36 % of the PID's (lockstep, 4 training seeds x 3 flight seeds: README, "MPC tuning").
+    # A higher swing-rate weight or a lower input-rate weight leaves a sustained swing.
     mpc: {q: 50, method: dmdc, formulation: condensed, horizon_s: 8.0, control_horizon_s: 4.0}

@@ -112,7 +112,8 @@ class MpcCfg:
     formulation: Literal["condensed", "sparse"] = _f("condensed", "QP formulation")
     horizon_s: float = _f(8.0, "prediction horizon, s", gt=0, le=60)
     control_horizon_s: float = _f(4.0, "control horizon, s", gt=0, le=60)
-    w_velocity: float = _f(1.5, "velocity error weight", ge=0)
+    w_velocity: float = _f(3.75, "velocity error weight (the thesis: 1.5; see profiles/step_mpc.yaml)",
+                           ge=0)
     w_swing_rate: float = _f(15.0, "swing rate weight", ge=0)
     w_swing: float = _f(0.0, "swing angle weight", ge=0)
     w_input: float = _f(0.1, "input weight", ge=0)
@@ -128,7 +129,7 @@ class MpcCfg:
         "kalman), outputs or velocity (on the newest output rows)")
     dist_std: float = _f(0.003, "kalman: per-step random-walk std of the disturbance "
                          "(m/s^2 for input): how fast the bias estimate may move", gt=0)
-    proc_std: list[float] = _f([0.002, 0.001], "kalman: model one-step error std per step "
+    proc_std: list[float] = _f([0.001, 0.0005], "kalman: model one-step error std per step "
                                "[v m/s, swing rad] (model mismatch)")
     disturbance_gain: float = _f(0.1, "history: gain L of the disturbance update", gt=0, le=1)
 

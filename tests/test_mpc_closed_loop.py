@@ -11,7 +11,8 @@ Criteria (issue 4), MPC vs PID, each with its tolerance stated where it is asser
   * payload settling (below 1 deg) at least twice as fast (the PID usually never settles
     within the 15 s after the step: then its settling time counts as 15 s);
   * peak payload angle no higher;
-  * velocity rise time <= 1.5 x the PID's;
+  * velocity rise time <= 1.5 x the PID's (with this rig's velocity weight, 3.75: the
+    thesis's 1.5 rises ~2x slower, see test_thesis_weights_damp_the_swing_but_rise_slower);
   * velocity settled inside the verdict's band (2 % of the step, at least 0.05 m/s) by the end;
   * verdict stable.
 The verdict is judged on the dynamics: lockstep with compute_delay=False keeps the run
@@ -85,16 +86,25 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
     assert mpc.swing.settling_time_s <= 0.5 * pid_settle, (mpc.swing.settling_time_s, pid_settle)
     # Peak angle no higher (measured ~3 deg vs ~13 deg).
     assert mpc.swing.peak_deg <= pid.swing.peak_deg
-    # Velocity: settled in the band by the end; rise time: a regression guard at 2.3x the
-    # PID's (measured ~2.0x with the thesis weights; issue 4's 1.5x: see the xfail below).
+    # Velocity: settled in the band by the end, and rising at most 1.5x slower than the PID
+    # (measured 1.41-1.47x over 4 training seeds x 3 flight seeds; deterministic in lockstep).
     assert mpc.step.settled and mpc.step.settling_time_s is not None
     assert mpc.step.rise_time_s is not None and pid.step.rise_time_s is not None
-    assert mpc.step.rise_time_s <= 2.3 * pid.step.rise_time_s, (mpc.step.rise_time_s,
+    assert mpc.step.rise_time_s <= 1.5 * pid.step.rise_time_s, (mpc.step.rise_time_s,
                                                                 pid.step.rise_time_s)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 4's rise time (<= 1.5x PID) needs a higher "
-                   "velocity weight than the thesis's 1.5 (see profiles/step_mpc.yaml)")
-def test_mpc_rise_time_within_1p5x_pid(flights: dict) -> None:
-    mpc, pid = flights[SEEDS[0]]
-    assert mpc.step.rise_time_s <= 1.5 * pid.step.rise_time_s
+def test_thesis_weights_damp_the_swing_but_rise_slower(flights: dict, model_file: Path,
+                                                       tmp_path: Path) -> None:
+    """profiles/step_mpc_thesis.yaml (the thesis's velocity weight 1.5) damps the swing too, but
+    its velocity rises slower than with step_mpc's 3.75 (measured ~2.0x the PID's against
+    ~1.45x): the reason the rig's default departs from the thesis (README, "MPC tuning")."""
+    tuned, pid = flights[SEEDS[0]]
+    thesis = _fly("step_mpc_thesis", tmp_path / "thesis",
+                  [f"seed={SEEDS[0]}", f"nodes.companion.mpc.model={model_file}"])
+    # not "stable" on every seed: its velocity can still be settling at the end of the run
+    # (3 of 12 lockstep flights in benchmarks/mpc_tuning.py are marginal for that reason)
+    assert thesis.label != "unstable", thesis.reasons
+    assert thesis.swing.rms_deg <= 0.40 * pid.swing.rms_deg
+    assert thesis.step.rise_time_s > 1.2 * tuned.step.rise_time_s, (thesis.step.rise_time_s,
+                                                                    tuned.step.rise_time_s)

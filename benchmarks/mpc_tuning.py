@@ -1,0 +1,98 @@
+"""MPC tuning against issue 4's bars, over training flights and flight seeds (lockstep).
+
+    python benchmarks/mpc_tuning.py          # ~4 min on 2 cores
+    python benchmarks/mpc_tuning.py --train-seeds 7 --seeds 1 2
+
+For each training seed, profiles/train_pid.yaml is flown in lockstep and identified (DMDc,
+q = 50, Ts = 30 ms). Each MPC tuning then flies profiles/step_mpc.yaml on every flight seed
+against profiles/step_pid.yaml on the same seed, with instant compute (the dynamics only:
+deadlines are a real-time matter). Prints, per tuning, the range over all (training, flight)
+pairs of: rise time / PID's (bar <= 1.5), swing RMS over the 10 s after the step / PID's
+(bar <= 0.40), peak swing, swing settling below 1 deg (bar: half the PID's, which never
+settles in 15 s), velocity settling, and the verdicts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from rig.analysis.extract import trace_from_recording  # noqa: E402
+from rig.analysis.verdict import Verdict, verdict  # noqa: E402
+from rig.lockstep import run_lockstep  # noqa: E402
+from rig.profile import load_profile  # noqa: E402
+from rig.record import load_recording  # noqa: E402
+from rig.sysid.workflow import identify  # noqa: E402
+
+TUNINGS = {
+    "thesis (step_mpc_thesis)": ["w_velocity=1.5", "proc_std=[0.002,0.001]"],
+    "w_velocity 3": ["w_velocity=3"],
+    "rig default (step_mpc)": [],
+    "w_velocity 4": ["w_velocity=4"],
+    "w_velocity 3.75, swing rate 20": ["w_swing_rate=20"],
+    "w_velocity 3.75, input rate 5": ["w_input_rate=5"],
+}
+
+
+def fly(name: str, sets: list[str], out: Path) -> Verdict:
+    rec = run_lockstep(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out,
+                       compute_delay=False)
+    tr = trace_from_recording(load_recording(rec))
+    return verdict(dataclasses.replace(tr, deadline_met=np.ones_like(tr.deadline_met)))
+
+
+def span(xs: list[float], fmt: str) -> str:
+    lo, hi = f"{min(xs):{fmt}}", f"{max(xs):{fmt}}"
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--train-seeds", type=int, nargs="+", default=[7, 8, 9, 10])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="mpc_tuning_") as tmp:
+        d = Path(tmp)
+        models = []
+        for ts in args.train_seeds:
+            rec = run_lockstep(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}"]),
+                               d / f"train{ts}", compute_delay=False)
+            models.append(d / f"model{ts}.npz")
+            identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=models[-1], plot=False)
+        pid = {s: fly("step_pid", [f"seed={s}"], d / f"pid{s}") for s in args.seeds}
+        print("| tuning | rise / PID | swing RMS / PID | peak swing | swing settles | velocity settles | verdicts |")
+        print("|---|---|---|---|---|---|---|")
+        for name, extra in TUNINGS.items():
+            rise, rms, peak, sst, vst, labels = [], [], [], [], [], []
+            for m in models:
+                for s in args.seeds:
+                    sets = [f"seed={s}", f"nodes.companion.mpc.model={m}",
+                            *(f"nodes.companion.mpc.{x}" for x in extra)]
+                    v, p = fly("step_mpc", sets, d / f"mpc{len(labels)}"), pid[s]
+                    rise.append(v.step.rise_time_s / p.step.rise_time_s)
+                    rms.append(v.swing.rms_deg / p.swing.rms_deg)
+                    peak.append(v.swing.peak_deg)
+                    sst.append(v.swing.settling_time_s or np.inf)
+                    vst.append(v.step.settling_time_s if v.step.settled else np.inf)
+                    labels.append(v.label)
+            verdicts = ", ".join(f"{labels.count(k)} {k}" for k in ("stable", "marginal", "unstable")
+                                 if labels.count(k))
+            print(f"| {name} | {span(rise, '.2f')} | {span(rms, '.2f')} | {span(peak, '.1f')} deg "
+                  f"| {span(sst, '.1f')} s | {span(vst, '.1f')} s | {verdicts} |", flush=True)
+        print(f"\nPID: rise {span([p.step.rise_time_s for p in pid.values()], '.2f')} s, swing RMS "
+              f"{span([p.swing.rms_deg for p in pid.values()], '.2f')} deg, peak "
+              f"{span([p.swing.peak_deg for p in pid.values()], '.1f')} deg, swing settles: "
+              f"{'never' if all(p.swing.settling_time_s is None for p in pid.values()) else 'sometimes'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
