@@ -27,6 +27,8 @@ sys.path.insert(0, str(REPO))
 
 from rig.record import load_recording  # noqa: E402
 
+NODES = ("sim", "fc", "companion", "monitor", "recorder")
+
 
 def main() -> int:
     ap = argparse.ArgumentParser()
@@ -44,7 +46,8 @@ def main() -> int:
     if cp.returncode not in (0, 1):
         print(cp.stderr[-3000:])
         return 1
-    rec = load_recording(run_dir)
+    # only what is checked: a 30 min recording holds ~12 M messages
+    rec = load_recording(run_dir, topics=[*(f"monitor/{n}" for n in NODES), "companion/stats"])
     s = json.loads((run_dir / "summary.json").read_text())
     ok = True
     print(f"run {run_dir}: {s['sim_time_s']:.0f} s sim, verdict {s['verdict']}")

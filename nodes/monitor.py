@@ -157,11 +157,17 @@ def run(ctx: NodeContext) -> None:
                 tracked[hb.node] = _Tracked(hb.node, hb.pid)
             except psutil.NoSuchProcess:
                 pass
+        # Sample every process first, then publish back to back: a put into an idle
+        # session wakes zenoh's sender thread, and interleaving puts with sampling woke it
+        # once per node (40 % of the monitor's own CPU was in Publisher.put).
+        samples = []
         for name, t in list(tracked.items()):
             stats = sample(t, total_mem)
             if stats is None:
                 del tracked[name]
-                continue
+            else:
+                samples.append((name, stats))
+        for name, stats in samples:
             pub = pubs.get(name)
             if pub is None:
                 pub = pubs[name] = ctx.bus.publisher(f"monitor/{name}", ProcessStats)

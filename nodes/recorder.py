@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import queue
+import time
 
 import msgspec
 import yaml
@@ -25,6 +26,11 @@ from rig.sysinfo import git_commit, host_facts
 
 QUARANTINE = "_quarantine/"
 QUARANTINE_MAX_BYTES = 64 * 1024
+POLL_S = 0.02
+"""The recorder drains its inbox every 20 ms instead of waking on each message: each
+sample is stamped with its receive time in the bus callback (the MCAP log time), so the
+batching changes no timestamp, and ~1300 wake-ups a second become 50 (a wake-up costs
+tens of microseconds of CPU on a VM)."""
 
 
 def classify(topic: str, payload: bytes, gate: SeqGate) -> str:
@@ -73,25 +79,21 @@ def run(ctx: NodeContext) -> None:
             rec.write(topic, data, log_time_ns=sample.recv_ns,
                       publish_time_ns=_sent_ns(data, sample.recv_ns))
 
+        def drain() -> None:
+            while True:
+                try:
+                    write(inbox.get_nowait())
+                except queue.Empty:
+                    return
+
         ctx.bus.announce()
         while not ctx.stopping:
-            try:
-                sample = inbox.get(timeout=0.2)
-            except queue.Empty:
-                rec.maybe_flush()
-                ctx.beat()
-                reporter.maybe(rejected)
-                continue
-            write(sample)
+            time.sleep(POLL_S)
+            drain()
+            rec.maybe_flush()
             ctx.beat()
             reporter.maybe(rejected)
-        # Drain what arrived before the stop, then finish (index + rename).
-        while True:
-            try:
-                sample = inbox.get_nowait()
-            except queue.Empty:
-                break
-            write(sample)
+        drain()  # what arrived before the stop, then finish (index + rename)
         if rejected:
             log(f"quarantined: {rejected}")
             # also in the file itself: the recorder cannot record its own last event

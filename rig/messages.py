@@ -270,8 +270,13 @@ TOPICS["mavlink/*"] = LinkStats
 TOPICS["companion/odometry"] = VehicleOdometry  # what the companion got over the link
 
 
+@lru_cache(maxsize=4096)
 def type_for_topic(topic: str) -> type[Message] | None:
-    """The message type of a topic, or None if the rig does not know it."""
+    """The message type of a topic, or None if the rig does not know it.
+
+    Cached: the recorder asks for every message it receives (~1300 a second), and wildcard
+    topics (`monitor/<node>`, `<node>/heartbeat`) would otherwise scan every pattern. TOPICS
+    is complete once this module is imported. Bounded, since fuzzed keys are unbounded."""
     if topic in TOPICS:
         return TOPICS[topic]
     parts = topic.split("/")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import subprocess
+import time
 from pathlib import Path
 
 import psutil
@@ -48,19 +49,22 @@ def host_facts() -> dict[str, str]:
 
 
 def process_cpu_ns(pid: int) -> int | None:
-    """CPU time a process has used, in ns, summed over its threads.
+    """CPU time a process has used, in ns, over all its threads (exited ones included).
 
-    From /proc/<pid>/task/*/schedstat (ns resolution) rather than the 10 ms clock ticks
-    psutil reads, so 20 ms samples are not quantized to 0/50/100 %. None if unavailable.
+    Read from the process's CPU-time clock (clock_gettime on the clock id of
+    clock_getcpuclockid(pid): the kernel's per-thread-group sum of sched run time, ns
+    resolution), not from psutil's 10 ms clock ticks, so 20 ms samples are not quantized
+    to 0/50/100 %. One syscall: summing /proc/<pid>/task/*/schedstat cost ~8 file reads
+    per sample and lost the CPU time of threads that had exited. None if the process is
+    gone (or not visible from this pid namespace).
     """
-    total = 0
     try:
-        for task in os.scandir(f"/proc/{pid}/task"):
-            try:
-                with open(f"{task.path}/schedstat", "rb") as f:
-                    total += int(f.read().split()[0])
-            except (OSError, ValueError, IndexError):
-                continue
+        return time.clock_gettime_ns(_process_cpu_clock(pid))
     except OSError:
         return None
-    return total
+
+
+def _process_cpu_clock(pid: int) -> int:
+    """clock_getcpuclockid(pid) as the kernel encodes it (linux/posix-timers.h: the
+    negated pid shifted by 3, CPUCLOCK_SCHED = 2, process-wide); Python has no binding."""
+    return ((~pid) << 3) | 2

@@ -124,6 +124,9 @@ class Plant:
         self._qvel = d.qvel
         self._xfrc = d.xfrc_applied[self._frame_id]
         self._warn = d.warning.number
+        self._lin_vel = d.qvel[0:3]  # frame linear velocity (free / slide joint), world ENU
+        self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
+        self._gusty = False  # set by reset(): whether the wind must be advanced every step
         self._tcmd = np.zeros(4)
         self._tmp4 = np.zeros(4)
         self._rot9 = np.zeros(9)
@@ -170,6 +173,7 @@ class Plant:
         self._ext_enu[:] = 0.0
         self._aero_enu[:] = 0.0
         self._wind_enu[:] = 0.0
+        self._gusty = self.wind is not None and self.wind.has_gusts
         if self.wind is not None:
             self.wind.reset()
             w = self.wind.current()
@@ -242,16 +246,16 @@ class Plant:
     def _apply_forces(self, advance_wind: bool) -> None:
         """Drag against the air (wind) plus the external force, at the frame CoM, world ENU."""
         aero = self._aero_enu
-        if advance_wind and self.wind is not None:
-            w = self.wind.velocity(self.physics_dt_s)
+        if advance_wind and self._gusty:  # a steady wind is set once, in reset()
+            w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
             self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
         if self._translates:
-            np.subtract(self._qvel[0:3], self._wind_enu, out=self._v3)
+            np.subtract(self._lin_vel, self._wind_enu, out=self._v3)
         else:
             np.negative(self._wind_enu, out=self._v3)
         if self._rotates:
             # F_world = -R diag(c) R^T (v - w): drag is diagonal in the body frame.
-            mujoco.mju_quat2Mat(self._rot9, self._qpos[3:7])
+            mujoco.mju_quat2Mat(self._rot9, self._quat_enu)
             np.dot(self._v3, self._rot, out=self._f3)  # R^T v
             self._f3 *= self._drag
             np.dot(self._rot, self._f3, out=aero)

@@ -16,7 +16,7 @@ identical copy.
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,8 +50,8 @@ class SensorNoise:
         self._rng = np.random.default_rng(self.seed)
 
     def apply(self, state: PlantState) -> PlantState:
-        """Return a noisy deep copy of `state` (arrays never alias the input)."""
-        out = copy.deepcopy(state)
+        """Return a noisy copy of `state` (arrays never alias the input)."""
+        out = _copy(state)
         rng = self._rng
         if self.pos_m > 0:
             out.pos_ned = out.pos_ned + self.pos_m * rng.standard_normal(3)
@@ -75,3 +75,13 @@ class SensorNoise:
             out.swing_rate_n += float(dn)
             out.swing_rate_e += float(de)
         return out
+
+
+def _copy(s: PlantState) -> PlantState:
+    """A copy with fresh arrays: what copy.deepcopy gives, at a third of its cost (the fc
+    calls this on every state sample, 250 times a second)."""
+    return dataclasses.replace(
+        s, pos_ned=s.pos_ned.copy(), vel_ned=s.vel_ned.copy(), quat=s.quat.copy(),
+        omega_frd=s.omega_frd.copy(), acc_ned=s.acc_ned.copy(),
+        payload_pos_ned=s.payload_pos_ned.copy(), motor_thrust_n=s.motor_thrust_n.copy(),
+        payload2_pos_ned=None if s.payload2_pos_ned is None else s.payload2_pos_ned.copy())

@@ -37,6 +37,7 @@ class Wind:
     _last_dt: float = field(init=False, repr=False, default=-1.0)
     _a: float = field(init=False, repr=False, default=0.0)
     _b: np.ndarray = field(init=False, repr=False)
+    _gusty: bool = field(init=False, repr=False, default=False)
 
     def __post_init__(self) -> None:
         self._mean = np.asarray(self.mean_ned_mps, dtype=float).reshape(3).copy()
@@ -45,11 +46,13 @@ class Wind:
             raise ValueError("wind: mean must be finite and gust_std_mps >= 0")
         if not self.gust_tau_s > 0:
             raise ValueError(f"wind: gust_tau_s must be > 0, got {self.gust_tau_s}")
+        self._gusty = bool(np.any(self._std > 0))  # fixed from here on; asked every physics step
         self.reset()
 
     @property
     def has_gusts(self) -> bool:
-        return bool(np.any(self._std > 0))
+        """Whether the wind varies: without gusts `velocity()` is always the mean wind."""
+        return self._gusty
 
     def reset(self) -> None:
         """Restart the random stream and redraw the initial gust."""
