@@ -12,6 +12,7 @@ ratios are measured side by side in the same run.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -38,6 +39,57 @@ def sleep_jitter(n: int = 2000, period_s: float = 0.0025) -> dict[str, float]:
             "sleep_late_p999_ms": float(p[2])}
 
 
+def bus_hop(duration_s: float = 10.0, rate_hz: float = 250.0) -> dict[str, float]:
+    """The bus's own floor for one hop of the control path: a bare publisher process puts a
+    `SimState` at `rate_hz` through a router (as the sim does), and this process takes it off
+    its subscription queue in its main thread (as the fc does). Latency = receive - sent_ns,
+    in ms; no node logic at either end, so the rig's state -> actuator latency (one such hop
+    plus the fc's cascade) cannot beat it."""
+    from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
+    from rig.messages import SimState  # noqa: PLC0415
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    ns = f"hop{int(time.time()) % 100000}"
+    lat: list[float] = []
+    with open_router(ns, [ep]), Bus(ns, "probe", connect=[ep]) as probe:
+        sub = probe.subscribe("sim/state", SimState, maxsize=100000)
+        child = subprocess.Popen([sys.executable, "-c", _HOP_PUBLISHER, ns, ep, str(rate_hz),
+                                  str(duration_s)], cwd=REPO_ROOT)
+        try:
+            deadline = time.monotonic() + duration_s + 10.0
+            while child.poll() is None and time.monotonic() < deadline:
+                msg = sub.wait(timeout=0.1)
+                if msg is not None:
+                    lat.append((time.time_ns() - msg.sent_ns) / 1e6)
+        finally:
+            child.kill()
+            child.wait()
+    warm = lat[int(0.1 * len(lat)):]  # the first second: connection set-up
+    if not warm:
+        return {"hop_n": 0}
+    p = np.percentile(warm, [50, 99, 99.9])
+    return {"hop_n": len(warm), "hop_p50_ms": float(p[0]), "hop_p99_ms": float(p[1]),
+            "hop_p999_ms": float(p[2])}
+
+
+_HOP_PUBLISHER = """
+import sys, time
+from rig.bus import Bus
+from rig.messages import SimState
+ns, ep, rate, dur = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
+with Bus(ns, "hop", connect=[ep]) as bus:
+    pub = bus.publisher("sim/state", SimState, control=True)
+    time.sleep(1.0)  # let the subscription propagate through the router
+    period, t_next = 1.0 / rate, time.monotonic()
+    for k in range(int(dur * rate)):
+        t_next += period
+        time.sleep(max(0.0, t_next - time.monotonic()))
+        pub.put(SimState(stamp_ns=k * 4_000_000, position=[0.0, 0.0, -2.0], velocity=[1.0, 0.0, 0.0],
+                         acceleration=[0.0, 0.0, 0.0], q=[1.0, 0.0, 0.0, 0.0],
+                         angular_velocity=[0.0, 0.0, 0.0], motor_thrust=[1.6, 1.6, 1.6, 1.6]))
+"""
+
+
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes; the issue-2 budgets checked on it."""
     from rig.launch import LaunchOptions, launch  # noqa: PLC0415
@@ -57,8 +109,9 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     sta = s["state_to_actuator_ms"]
     gaps = sum(t["gaps"] for t in s["topics"].values())
     floor = sleep_jitter()
+    hop = bus_hop()
     result = {
-        **floor,
+        **floor, **hop,
         "duration_s": duration_s, "exit_code": res.exit_code,
         "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": 60.0,
         "state_to_actuator_p50_ms": sta["p50"], "state_to_actuator_p99_ms": sta["p99"],
@@ -74,6 +127,9 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
         ("seq gaps in the recording", str(gaps)),
         ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
          f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
+        ("bus floor: one bare 250 Hz SimState hop via the router, p50 / p99",
+         f"{hop.get('hop_p50_ms', math.nan):.3f} / {hop.get('hop_p99_ms', math.nan):.3f} ms "
+         f"(idle machine, after the run)"),
     ])
     _write(out, "bench_rig.json", result)
     return result
@@ -134,6 +190,9 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str,
          "(budget p99 < 1 ms)"),
         ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
          f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
+        ("bus floor: one bare 250 Hz SimState hop via the router, p50 / p99",
+         f"{hop.get('hop_p50_ms', math.nan):.3f} / {hop.get('hop_p99_ms', math.nan):.3f} ms "
+         f"(idle machine, after the run)"),
     ])
     _write(out, "bench_replay.json", result)
     return result

@@ -276,3 +276,14 @@ def test_make_config_scouting_off() -> None:
 def test_bus_refuses_remote_endpoint_before_opening() -> None:
     with pytest.raises(RigError):
         Bus("x", "n", connect=["tcp/10.1.2.3:7447"])
+
+
+def test_bus_hop_floor_probe_receives_every_message() -> None:
+    """`rig bench rig`'s bus floor (rig/bench.bus_hop): a real publisher process, a router and
+    this process's subscription; every message of the 2 s at 250 Hz after the first 10 % arrives
+    (reliable, block), and the latencies are positive (same wall clock on both ends)."""
+    from rig.bench import bus_hop
+
+    r = bus_hop(duration_s=2.0, rate_hz=250.0)
+    assert r["hop_n"] == 450, r  # 500 sent, the first 50 (10 %) left out as warm-up
+    assert 0 < r["hop_p50_ms"] <= r["hop_p99_ms"], r
