@@ -475,7 +475,7 @@ def test_uart_9600_baud_is_reported_saturated(tmp_path: Path, proc_reaper: ProcR
 
 @pytest.mark.integration
 def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_reaper: ProcReaper) -> None:
-    """The thesis's MPC step (Ts = 30 ms, acceleration setpoints 3135) over Zenoh, MAVLink/UDP and
+    """The MPC step (Ts = 30 ms, acceleration setpoints 3135) over Zenoh, MAVLink/UDP and
     the 921600-baud UART: stable everywhere, metrics within the module's tolerances."""
     runs = {}
     for name, extra in (("zenoh", []), ("udp", ["--set", "link.mode=mavlink"]),
@@ -498,9 +498,10 @@ def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_r
     for k in ("zenoh", "udp", "uart"):
         assert m[k]["verdict"] != "unstable", m
     for k in ("udp", "uart"):
-        # Rise time is compared separately: over MAVLink the MPC rises ~25 % slower (measured
-        # 2.6 s vs 2.1 s over Zenoh): odometry arrives as ODOMETRY at 100 Hz through one more
-        # hop and up to one fc sample later, and the MPC's model has no term for that delay.
+        # Rise time is compared relatively (within 40 %): odometry arrives as ODOMETRY at 100 Hz
+        # through one more hop, a delay the MPC's model has no term for. With the thesis's
+        # weights the MPC rose ~25 % slower over MAVLink (2.6 s vs 2.1 s); with the default
+        # tuning it rises alike (measured 1.44 s UDP, 1.47 s UART, 1.53 s Zenoh).
         bad = [b for b in _close(m["zenoh"], m[k]) if not b.startswith(("verdict", "rise"))]
         assert not bad, (k, bad)
         assert m[k]["rise"] is not None and abs(m[k]["rise"] / m["zenoh"]["rise"] - 1) < 0.4, (k, m)
