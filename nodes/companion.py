@@ -119,9 +119,8 @@ def run(ctx: NodeContext) -> None:
         if newest is not None:
             latest, latest_wall = newest, tick
         ctx.beat()
-        if reporter.due():
-            reporter.maybe(bad_input_report(bus, {"fc/odometry": stale_rejects}),
-                           latest.stamp_ns if latest else 0)
+        reporter.maybe(lambda: bad_input_report(bus, {"fc/odometry": stale_rejects}),
+                       latest.stamp_ns if latest else 0)
         if latest is None:
             continue
         age = tick - latest_wall

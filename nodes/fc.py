@@ -188,8 +188,7 @@ def run(ctx: NodeContext) -> None:
     bus.announce()
     while not ctx.stopping:
         ctx.beat()
-        if reporter.due():  # not every sample: this loop runs at 250 Hz
-            reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0)
+        reporter.maybe(lambda: bad_input_report(bus, own_rejects), last_stamp or 0)
         state = states.wait(timeout=0.2)
         if state is None:
             continue
@@ -223,7 +222,7 @@ def run(ctx: NodeContext) -> None:
         if t_ns - last_status_ns >= status_every_ns:
             last_status_ns = t_ns
             pub_status.put(status_msg(t_ns, fc, sum(bus.bad_counts().values())))
-    reporter.maybe(bad_input_report(bus, own_rejects), last_stamp or 0, force=True)
+    reporter.maybe(lambda: bad_input_report(bus, own_rejects), last_stamp or 0, force=True)
     if mav is not None:
         mav.close()
 

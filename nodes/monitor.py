@@ -180,8 +180,8 @@ def run(ctx: NodeContext) -> None:
         k += 1
         ctx.beat()
         if k % 25 == 0:
-            reporter.maybe(_bad(untrusted, ctx))
-    reporter.maybe(_bad(untrusted, ctx), force=True)
+            reporter.maybe(lambda: _bad(untrusted, ctx))
+    reporter.maybe(lambda: _bad(untrusted, ctx), force=True)
 
 
 def _bad(untrusted: dict[str, dict[str, int]], ctx: NodeContext) -> dict[str, dict[str, int]]:

@@ -92,7 +92,7 @@ def run(ctx: NodeContext) -> None:
             drain()
             rec.maybe_flush()
             ctx.beat()
-            reporter.maybe(rejected)
+            reporter.maybe(lambda: rejected)
         drain()  # what arrived before the stop, then finish (index + rename)
         if rejected:
             log(f"quarantined: {rejected}")

@@ -120,7 +120,7 @@ def run(ctx: NodeContext) -> None:
             pub_clock.put(SimClock(stamp_ns=plant.t_ns, realtime_factor=rtf, overruns=ticker.overruns))
             ctx.beat()
             ctl.drain()  # count (and drop) anything on ctl during the run
-            reporter.maybe(bad_input_report(ctx.bus, {"fc/actuators": gate.rejected}), plant.t_ns)
+            reporter.maybe(lambda: bad_input_report(ctx.bus, {"fc/actuators": gate.rejected}), plant.t_ns)
     rtf = plant.t_s / max(1e-9, time.monotonic() - wall0)
     log(f"done at t={plant.t_s:.3f} s, real-time factor {rtf:.4f}, late ticks {ticker.overruns}")
     while not ctx.stopping:  # say we are done until the launcher stops us
@@ -130,7 +130,7 @@ def run(ctx: NodeContext) -> None:
         actuators.drain()
         time.sleep(0.1)
     counts = bad_input_report(ctx.bus, {"fc/actuators": gate.rejected})
-    reporter.maybe(counts, plant.t_ns, force=True)
+    reporter.maybe(lambda: counts, plant.t_ns, force=True)
     if counts:
         log(f"bad input dropped: {json.dumps(counts, sort_keys=True)}")
 

@@ -1,7 +1,7 @@
 """Bad input: counting what a node dropped and why, and reporting it as a `bad_input` event.
 
     reporter = BadInputReporter(ctx)
-    reporter.maybe(bad_input_report(ctx.bus, {"fc/actuators": gate.rejected}), t_ns)
+    reporter.maybe(lambda: bad_input_report(ctx.bus, {"fc/actuators": gate.rejected}), t_ns)
 
 `bad_input_report` merges the bus's per-topic drop reasons (malformed, stale_seq,
 seq_implausible: rig/bus.py) with a node's own checks; the summary reads the last report of
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from typing import Any
 
 
@@ -35,21 +36,20 @@ class BadInputReporter:
     def __init__(self, ctx: Any, every_s: float = 2.0) -> None:
         self.ctx = ctx
         self.every_s = every_s
-        self._last = 0.0
         self._checked = 0.0
         self._sent: dict[str, dict[str, int]] = {}
 
-    def due(self) -> bool:
-        """Whether a `maybe` call could publish now (so a hot loop builds the counts only
-        every `every_s`)."""
-        return time.monotonic() - self._checked >= self.every_s
-
-    def maybe(self, counts: dict[str, dict[str, int]], stamp_ns: int = 0, force: bool = False) -> None:
+    def maybe(self, counts: Callable[[], dict[str, dict[str, int]]], stamp_ns: int = 0,
+              force: bool = False) -> None:
+        """Call in the node's loop: at most every `every_s` (always with `force`) `counts()`
+        is built and, if it changed, published. Lazy, so a 250 Hz loop pays nothing between."""
         now = time.monotonic()
-        self._checked = now
-        if counts == self._sent or (not force and now - self._last < self.every_s):
+        if not force and now - self._checked < self.every_s:
             return
-        self._last = now
+        self._checked = now
+        counts = counts()
+        if counts == self._sent:
+            return
         self._sent = {k: dict(v) for k, v in counts.items()}
         self.ctx.event("bad_input", json.dumps(counts, sort_keys=True), stamp_ns=stamp_ns)
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator_latency_s, trace_from_recording
 from rig.analysis.metrics import compute_metrics, resource_metrics, topic_metrics
-from rig.analysis.verdict import verdict
+from rig.analysis.verdict import verdict, verdict_matches
 from rig.errors import RecordingError
 from rig.mavlink.summary import link_summary
 from rig.profile import Profile
@@ -50,8 +50,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
     status = rec.get("fc/status")
     stats = rec.get("companion/stats")
     expected = prof.expect.verdict
-    ok = (expected == "any" or v.label == expected or (expected == "not_stable" and v.label != "stable")
-          or (expected == "not_unstable" and v.label != "unstable"))
+    ok = verdict_matches(v.label, expected)
     summary = {
         "recording": str(rec.path),
         "profile": prof.name,

@@ -34,6 +34,7 @@ from typing import Any
 
 import yaml
 
+from rig.analysis.verdict import verdict_matches
 from rig.errors import ProfileError, RigError
 from rig.profile import load_profile
 
@@ -242,10 +243,6 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
     say(f"results: {csv_path}\nreport: {report}")
     return SweepResult(out, rows, csv_path, figs, report)
 
-
-def verdict_matches(verdict: str, want: str) -> bool:
-    return (want == "any" or verdict == want or (want == "not_stable" and verdict != "stable")
-            or (want == "not_unstable" and verdict != "unstable"))
 
 
 def _fmt(v: Any) -> str:

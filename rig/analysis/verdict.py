@@ -116,6 +116,13 @@ class Verdict:
     marginal_reasons: list[str] = field(default_factory=list)
 
 
+def verdict_matches(label: str, expected: str) -> bool:
+    """Whether a verdict label meets a profile's `expect.verdict` (any, a label, not_stable,
+    not_unstable)."""
+    return (expected == "any" or label == expected or (expected == "not_stable" and label != "stable")
+            or (expected == "not_unstable" and label != "unstable"))
+
+
 def verdict(trace: Trace, *, compute: ComputeMetrics | None = None) -> Verdict:
     """Judge one run by the rules in the module docstring."""
     if compute is None and (trace.solve_s.size or trace.deadline_met.size):
