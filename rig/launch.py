@@ -90,6 +90,11 @@ def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: La
     # One BLAS thread per node: a node's compute is its own, not spread over the other core.
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     env.setdefault("OMP_NUM_THREADS", "1")
+    # Pin glibc's mmap threshold. By default it grows each time a large block is freed, after
+    # which blocks of that size come from the heap and stay resident: a one-time RSS step of
+    # ~8 MB minutes into a run, which a soak cannot tell from a leak. Pinned, blocks of 128 KiB
+    # and more are always mmapped and returned to the kernel when freed.
+    env.setdefault("MALLOC_MMAP_THRESHOLD_", str(128 * 1024))
     repo = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = repo + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with open(log_path, "ab") as log:  # append: a restarted node keeps its first run's log
