@@ -2,6 +2,8 @@
 
     python benchmarks/mpc_tuning.py          # ~4 min on 2 cores
     python benchmarks/mpc_tuning.py --train-seeds 7 --seeds 1 2
+    python benchmarks/mpc_tuning.py --set payload.damping_nms=0 --set payload.drag_ns_m=0.012 \
+        --tuning "w_velocity 2:w_velocity=2" --tuning "default:"     # another plant, own tunings
 
 For each training seed, profiles/train_pid.yaml is flown in lockstep and identified (DMDc,
 q = 50, Ts = 30 ms). Each MPC tuning then flies profiles/step_mpc.yaml on every flight seed
@@ -9,7 +11,9 @@ against profiles/step_pid.yaml on the same seed, with instant compute (the dynam
 deadlines are a real-time matter). Prints, per tuning, the range over all (training, flight)
 pairs of: rise time / PID's (bar <= 1.5), swing RMS over the 10 s after the step / PID's
 (bar <= 0.40), peak swing, swing settling below 1 deg (bar: half the PID's, which never
-settles in 15 s), velocity settling, and the verdicts.
+settles in 15 s), velocity settling, and the verdicts. `--set` changes every flight (training,
+PID and MPC: the plant); `--tuning "label:key=value,key=value"` (keys under
+nodes.companion.mpc) replaces the built-in list.
 """
 
 from __future__ import annotations
@@ -58,23 +62,34 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--train-seeds", type=int, nargs="+", default=[7, 8, 9, 10])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="profile override for every flight (repeatable)")
+    ap.add_argument("--tuning", action="append", default=[], metavar="LABEL:K=V,K=V",
+                    help="an MPC tuning to fly instead of the built-in list (repeatable)")
     args = ap.parse_args()
+    tunings = TUNINGS
+    if args.tuning:
+        tunings = {}
+        for t in args.tuning:
+            label, _, kv = t.partition(":")
+            tunings[label] = [x for x in kv.split(",") if x]
+    plant = list(args.sets)
     with tempfile.TemporaryDirectory(prefix="mpc_tuning_") as tmp:
         d = Path(tmp)
         models = []
         for ts in args.train_seeds:
-            rec = run_lockstep(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}"]),
+            rec = run_lockstep(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}", *plant]),
                                d / f"train{ts}", compute_delay=False)
             models.append(d / f"model{ts}.npz")
             identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=models[-1], plot=False)
-        pid = {s: fly("step_pid", [f"seed={s}"], d / f"pid{s}") for s in args.seeds}
+        pid = {s: fly("step_pid", [f"seed={s}", *plant], d / f"pid{s}") for s in args.seeds}
         print("| tuning | rise / PID | swing RMS / PID | peak swing | swing settles | velocity settles | verdicts |")
         print("|---|---|---|---|---|---|---|")
-        for name, extra in TUNINGS.items():
+        for name, extra in tunings.items():
             rise, rms, peak, sst, vst, labels = [], [], [], [], [], []
             for m in models:
                 for s in args.seeds:
-                    sets = [f"seed={s}", f"nodes.companion.mpc.model={m}",
+                    sets = [f"seed={s}", *plant, f"nodes.companion.mpc.model={m}",
                             *(f"nodes.companion.mpc.{x}" for x in extra)]
                     v, p = fly("step_mpc", sets, d / f"mpc{len(labels)}"), pid[s]
                     rise.append(v.step.rise_time_s / p.step.rise_time_s)
@@ -90,7 +105,7 @@ def main() -> int:
         print(f"\nPID: rise {span([p.step.rise_time_s for p in pid.values()], '.2f')} s, swing RMS "
               f"{span([p.swing.rms_deg for p in pid.values()], '.2f')} deg, peak "
               f"{span([p.swing.peak_deg for p in pid.values()], '.1f')} deg, swing settles: "
-              f"{'never' if all(p.swing.settling_time_s is None for p in pid.values()) else 'sometimes'}")
+              f"{span([p.swing.settling_time_s or np.inf for p in pid.values()], '.1f')} s")
     return 0
 
 

@@ -1,14 +1,16 @@
-"""What limits the DMDc model's held-out swing error: sensor noise, or the flights themselves?
+"""What limits the DMDc model's held-out swing error: sensor noise, or the plant itself?
 
-    python benchmarks/sysid_noise.py                 # training seeds 7..10, ~3 min on 2 cores
+    python benchmarks/sysid_noise.py                 # training seeds 7..10, ~4 min on 2 cores
     python benchmarks/sysid_noise.py --seeds 7 8
 
 For each training seed, profiles/train_pid.yaml is flown in lockstep (deterministic, sim
-time) three times: with the default sensor noise, without the measurement noise on what the
+time) four times: with the default sensor noise, without the measurement noise on what the
 model is fitted to (velocity and cable angle; attitude and gyro noise stay, so the vehicle
-jitters the same way), and without any sensor noise. Each flight is identified at q = 50,
-Ts = 30 ms (DMDc, full rank) on its first 70 s and scored open loop on its last 50 s (NMAE,
-issue 3's metric). Prints a Markdown table; the README quotes one run.
+jitters the same way), without any sensor noise, and with the default noise on the payload
+damped by air drag instead of joint friction (the same fixed-pivot damping; joint friction's
+reaction on the frame feeds the swing, see the README). Each flight is identified at q = 50,
+Ts = 30 ms (DMDc full rank, and HAVOKc p = 60) on its first 70 s and scored open loop on its
+last 50 s (NMAE, issue 3's metric). Prints a Markdown table; the README quotes one run.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from rig.lockstep import run_lockstep  # noqa: E402
 from rig.profile import load_profile  # noqa: E402
 from rig.sysid.data import load_id_data  # noqa: E402
 from rig.sysid.dmdc import fit_dmdc  # noqa: E402
+from rig.sysid.havokc import fit_havokc  # noqa: E402
 from rig.sysid.metrics import evaluate  # noqa: E402
 from rig.sysid.workflow import swing_frequency_hz  # noqa: E402
 
@@ -35,19 +38,24 @@ NOISE_CASES = {
     "no velocity / cable-angle noise": ["noise.vel_mps=0", "noise.swing_rad=0"],
     "no sensor noise": ["noise.vel_mps=0", "noise.swing_rad=0", "noise.att_rad=0",
                         "noise.rate_radps=0", "noise.pos_m=0"],
+    "drag-damped payload, default noise": ["payload.damping_nms=0", "payload.drag_ns_m=0.012"],
 }
 
 
-def score(seed: int, sets: list[str], out: Path) -> tuple[float, float, float, float]:
-    """(NMAE v_n %, NMAE swing %, swing mode Hz, max |swing| deg) of one training flight."""
+def score(seed: int, sets: list[str], out: Path) -> list[tuple[str, float, float, float, float]]:
+    """Per method: (method, NMAE v_n %, NMAE swing %, swing mode Hz, max |swing| deg)."""
     prof = load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={seed}", *sets])
     rec = run_lockstep(prof, out, compute_delay=False)
     data = load_id_data([rec], ts_s=0.03)
     train, test = data.split(50.0)
-    model = fit_dmdc(train.y, train.u, 50, None, ts_s=0.03)
-    nmae = evaluate(model, test.y, test.u)["nmae"]
-    return (100 * nmae["v_n"], 100 * nmae["swing_n"], swing_frequency_hz(model) or float("nan"),
-            float(np.degrees(np.abs(data.y[:, 1]).max())))
+    peak = float(np.degrees(np.abs(data.y[:, 1]).max()))
+    rows = []
+    for method, model in (("DMDc", fit_dmdc(train.y, train.u, 50, None, ts_s=0.03)),
+                          ("HAVOKc p=60", fit_havokc(train.y, train.u, 50, 60, ts_s=0.03))):
+        nmae = evaluate(model, test.y, test.u)["nmae"]
+        rows.append((method, 100 * nmae["v_n"], 100 * nmae["swing_n"],
+                     swing_frequency_hz(model) or float("nan"), peak))
+    return rows
 
 
 def main() -> int:
@@ -58,13 +66,14 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="sysid_noise_") as tmp:
         for case, sets in NOISE_CASES.items():
             for seed in args.seeds:
-                v, sw, f, peak = score(seed, sets, Path(tmp) / f"{len(rows)}")
-                rows.append((case, seed, v, sw, f, peak))
-                print(f"  {case}, seed {seed}: v {v:.1f} %, swing {sw:.1f} %", file=sys.stderr)
-    print("| training flight | seed | NMAE v_n | NMAE swing | swing mode | max swing |")
-    print("|---|---|---|---|---|---|")
-    for case, seed, v, sw, f, peak in rows:
-        print(f"| {case} | {seed} | {v:.1f} % | {sw:.1f} % | {f:.4f} Hz | {peak:.0f} deg |")
+                for method, v, sw, f, peak in score(seed, sets, Path(tmp) / f"{len(rows)}"):
+                    rows.append((case, seed, method, v, sw, f, peak))
+                    print(f"  {case}, seed {seed}, {method}: v {v:.1f} %, swing {sw:.1f} %",
+                          file=sys.stderr)
+    print("| training flight | seed | method | NMAE v_n | NMAE swing | swing mode | max swing |")
+    print("|---|---|---|---|---|---|---|")
+    for case, seed, method, v, sw, f, peak in rows:
+        print(f"| {case} | {seed} | {method} | {v:.1f} % | {sw:.1f} % | {f:.4f} Hz | {peak:.0f} deg |")
     return 0
 
 

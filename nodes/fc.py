@@ -37,7 +37,8 @@ def fc_params(p: Profile) -> FcParams:
     """PX4 defaults fitted to the profile's vehicle and payload (hover thrust, torque scale)."""
     v = VEHICLES[p.vehicle.name]
     pl = p.payload
-    payload = Payload(pl.kind, pl.mass_kg, pl.length_m, pl.damping_nms, pl.mass2_kg, pl.length2_m)
+    payload = Payload(pl.kind, pl.mass_kg, pl.length_m, pl.damping_nms, pl.mass2_kg, pl.length2_m,
+                      drag_ns_m=pl.drag_ns_m)
     return FcParams.for_vehicle(hover_thrust(v, payload), v.inertia_kgm2, v.arm_length_m,
                                 v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
                                 of_loss_t_s=p.nodes.fc.offboard_timeout_s)

@@ -64,6 +64,34 @@ def test_dmdc_q50_on_training_flight(training: Path, tmp_path: Path) -> None:
     assert (tmp_path / "m.png").stat().st_size > 1000
 
 
+DRAG_PAYLOAD = ["payload.damping_nms=0", "payload.drag_ns_m=0.012"]
+
+
+@pytest.fixture(scope="module")
+def training_drag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The training flight with the same damping as air drag on the mass (no joint damping)."""
+    run = tmp_path_factory.mktemp("train_drag")
+    run_lockstep(load_profile(PROFILES / "train_pid.yaml", DRAG_PAYLOAD), run, compute_delay=False)
+    return run
+
+
+def test_dmdc_q50_meets_5_percent_on_a_drag_damped_payload(training_drag: Path, tmp_path: Path) -> None:
+    """Issue 3's bar, on the payload whose swing is not fed by the frame (see
+    test_joint_damping_feeds_the_swing_drag_damps_it): both outputs under 5 % NMAE over the
+    held-out 50 s, open loop (measured v 3.8 %, swing 2.7 % on seed 7; seeds 8-10: v 0.8-2.5 %,
+    swing 1.9-3.0 %), the swing mode within 2 % of the free-floating pendulum (measured +0.7 %),
+    and HAVOKc within 1.5 x of DMDc."""
+    res = identify([training_drag], method="dmdc", q=50, p=None, ts_s=0.03, out=tmp_path / "m.npz",
+                   plot=False)
+    nm = res.model.fit["test"]["nmae"]
+    assert nm["v_n"] < 0.05 and nm["swing_n"] < 0.05, nm
+    f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
+    assert res.swing_freq_hz is not None and abs(res.swing_freq_hz / f_true - 1) < 0.02
+    h = identify([training_drag], method="havokc", q=50, p=60, ts_s=0.03, out=tmp_path / "h.npz",
+                 plot=False)
+    assert h.model.fit["test"]["nmae_mean"] <= 1.5 * res.model.fit["test"]["nmae_mean"]
+
+
 def test_havokc_within_1_5x_of_dmdc(training: Path, tmp_path: Path) -> None:
     d = identify([training], method="dmdc", q=50, p=None, ts_s=0.03, out=tmp_path / "d.npz", plot=False)
     h = identify([training], method="havokc", q=50, p=60, ts_s=0.03, out=tmp_path / "h.npz", plot=False)
@@ -89,6 +117,39 @@ def test_cable_length_from_free_swing(tmp_path: Path, length_m: float) -> None:
     assert abs(rep.estimate.length_m / length_m - 1) < 0.05, rep.estimate
     # the naive fixed-pivot formula g / omega^2 is off by the mass ratio M / (M + m)
     assert rep.estimate.naive_length_m < 0.85 * length_m
+
+
+def _swing_growth_rate(run: Path) -> float:
+    """sigma (1/s) of the swing envelope exp(sigma t) after the pulse: log(peaks) fitted."""
+    data = load_id_data([run], ts_s=0.03)
+    t, th = data.t, data.y[:, 1]
+    keep = t > t[0] + 6.0  # after the pulse and its transient
+    t, th = t[keep], th[keep]
+    i = np.nonzero((th[1:-1] > th[:-2]) & (th[1:-1] >= th[2:]) & (th[1:-1] > 0))[0] + 1
+    return float(np.polyfit(t[i], np.log(th[i]), 1)[0])
+
+
+@pytest.mark.parametrize(("damping", "sign"), [("payload.damping_nms=0.003", +1),
+                                                ("payload.drag_ns_m=0.012", -1)])
+def test_joint_damping_feeds_the_swing_drag_damps_it(tmp_path: Path, damping: str, sign: int) -> None:
+    """Why the default payload is damped by air drag, not by cable-joint friction.
+
+    A kick, then hover on a zero acceleration setpoint (fc in closed loop, 50 s). The same
+    damping (fixed-pivot sigma -0.03 1/s either way) as joint friction puts its reaction torque
+    on the frame; the attitude loop answers with a tilt in phase with the swing rate, and that
+    tilt's thrust pumps the swing: it grows (measured sigma +0.024 1/s from 11 deg, towards a
+    ~41 deg limit cycle). As drag on the mass it decays (measured -0.034 1/s). Bounds: half
+    the measured rates, of the right sign.
+    """
+    prof = load_profile(PROFILES / "length_probe.yaml",
+                        ["payload.damping_nms=0", "payload.drag_ns_m=0", damping,
+                         "noise.swing_rad=0", "duration_s=60"])
+    run_lockstep(prof, tmp_path, compute_delay=False)
+    sigma = _swing_growth_rate(tmp_path / "run.mcap")
+    if sign > 0:
+        assert sigma > 0.012, sigma
+    else:
+        assert sigma < -0.017, sigma
 
 
 def test_double_pendulum_reports_dominant_mode(tmp_path: Path) -> None:

@@ -106,7 +106,7 @@ def test_single_pendulum_free_frame_no_attitude_lock() -> None:
     # Fully free frame (freejoint), no cable damping: the cable force passes through the CoM,
     # so the frame stays level and the free-floating formula holds. Tolerance 1 %.
     m, l = 0.2, 0.5
-    plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0))
+    plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0, drag_ns_m=0.0))
     plant.reset(swing_e_rad=AMP)
     M = HONEYBEE.mass_kg
     w_th = math.sqrt(G / l * (M + m) / M)
@@ -384,6 +384,49 @@ def test_wind_drag_force_sign() -> None:
     plant.step([plant.hover_cmd] * 4)
     f = plant.aero_force_ned
     assert f[1] == pytest.approx(-HONEYBEE.drag_coeff[1], rel=1e-9) and abs(f[0]) < 1e-12
+
+
+def _peak_decay_rate(t: np.ndarray, x: np.ndarray) -> float:
+    """sigma (1/s) of the envelope exp(sigma t), a straight-line fit to log(positive peaks)."""
+    i = np.nonzero((x[1:-1] > x[:-2]) & (x[1:-1] >= x[2:]) & (x[1:-1] > 0))[0] + 1
+    assert len(i) >= 8, "need >= 8 peaks"
+    return float(np.polyfit(t[i], np.log(x[i]), 1)[0])
+
+
+def test_payload_drag_damps_a_fixed_pivot_swing() -> None:
+    # Point mass m on a welded frame with linear air drag b and no joint damping:
+    # theta'' = -(g / l) theta - (b / m) theta', so the envelope decays at sigma = -b / (2 m).
+    # A joint damping c = b l^2 gives the same sigma. Tolerance 0.5 % (measured: 0.013 % for
+    # the drag, 0.002 % for the joint): the drag uses the mass's velocity one physics step
+    # (1 ms) late, and the point mass has a tiny rotational inertia (1e-6 m l^2).
+    m, l, b = 0.2, 0.5, 0.04
+    plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0, drag_ns_m=b), fixed_frame=True)
+    plant.reset(swing_n_rad=AMP)
+    t, x = record_swing(plant, periods(math.sqrt(G / l)))
+    assert _peak_decay_rate(t, x) == pytest.approx(-b / (2 * m), rel=0.005)
+    joint = Plant(HONEYBEE, Payload("single", m, l, damping_nms=b * l * l, drag_ns_m=0.0),
+                  fixed_frame=True)
+    joint.reset(swing_n_rad=AMP)
+    tj, xj = record_swing(joint, periods(math.sqrt(G / l)))
+    assert _peak_decay_rate(tj, xj) == pytest.approx(-b / (2 * m), rel=0.005)
+    # Off by default: the default payload is the thesis's (joint damping 0.003 N m s only).
+    assert Payload().drag_ns_m == 0.0 and Payload().damping_nms == 0.003
+
+
+def test_payload_drag_leans_the_cable_downwind() -> None:
+    # Welded frame, 2 m/s wind blowing North, drag b on the mass: at rest the cable leans North
+    # by tan(theta) = b w / (m g). The drag itself damps the start-up swing (sigma = -b / 2m =
+    # -1 1/s), so after 12 s the residual is ~exp(-12) of the 22 deg step. Tolerance 0.01 %
+    # (measured 0.0006 %).
+    m, l, b, w = 0.2, 0.5, 0.4, 2.0
+    plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0, drag_ns_m=b),
+                  fixed_frame=True, wind=Wind((w, 0.0, 0.0)))
+    plant.step([plant.hover_cmd] * 4, n=12000)
+    s = plant.state()
+    assert s.swing_n == pytest.approx(math.atan(b * w / (m * G)), rel=1e-4)
+    assert abs(s.swing_e) < 1e-9
+    with pytest.raises(ValueError, match="drag_ns_m"):
+        Payload(drag_ns_m=-1.0)
 
 
 def test_wind_gust_statistics() -> None:

@@ -17,6 +17,8 @@ Per physics step (dt = physics_dt_s):
 2. motor lag: first-order filter discretized exactly, T += (1 - exp(-dt / tau)) (T_cmd - T);
 3. wind advanced by dt; linear drag on the frame, F_body = -drag_coeff * (v_body - wind_body),
    plus any external force (`set_external_force`), applied at the frame CoM (xfrc_applied);
+   with `payload.drag_ns_m` > 0, linear drag on every payload mass, F = -drag (v - wind), at
+   the mass (its velocity from the last step's kinematics: one physics step, 1 ms, late);
 4. mj_step (RK4).
 A MuJoCo warning (NaN/inf/huge qpos, qvel, qacc, bad ctrl, ...) or a non-finite / absurd
 state raises `rig.errors.PhysicsError`. MuJoCo resets its data on such a warning, so the plant
@@ -123,6 +125,8 @@ class Plant:
         self._qpos = d.qpos
         self._qvel = d.qvel
         self._xfrc = d.xfrc_applied[self._frame_id]
+        self._pl_drag = float(payload.drag_ns_m) if self._link_ids else 0.0
+        self._pl_xfrc = [d.xfrc_applied[i] for i in self._link_ids]
         self._warn = d.warning.number
         self._lin_vel = d.qvel[0:3]  # frame linear velocity (free / slide joint), world ENU
         self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
@@ -268,6 +272,13 @@ class Plant:
             aero[1] = -c[0] * v[1]
             aero[2] = -c[2] * v[2]
         np.add(aero, self._ext_enu, out=self._xfrc[0:3])
+        if self._pl_drag > 0.0:
+            for body_id, xfrc in zip(self._link_ids, self._pl_xfrc):
+                # Linear velocity of the link's CoM (the point mass), world ENU.
+                mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body_id,
+                                         self._vel6, 0)
+                np.subtract(self._vel6[3:6], self._wind_enu, out=self._v3)
+                np.multiply(self._v3, -self._pl_drag, out=xfrc[0:3])
 
     def _raise_warning(self) -> None:
         names = []

@@ -51,7 +51,12 @@ class Payload:
     kind "double": link 1 = (`mass_kg`, `length_m`) pivot -> mass 1,
                    link 2 = (`mass2_kg`, `length2_m`) mass 1 -> mass 2.
     kind "none":   no payload (masses and lengths are ignored).
-    `damping_nms` is the joint damping (N m s/rad) at every cable joint.
+    `damping_nms` is the joint damping (N m s/rad) at every cable joint; its reaction torque
+    acts on the frame (and through the attitude loop can feed the swing: README, "Physics").
+    `drag_ns_m` is linear air drag on every payload mass (N s/m), F = -drag (v - wind): the
+    damping that acts on the mass alone. A joint damping c and a drag c / l^2 damp a
+    fixed-pivot swing alike (0.012 N s/m on 0.5 m is the thesis's 0.003 N m s). The default
+    is the thesis's joint damping, no drag.
     """
 
     kind: PayloadKind = "single"
@@ -60,6 +65,7 @@ class Payload:
     damping_nms: float = 0.003  # N m s / rad, per cable joint axis
     mass2_kg: float = 0.1  # kg, second mass ("double" only)
     length2_m: float = 0.6  # m, first -> second mass ("double" only)
+    drag_ns_m: float = 0.0  # N s / m, linear air drag on every payload mass
 
     def __post_init__(self) -> None:
         if self.kind not in ("none", "single", "double"):
@@ -70,6 +76,8 @@ class Payload:
             raise ValueError("payload: mass2_kg and length2_m must be > 0 for a double pendulum")
         if self.damping_nms < 0:
             raise ValueError("payload: damping_nms must be >= 0")
+        if self.drag_ns_m < 0:
+            raise ValueError("payload: drag_ns_m must be >= 0")
 
     @property
     def total_mass_kg(self) -> float:
