@@ -429,6 +429,23 @@ def test_payload_drag_leans_the_cable_downwind() -> None:
         Payload(drag_ns_m=-1.0)
 
 
+def test_payload_drag_leans_both_links_of_a_double_pendulum() -> None:
+    # The same with drag b on both masses: at rest the lower link leans by tan(theta2) =
+    # b w / (m2 g), the upper one by tan(theta1) = 2 b w / ((m1 + m2) g) (it carries both drags
+    # and both weights). Absolute angles of each link from the vertical, NED. Tolerance 0.1 %
+    # (measured 2e-9: the double pendulum is damped by both drags and settles within 20 s).
+    m1, l1, m2, l2, b, w = 0.2, 0.5, 0.1, 0.6, 0.3, 2.0
+    plant = Plant(HONEYBEE, Payload("double", m1, l1, damping_nms=0.0, mass2_kg=m2, length2_m=l2,
+                                    drag_ns_m=b), fixed_frame=True, wind=Wind((w, 0.0, 0.0)))
+    plant.step([plant.hover_cmd] * 4, n=20000)
+    s = plant.state()
+    assert s.payload2_pos_ned is not None
+    d1 = s.payload_pos_ned - s.pos_ned
+    d2 = s.payload2_pos_ned - s.payload_pos_ned
+    assert math.atan2(d1[0], d1[2]) == pytest.approx(math.atan(2 * b * w / ((m1 + m2) * G)), rel=1e-3)
+    assert math.atan2(d2[0], d2[2]) == pytest.approx(math.atan(b * w / (m2 * G)), rel=1e-3)
+
+
 def test_wind_gust_statistics() -> None:
     # OU gusts: stationary std and lag-tau autocorrelation exp(-1); 10 % tolerance for
     # 2000 correlation times of data.
