@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import secrets
 import sys
@@ -246,8 +247,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
     print(f"{args.method} q={m.q} p={m.p} Ts={m.ts_s * 1e3:.0f} ms: trained on {m.fit['train_s']:.0f} s, "
           f"tested on {m.fit['test_s']:.0f} s held out (open loop, input only)")
     print("  NMAE " + "  ".join(f"{k} {v * 100:.2f} %" for k, v in nm.items()))
-    if res.swing_freq_hz:
-        print(f"  swing mode {res.swing_freq_hz:.4f} Hz; fit took {res.fit_time_s * 1e3:.0f} ms")
+    if res.swing_freq_hz and res.swing_growth_per_s is not None:
+        g = res.swing_growth_per_s
+        print(f"  swing mode {res.swing_freq_hz:.4f} Hz, {'growing' if g > 0 else 'decaying'} at "
+              f"{g:+.3f} 1/s; fit took {res.fit_time_s * 1e3:.0f} ms")
+        if g > 0:
+            print(f"  note: the identified swing grows (x{math.exp(g * m.fit['test_s']):.1f} over the "
+                  f"{m.fit['test_s']:.0f} s test window): an open-loop prediction of it diverges, "
+                  "and the plant may be self-excited (README: \"The payload's damping\")")
     print(f"model: {res.out}" + (f"\nplot: {res.plot}" if res.plot else ""))
     return 0
 

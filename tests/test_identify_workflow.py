@@ -62,6 +62,11 @@ def test_dmdc_q50_on_training_flight(training: Path, tmp_path: Path) -> None:
     assert res.swing_freq_hz is not None
     assert abs(res.swing_freq_hz / f_true - 1) < 0.02, (res.swing_freq_hz, f_true)
     assert (tmp_path / "m.png").stat().st_size > 1000
+    # The default payload's swing is self-excited (test_joint_damping_feeds_the_swing_drag_damps_it):
+    # the model's swing mode grows (measured +0.038 1/s), which is why the swing's 50 s
+    # open-loop error is above 5 % here (README).
+    assert res.swing_growth_per_s is not None and res.swing_growth_per_s > 0.01
+    assert LinearModel.load(tmp_path / "m.npz").fit["swing_growth_per_s"] == res.swing_growth_per_s
 
 
 DRAG_PAYLOAD = ["payload.damping_nms=0", "payload.drag_ns_m=0.012"]
@@ -87,6 +92,7 @@ def test_dmdc_q50_meets_5_percent_on_a_drag_damped_payload(training_drag: Path, 
     assert nm["v_n"] < 0.05 and nm["swing_n"] < 0.05, nm
     f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
     assert res.swing_freq_hz is not None and abs(res.swing_freq_hz / f_true - 1) < 0.02
+    assert res.swing_growth_per_s is not None and res.swing_growth_per_s < -0.02  # measured -0.085
     h = identify([training_drag], method="havokc", q=50, p=60, ts_s=0.03, out=tmp_path / "h.npz",
                  plot=False)
     assert h.model.fit["test"]["nmae_mean"] <= 1.5 * res.model.fit["test"]["nmae_mean"]
@@ -167,6 +173,7 @@ def test_cli_identify_and_errors(training: Path, tmp_path: Path) -> None:
     r = cli("identify", str(training), "--q", "20", "--ts", "0.03", "-o", str(out), "--no-plot")
     assert r.returncode == 0, r.stderr
     assert "NMAE" in r.stdout and out.is_file()
+    assert "growing at +" in r.stdout and "self-excited" in r.stdout, r.stdout  # q = 20: +0.036 1/s
     garbage = tmp_path / "garbage.mcap"
     garbage.write_bytes(b"not an mcap at all")
     for args in (["identify", str(tmp_path / "missing.mcap")],

@@ -35,6 +35,7 @@ class IdentifyResult:
     plot: Path | None
     fit_time_s: float
     swing_freq_hz: float | None  # dominant oscillatory eigenvalue of the model
+    swing_growth_per_s: float | None = None  # its real part, 1/s: > 0 means the mode grows
 
 
 def fit(method: str, train: IdData, q: int, p: int | None) -> LinearModel:
@@ -47,8 +48,11 @@ def fit(method: str, train: IdData, q: int, p: int | None) -> LinearModel:
     raise RigError(f"--method: expected dmdc or havokc, got {method!r}")
 
 
-def swing_frequency_hz(model: LinearModel, band_hz: tuple[float, float] = (0.3, 3.0)) -> float | None:
-    """Frequency of the least-damped oscillatory eigenvalue in `band_hz` (the swing mode)."""
+def swing_mode(model: LinearModel, band_hz: tuple[float, float] = (0.3, 3.0)
+               ) -> tuple[float, float] | None:
+    """(frequency Hz, growth rate 1/s) of the least-damped oscillatory eigenvalue in `band_hz`
+    (the swing mode): the continuous-time pole log(lambda) / Ts. A positive growth rate means
+    the identified plant is unstable there, and open-loop predictions of it diverge."""
     lam = model.eigvals()
     s = np.log(lam.astype(complex)) / model.ts_s  # continuous-time poles
     f = np.abs(s.imag) / (2 * np.pi)
@@ -56,7 +60,13 @@ def swing_frequency_hz(model: LinearModel, band_hz: tuple[float, float] = (0.3, 
     if not np.any(ok):
         return None
     i = np.argmax(np.where(ok, np.abs(lam), -1.0))
-    return float(f[i])
+    return float(f[i]), float(s[i].real)
+
+
+def swing_frequency_hz(model: LinearModel, band_hz: tuple[float, float] = (0.3, 3.0)) -> float | None:
+    """Frequency of the swing mode (see `swing_mode`)."""
+    mode = swing_mode(model, band_hz)
+    return None if mode is None else mode[0]
 
 
 def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: float, out: Path,
@@ -76,8 +86,10 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
     model.fit["test_s"] = float(len(test.t) * ts_s)
     model.fit["test"] = evaluate(model, test.y, test.u)
     model.fit["fit_time_s"] = fit_time
-    f_sw = swing_frequency_hz(model)
+    mode = swing_mode(model)
+    f_sw, growth = (None, None) if mode is None else mode
     model.fit["swing_freq_hz"] = f_sw
+    model.fit["swing_growth_per_s"] = growth
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     plot_path = None
@@ -85,7 +97,7 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
         pred = open_loop(model, test.y, test.u)
         plot_path = out.with_suffix(".png")
         plot_prediction(test.t[pred.index], pred.y_true, pred.y_pred, list(model.output_names), plot_path)
-    return IdentifyResult(model, out, plot_path, fit_time, f_sw)
+    return IdentifyResult(model, out, plot_path, fit_time, f_sw, growth)
 
 
 def parse_range(text: str, name: str) -> list[int]:
