@@ -90,6 +90,17 @@ with Bus(ns, "hop", connect=[ep]) as bus:
 """
 
 
+def _floor_rows(floor: dict[str, float], hop: dict[str, float]) -> list[tuple[str, str]]:
+    """The machine's and the bus's floors, as report rows (measured after the run)."""
+    return [
+        ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
+         f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
+        ("bus floor: one bare 250 Hz SimState hop via the router, p50 / p99",
+         f"{hop.get('hop_p50_ms', math.nan):.3f} / {hop.get('hop_p99_ms', math.nan):.3f} ms "
+         f"(idle machine, after the run)"),
+    ]
+
+
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes; the issue-2 budgets checked on it."""
     from rig.launch import LaunchOptions, launch  # noqa: PLC0415
@@ -125,17 +136,14 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
         ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms (budget p99 < 2 ms)"),
         (f"sim real-time factor over {duration_s:g} s", f"{s['realtime_factor']:.5f} (budget within 1 %)"),
         ("seq gaps in the recording", str(gaps)),
-        ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
-         f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
-        ("bus floor: one bare 250 Hz SimState hop via the router, p50 / p99",
-         f"{hop.get('hop_p50_ms', math.nan):.3f} / {hop.get('hop_p99_ms', math.nan):.3f} ms "
-         f"(idle machine, after the run)"),
+        *_floor_rows(floor, hop),
     ])
     _write(out, "bench_rig.json", result)
     return result
 
 
-def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str, Any]:
+def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float = 10.0
+                 ) -> dict[str, Any]:
     """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber."""
     from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
     from rig.lockstep import run_lockstep  # noqa: PLC0415
@@ -173,6 +181,7 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str,
         done.set()
         th.join(timeout=2)
     floor = sleep_jitter()
+    hop = bus_hop(hop_s)
     recv = np.diff(np.asarray(got, dtype=float)) / 1e6
     n = min(len(recv), len(expected))
     ierr = np.abs(recv[:n] - expected[:n])
@@ -181,18 +190,14 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0) -> dict[str,
               "sender_interval_error_p99_ms": st.interval_error_p99_ms,
               "subscriber_interval_error_p50_ms": float(np.percentile(ierr, 50)),
               "subscriber_interval_error_p99_ms": float(np.percentile(ierr, 99)),
-              "budget_p99_ms": 1.0, **floor}
+              "budget_p99_ms": 1.0, **floor, **hop}
     _print(result, [
         ("messages sent / received", f"{st.messages} / {len(got)}"),
         ("interval error at the sender p50 / p99", f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
         ("interval error at a subscriber p50 / p99",
          f"{result['subscriber_interval_error_p50_ms']:.3f} / {result['subscriber_interval_error_p99_ms']:.3f} ms "
          "(budget p99 < 1 ms)"),
-        ("machine floor: a bare time.sleep(2.5 ms) wakes late by p50 / p99",
-         f"{floor['sleep_late_p50_ms']:.3f} / {floor['sleep_late_p99_ms']:.3f} ms"),
-        ("bus floor: one bare 250 Hz SimState hop via the router, p50 / p99",
-         f"{hop.get('hop_p50_ms', math.nan):.3f} / {hop.get('hop_p99_ms', math.nan):.3f} ms "
-         f"(idle machine, after the run)"),
+        *_floor_rows(floor, hop),
     ])
     _write(out, "bench_replay.json", result)
     return result

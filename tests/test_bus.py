@@ -11,6 +11,7 @@ import random
 import secrets
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -287,3 +288,16 @@ def test_bus_hop_floor_probe_receives_every_message() -> None:
     r = bus_hop(duration_s=2.0, rate_hz=250.0)
     assert r["hop_n"] == 450, r  # 500 sent, the first 50 (10 %) left out as warm-up
     assert 0 < r["hop_p50_ms"] <= r["hop_p99_ms"], r
+
+
+def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
+    """`rig bench replay` end to end, short: a 3 s lockstep recording replayed over a real
+    router in real time, then the machine and bus floors. Every replayed sim/state arrives
+    (reliable, block); the report and its JSON carry the floors. Timing figures are not
+    asserted (benchmarks, not tests: the machine is shared)."""
+    from rig.bench import bench_replay
+
+    r = bench_replay(out=tmp_path, duration_s=3.0, hop_s=2.0)
+    assert r["messages_received"] == r["messages_sent"] > 0, r
+    assert r["hop_n"] > 0 and "sleep_late_p50_ms" in r, r
+    assert (tmp_path / "bench_replay.json").is_file()
