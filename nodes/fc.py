@@ -17,6 +17,7 @@ second on `mavlink/fc` and `mavlink/gcs`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -36,9 +37,7 @@ NAN = math.nan
 def fc_params(p: Profile) -> FcParams:
     """PX4 defaults fitted to the profile's vehicle and payload (hover thrust, torque scale)."""
     v = VEHICLES[p.vehicle.name]
-    pl = p.payload
-    payload = Payload(pl.kind, pl.mass_kg, pl.length_m, pl.damping_nms, pl.mass2_kg, pl.length2_m,
-                      drag_ns_m=pl.drag_ns_m)
+    payload = Payload(**dataclasses.asdict(p.payload))  # PayloadCfg's fields are Payload's
     return FcParams.for_vehicle(hover_thrust(v, payload), v.inertia_kgm2, v.arm_length_m,
                                 v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
                                 of_loss_t_s=p.nodes.fc.offboard_timeout_s)

@@ -16,6 +16,7 @@ reason and reported as a `sim/event` "bad_input", and the last good command stay
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 
@@ -31,9 +32,7 @@ from rig.profile import Profile
 
 def build_plant(p: Profile) -> Plant:
     """The plant a profile describes (also used by tests and benchmarks)."""
-    pl = p.payload
-    payload = Payload(pl.kind, pl.mass_kg, pl.length_m, pl.damping_nms, pl.mass2_kg, pl.length2_m,
-                      drag_ns_m=pl.drag_ns_m)
+    payload = Payload(**dataclasses.asdict(p.payload))  # PayloadCfg's fields are Payload's
     wind = Wind(tuple(p.wind.mean_ned_mps), p.wind.gust_std_mps, p.wind.gust_tau_s, seed=p.seed)
     return Plant(VEHICLES[p.vehicle.name], payload, physics_dt_s=1.0 / p.nodes.sim.physics_hz,
                  wind=wind, initial_pos_ned=(0.0, 0.0, -p.scenario.hover_alt_m), seed=p.seed)

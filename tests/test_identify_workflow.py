@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rig.analysis.metrics import growth_rate
 from rig.lockstep import run_lockstep
 from rig.profile import load_profile
 from rig.sysid.data import load_id_data
@@ -126,13 +127,10 @@ def test_cable_length_from_free_swing(tmp_path: Path, length_m: float) -> None:
 
 
 def _swing_growth_rate(run: Path) -> float:
-    """sigma (1/s) of the swing envelope exp(sigma t) after the pulse: log(peaks) fitted."""
+    """sigma (1/s) of the swing envelope exp(sigma t), after the pulse and its transient."""
     data = load_id_data([run], ts_s=0.03)
-    t, th = data.t, data.y[:, 1]
-    keep = t > t[0] + 6.0  # after the pulse and its transient
-    t, th = t[keep], th[keep]
-    i = np.nonzero((th[1:-1] > th[:-2]) & (th[1:-1] >= th[2:]) & (th[1:-1] > 0))[0] + 1
-    return float(np.polyfit(t[i], np.log(th[i]), 1)[0])
+    keep = data.t > data.t[0] + 6.0
+    return growth_rate(data.t[keep], data.y[keep, 1])
 
 
 @pytest.mark.parametrize(("damping", "sign"), [("payload.damping_nms=0.003", +1),

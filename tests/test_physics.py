@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 
+from rig.analysis.metrics import growth_rate
 from rig.errors import PhysicsError
 from rig.physics import (
     GRAVITY_MPS2 as G,
@@ -386,29 +387,22 @@ def test_wind_drag_force_sign() -> None:
     assert f[1] == pytest.approx(-HONEYBEE.drag_coeff[1], rel=1e-9) and abs(f[0]) < 1e-12
 
 
-def _peak_decay_rate(t: np.ndarray, x: np.ndarray) -> float:
-    """sigma (1/s) of the envelope exp(sigma t), a straight-line fit to log(positive peaks)."""
-    i = np.nonzero((x[1:-1] > x[:-2]) & (x[1:-1] >= x[2:]) & (x[1:-1] > 0))[0] + 1
-    assert len(i) >= 8, "need >= 8 peaks"
-    return float(np.polyfit(t[i], np.log(x[i]), 1)[0])
-
-
 def test_payload_drag_damps_a_fixed_pivot_swing() -> None:
     # Point mass m on a welded frame with linear air drag b and no joint damping:
     # theta'' = -(g / l) theta - (b / m) theta', so the envelope decays at sigma = -b / (2 m).
-    # A joint damping c = b l^2 gives the same sigma. Tolerance 0.5 % (measured: 0.013 % for
-    # the drag, 0.002 % for the joint): the drag uses the mass's velocity one physics step
+    # A joint damping c = b l^2 gives the same sigma. Tolerance 0.5 % (measured: 0.012 % for
+    # the drag, 0.003 % for the joint): the drag uses the mass's velocity one physics step
     # (1 ms) late, and the point mass has a tiny rotational inertia (1e-6 m l^2).
     m, l, b = 0.2, 0.5, 0.04
     plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0, drag_ns_m=b), fixed_frame=True)
     plant.reset(swing_n_rad=AMP)
     t, x = record_swing(plant, periods(math.sqrt(G / l)))
-    assert _peak_decay_rate(t, x) == pytest.approx(-b / (2 * m), rel=0.005)
+    assert growth_rate(t, x) == pytest.approx(-b / (2 * m), rel=0.005)
     joint = Plant(HONEYBEE, Payload("single", m, l, damping_nms=b * l * l, drag_ns_m=0.0),
                   fixed_frame=True)
     joint.reset(swing_n_rad=AMP)
     tj, xj = record_swing(joint, periods(math.sqrt(G / l)))
-    assert _peak_decay_rate(tj, xj) == pytest.approx(-b / (2 * m), rel=0.005)
+    assert growth_rate(tj, xj) == pytest.approx(-b / (2 * m), rel=0.005)
     # Off by default: the default payload is the thesis's (joint damping 0.003 N m s only).
     assert Payload().drag_ns_m == 0.0 and Payload().damping_nms == 0.003
 

@@ -45,6 +45,7 @@ from rig.physics.wind import Wind
 # State sanity limits (SI): far beyond anything a quadrotor does, far below MuJoCo's 1e10.
 _QPOS_LIMIT = 1e6  # m or rad
 _QVEL_LIMIT = 1e4  # m/s or rad/s
+_BODY = mujoco.mjtObj.mjOBJ_BODY
 
 
 @dataclass
@@ -125,8 +126,9 @@ class Plant:
         self._qpos = d.qpos
         self._qvel = d.qvel
         self._xfrc = d.xfrc_applied[self._frame_id]
-        self._pl_drag = float(payload.drag_ns_m) if self._link_ids else 0.0
-        self._pl_xfrc = [d.xfrc_applied[i] for i in self._link_ids]
+        self._pl_drag = float(payload.drag_ns_m)
+        # (body id, its applied-force row) of every payload mass that feels air drag
+        self._drag_links = [(i, d.xfrc_applied[i]) for i in self._link_ids] if self._pl_drag > 0 else []
         self._warn = d.warning.number
         self._lin_vel = d.qvel[0:3]  # frame linear velocity (free / slide joint), world ENU
         self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
@@ -272,13 +274,11 @@ class Plant:
             aero[1] = -c[0] * v[1]
             aero[2] = -c[2] * v[2]
         np.add(aero, self._ext_enu, out=self._xfrc[0:3])
-        if self._pl_drag > 0.0:
-            for body_id, xfrc in zip(self._link_ids, self._pl_xfrc):
-                # Linear velocity of the link's CoM (the point mass), world ENU.
-                mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body_id,
-                                         self._vel6, 0)
-                np.subtract(self._vel6[3:6], self._wind_enu, out=self._v3)
-                np.multiply(self._v3, -self._pl_drag, out=xfrc[0:3])
+        for body_id, xfrc in self._drag_links:
+            # Linear velocity of the link's CoM (the point mass), world ENU.
+            mujoco.mj_objectVelocity(self.model, self.data, _BODY, body_id, self._vel6, 0)
+            np.subtract(self._vel6[3:6], self._wind_enu, out=self._v3)
+            np.multiply(self._v3, -self._pl_drag, out=xfrc[0:3])
 
     def _raise_warning(self) -> None:
         names = []

@@ -52,7 +52,7 @@ class Payload:
                    link 2 = (`mass2_kg`, `length2_m`) mass 1 -> mass 2.
     kind "none":   no payload (masses and lengths are ignored).
     `damping_nms` is the joint damping (N m s/rad) at every cable joint; its reaction torque
-    acts on the frame (and through the attitude loop can feed the swing: README, "Physics").
+    acts on the frame (and through the attitude loop can feed the swing: README, "The payload's damping").
     `drag_ns_m` is linear air drag on every payload mass (N s/m), F = -drag (v - wind): the
     damping that acts on the mass alone. A joint damping c and a drag c / l^2 damp a
     fixed-pivot swing alike (0.012 N s/m on 0.5 m is the thesis's 0.003 N m s). The default
