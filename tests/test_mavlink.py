@@ -476,11 +476,16 @@ def test_uart_9600_baud_is_reported_saturated(tmp_path: Path, proc_reaper: ProcR
 @pytest.mark.integration
 def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_reaper: ProcReaper) -> None:
     """The MPC step (Ts = 30 ms, acceleration setpoints 3135) over Zenoh, MAVLink/UDP and
-    the 921600-baud UART: stable everywhere, metrics within the module's tolerances."""
-    runs = {}
-    for name, extra in (("zenoh", []), ("udp", ["--set", "link.mode=mavlink"]),
-                        ("uart", ["--set", "link.mode=mavlink", "--set", "link.transport=uart"])):
-        out = tmp_path / name
+    the 921600-baud UART: stable everywhere, metrics within the module's tolerances.
+
+    One re-flight per link, only for a run that came out unstable *and* in which the companion
+    itself reported a stall of its odometry (`odometry_stale`: more than 3 Ts without fc
+    odometry). The default payload's swing is self-excited (README, "The payload's damping"),
+    so a few 100-200 ms stalls of this shared VM can tip a real-time run over (seen once in
+    four suite runs: sim late ticks 3x the usual, odometry gone for 206 ms); the link is not
+    what is tested then. A run that is unstable without a recorded stall fails at once."""
+
+    def fly(name: str, extra: list[str], out: Path) -> Path:
         cmd_out = ["--set", "duration_s=14", *STEP, *extra]
         tree = proc_reaper.popen([sys.executable, "-m", "rig.cli", "up", "profiles/step_mpc.yaml", "--out",
                                   str(out), "--quiet", "--no-plots", *cmd_out], cwd=REPO_ROOT,
@@ -489,7 +494,17 @@ def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_r
             tree.root.wait(timeout=120)
         except subprocess.TimeoutExpired:
             pytest.fail(f"MPC run over {name} did not finish within 120 s")
-        runs[name] = _run_dir(out)
+        return _run_dir(out)
+
+    runs = {}
+    for name, extra in (("zenoh", []), ("udp", ["--set", "link.mode=mavlink"]),
+                        ("uart", ["--set", "link.mode=mavlink", "--set", "link.transport=uart"])):
+        runs[name] = fly(name, extra, tmp_path / name)
+        s = json.loads((runs[name] / "summary.json").read_text())
+        stalls = [e["detail"] for e in s["events"] if e["kind"] == "odometry_stale"]
+        if s["verdict"] == "unstable" and stalls:
+            print(f"{name}: unstable after odometry stalls {stalls}; flown once more")
+            runs[name] = fly(name, extra, tmp_path / f"{name}_again")
     m = {k: _metrics(d) for k, d in runs.items()}
     print(json.dumps(m, indent=1))
     # Stable in the measured runs; on this 2-core machine a real-time MPC run can come out
