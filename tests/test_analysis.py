@@ -267,6 +267,27 @@ def test_verdict_growing_oscillation_is_unstable() -> None:
     assert v.swing_growth_per_s == pytest.approx(0.2, rel=0.05)
 
 
+def test_verdict_one_kicked_transient_is_not_a_growing_oscillation() -> None:
+    """A disturbance mid-run (measured: a 0.3 s companion stall) kicks one larger swing that
+    then decays for good. Its two half cycles above the noise floor fit a "growth" well over
+    the limit, but two points are no envelope: the verdict needs MIN_GROWTH_HALF_CYCLES."""
+    from rig.analysis.verdict import GROWTH_RATE_LIMIT, MIN_GROWTH_HALF_CYCLES, SWING_NOISE_DEG
+
+    t = np.arange(0.0, 20.0, 0.01)
+    tt = np.clip(t - 2.0, 0.0, None)
+    wd = WN * math.sqrt(1 - 0.15**2)
+    sw = 5.0 * np.exp(-0.3 * WN * tt) * np.sin(wd * tt)  # the step's swing, well damped
+    tk = np.clip(t - 6.0, 0.0, None)  # the kick at t = 6 s: one larger half cycle, then decay
+    sw = sw + np.where(t >= 6.0, 7.0 * np.exp(-0.3 * WN * tk) * np.sin(wd * tk), 0.0)
+    after = t >= 2.0
+    pair = growth_rate(t[after], sw[after], noise=SWING_NOISE_DEG)
+    assert pair > GROWTH_RATE_LIMIT  # the trap: a line through two half cycles
+    assert math.isnan(growth_rate(t[after], sw[after], noise=SWING_NOISE_DEG,
+                                  min_half_cycles=MIN_GROWTH_HALF_CYCLES))
+    v = verdict(make_trace(swing_deg=sw))
+    assert v.label == "stable", v.reasons
+
+
 def test_verdict_crash_is_unstable() -> None:
     t = np.arange(0.0, 20.0, 0.01)
     alt = np.clip(2.0 - np.clip(t - 8.0, 0.0, None), 0.0, None)  # falls from t = 8 s

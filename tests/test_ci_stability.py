@@ -3,7 +3,9 @@ machine and on the emulated slow companion, with the verdicts declared in
 profiles/ci_stability.yaml. Real processes, real Zenoh, real OSQP, real-time pacing.
 
 The expectations are the rig's measured behaviour, not the thesis's: where they differ (the
-thesis found Ts = 40 ms unstable on its Jetson) the README explains why.
+thesis found Ts = 40 ms unstable on its Jetson) the README explains why. A point off its
+expectation is flown again, up to twice (`retries` in the sweep file, which says why); the
+assertions judge the last attempt, and the failure messages show every attempt's verdict.
 """
 
 from __future__ import annotations
@@ -26,11 +28,17 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[subprocess.Comple
     n_points = 1
     for values in yaml.safe_load(SWEEP.read_text())["grid"].values():
         n_points *= len(values)
-    # each point: ~20 s of flight + ~10 s start/stop; a timeout is a failure
+    # each point: ~20 s of flight + ~10 s start/stop, up to three attempts; a timeout is a failure
     r = subprocess.run([sys.executable, "-m", "rig.cli", "sweep", str(SWEEP), "--out", str(out)],
-                       capture_output=True, text=True, cwd=REPO, timeout=60 * n_points + 120)
+                       capture_output=True, text=True, cwd=REPO, timeout=60 * n_points + 3 * 60 * 2 + 120)
     rows = list(csv.DictReader(open(out / "ci_stability" / "results.csv")))
     return r, rows
+
+
+def _brief(row: dict[str, str]) -> dict[str, str]:
+    """The fields a failure message needs, first."""
+    keys = ("point", "verdicts", "verdict_reasons", "deadline_miss_frac", "companion_cpu_mean", "verdict")
+    return {k: row[k] for k in keys} | {k: v for k, v in row.items() if k not in keys}
 
 
 @pytest.mark.integration
@@ -42,7 +50,8 @@ def test_every_point_has_an_expectation(results) -> None:  # type: ignore[no-unt
 @pytest.mark.integration
 def test_verdicts_as_declared(results) -> None:  # type: ignore[no-untyped-def]
     r, rows = results
-    wrong = [(row["point"], row["verdict"], row["expected"]) for row in rows if row["as_expected"] != "True"]
+    wrong = [(row["point"], row["verdicts"], row["expected"], row["verdict_reasons"])
+             for row in rows if row["as_expected"] != "True"]
     assert not wrong, f"{wrong}\n{r.stdout[-3000:]}\n{r.stderr[-2000:]}"
     assert r.returncode == 0, r.stderr
 
@@ -52,7 +61,7 @@ def test_slow_companion_shows_the_compute_crossover(results) -> None:  # type: i
     """On the emulated slow companion, Ts = 20 ms misses deadlines and is not stable;
     Ts = 30 ms meets them and control holds (the thesis's compute crossover)."""
     _, rows = results
-    slow = {float(row["nodes.companion.ts_s"]): row for row in rows if "companion_slow" in row["point"]}
+    slow = {float(row["nodes.companion.ts_s"]): _brief(row) for row in rows if "companion_slow" in row["point"]}
     miss20 = float(slow[0.02]["deadline_miss_frac"])
     miss30 = float(slow[0.03]["deadline_miss_frac"])
     assert miss20 > 0.5, slow[0.02]  # the ~24 ms solve does not fit a 20 ms period

@@ -200,19 +200,20 @@ def _parabolic(t: np.ndarray, y: np.ndarray, i: int) -> tuple[float, float]:
     return float(t[i] + p * dt), float(y0 - 0.25 * (ym - yp) * p)
 
 
-def growth_rate(t: np.ndarray, y: np.ndarray, *, noise: float = 0.0) -> float:
+def growth_rate(t: np.ndarray, y: np.ndarray, *, noise: float = 0.0, min_half_cycles: int = 2) -> float:
     """Exponential envelope growth rate of an oscillation, 1/s (> 0 growing, < 0 decaying).
 
     Least-squares slope of `ln(half-cycle amplitude)` against time over all half cycles
     whose peak-to-peak swing exceeds `2 * noise` (`noise` is an amplitude in units of y).
-    For `A e^{sigma t} cos(w t)` it returns `sigma`. NaN when fewer than two half cycles are
-    above the noise (nothing oscillates, so no rate can be told).
+    For `A e^{sigma t} cos(w t)` it returns `sigma`. NaN when fewer than `min_half_cycles`
+    half cycles are above the noise (nothing oscillates, or too little to tell a rate from
+    one transient's rise and fall).
     """
     ext = find_extrema(t, y, 2.0 * noise)
     tm, amp = ext.half_amplitudes()
     keep = amp > 0
     tm, amp = tm[keep], amp[keep]
-    if amp.size < 2:
+    if amp.size < max(2, min_half_cycles):
         return float("nan")
     return float(np.polyfit(tm, np.log(amp), 1)[0])
 

@@ -11,6 +11,14 @@ A sweep file::
     figures: [cpu_vs_q, ram_vs_q]           # see FIGURES
     expect:                                 # optional: point label -> verdict (CI checks it)
       q=50: stable
+    retries: 1                              # optional, realtime only: fly a point whose
+                                            # verdict misses `expect` again, up to 1 more time
+
+`retries` is for real-time sweeps on a shared machine, where one run in several can draw a
+host stall at the wrong moment. Every attempt keeps its folder (`<point>`, `<point>_try2`,
+...), and the row records how many were flown and every verdict, so a point that needed a
+second flight says so; the row's figures are those of the last attempt. A point that misses
+its expectation on every attempt is not as expected.
 
 The grid may also vary the base profile itself: `base: [step_pid.yaml, step_mpc.yaml]`
 (paths relative to the sweep file), e.g. to overlay MPC and PID.
@@ -51,6 +59,7 @@ class SweepCfg:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     figures: list[str] = field(default_factory=list)
     expect: dict[str, str] = field(default_factory=dict)  # point label -> verdict (CI)
+    retries: int = 0  # realtime: extra flights of a point whose verdict misses `expect`
     path: Path = Path(".")
 
 
@@ -88,9 +97,16 @@ def load_sweep(path: Path) -> SweepCfg:
     sets = data.get("set") or []
     if not isinstance(sets, list):
         raise ProfileError(f"{path}: set: expected a list of key.path=value")
+    retries = data.get("retries", 0)
+    if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 5:
+        raise ProfileError(f"{path}: retries: expected a whole number from 0 to 5, got {retries!r}")
+    if retries and mode == "lockstep":
+        raise ProfileError(f"{path}: retries: only for realtime sweeps (a lockstep run is deterministic; "
+                           f"flying it again gives the same verdict)")
     cfg = SweepCfg(name=str(data.get("name", path.stem)), base=base, mode=mode, set=[str(s) for s in sets],
                    grid={str(k): list(v) for k, v in grid.items()}, figures=list(figs),
-                   expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()}, path=path)
+                   expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()},
+                   retries=retries, path=path)
     for k, v in cfg.expect.items():
         if v not in ("any", "stable", "marginal", "unstable", "not_stable", "not_unstable"):
             raise ProfileError(f"{path}: expect.{k}: expected stable, marginal, unstable, not_stable, "
@@ -206,24 +222,37 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
     t0 = time.monotonic()
     done_times: list[float] = []
     for i, point in enumerate(pts):
-        run_dir = out / _dirname(point)
-        summary_path = run_dir / "summary.json"
         eta = ""
         if done_times:
             per = sum(done_times) / len(done_times)
             eta = f", ETA {per * (len(pts) - i) / 60:.1f} min"
         bar = "#" * int(20 * i / len(pts))
-        if summary_path.is_file():
-            say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: done before, skipped")
-            s = json.loads(summary_path.read_text())
-        else:
-            say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: running{eta}")
-            t1 = time.monotonic()
-            s = run_point(cfg, point, run_dir, say)
-            done_times.append(time.monotonic() - t1)
-            say(f"    -> {s['verdict']}")
-        row = {"point": label(point), **point, **summary_row(s), "run_dir": str(run_dir)}
         want = cfg.expect.get(label(point))
+        verdicts: list[str] = []
+        for attempt in range(1, cfg.retries + 2):
+            run_dir = out / (_dirname(point) + (f"_try{attempt}" if attempt > 1 else ""))
+            summary_path = run_dir / "summary.json"
+            if summary_path.is_file():
+                if attempt == 1:
+                    say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: done before, skipped")
+                s = json.loads(summary_path.read_text())
+            else:
+                if attempt == 1:
+                    say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: running{eta}")
+                t1 = time.monotonic()
+                s = run_point(cfg, point, run_dir, say)
+                if attempt == 1:
+                    done_times.append(time.monotonic() - t1)
+                say(f"    -> {s['verdict']}")
+            verdicts.append(s["verdict"])
+            if not want or verdict_matches(s["verdict"], want) or attempt > cfg.retries:
+                break
+            why = "; ".join(s.get("verdict_reasons") or []) or "no reason given"
+            say(f"    not as expected ({want}): {why}\n    flying it again (attempt {attempt + 1} "
+                f"of {cfg.retries + 1}, retries: {cfg.retries})")
+        row = {"point": label(point), **point, **summary_row(s), "run_dir": str(run_dir),
+               "attempts": len(verdicts), "verdicts": " ".join(verdicts),
+               "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
         if want:
             row["expected"] = want
             row["as_expected"] = verdict_matches(s["verdict"], want)
@@ -268,9 +297,13 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
     if any("expected" in r for r in rows):
         cols[2:2] = ["expected", "as_expected"]
+    if any(r.get("attempts", 1) > 1 for r in rows):
+        cols[2:2] = ["verdicts"]  # every attempt's verdict, first to last
     text = [f"# Sweep {cfg.name}", "",
             f"Base profile `{cfg.base.name}`, mode {cfg.mode}, overrides {cfg.set or 'none'}; "
-            f"grid {json.dumps(cfg.grid)}.", "",
+            f"grid {json.dumps(cfg.grid)}"
+            + (f"; retries {cfg.retries} (a point off its expectation is flown again)" if cfg.retries else "")
+            + ".", "",
             f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} runs in {wall_s / 60:.1f} min.", "",
             markdown_table(rows, cols), ""]
     for f in figs:

@@ -17,7 +17,8 @@ Rules, checked in this order (constants below, each with its reason):
     `LOST_VEL_ERROR_MPS` or swing above `LOST_SWING_DEG`;
   * a growing oscillation after the step: `growth_rate` of the velocity error
     (vel_n - vel_ref) or of the swing angle above `GROWTH_RATE_LIMIT`, counting only half
-    cycles above the noise floor (`VEL_NOISE_MPS`, `SWING_NOISE_DEG` amplitude).
+    cycles above the noise floor (`VEL_NOISE_MPS`, `SWING_NOISE_DEG` amplitude), and only
+    when at least `MIN_GROWTH_HALF_CYCLES` of them are.
 
 **marginal** if not unstable but any of
   * the velocity does not settle: it is not inside `max(VEL_BAND_FRAC * |step|,
@@ -62,6 +63,11 @@ vertical): loss of control, not a manoeuvre of this study."""
 GROWTH_RATE_LIMIT = 0.05
 """1/s. Envelope growth faster than this (amplitude x1.65 in 10 s) is divergence, not the
 slow drift a fit of a few noisy, constant-amplitude cycles can show."""
+MIN_GROWTH_HALF_CYCLES = 4
+"""Half cycles above the noise floor needed to call an oscillation growing: two full cycles.
+With two, the "rate" is the slope through two points, and a single disturbance's rise
+gives one: a 0.3 s host stall of the companion kicked a 2.3 -> 3.6 deg half cycle pair,
+fitted +0.19 1/s, in a run whose swing was below 1 deg 8 s after the step and stayed there."""
 VEL_NOISE_MPS = 0.05
 """m/s amplitude. Velocity-error wiggles below this are noise/quantisation, not oscillation."""
 SWING_NOISE_DEG = 2.0
@@ -223,8 +229,8 @@ def _check_growth(tr: Trace, out: Verdict) -> list[str]:
     t = tr.t[after]
     err = (tr.vel_n - tr.vel_ref)[after]
     swing = np.degrees(tr.swing_n[after])
-    out.vel_growth_per_s = growth_rate(t, err, noise=VEL_NOISE_MPS)
-    out.swing_growth_per_s = growth_rate(t, swing, noise=SWING_NOISE_DEG)
+    out.vel_growth_per_s = growth_rate(t, err, noise=VEL_NOISE_MPS, min_half_cycles=MIN_GROWTH_HALF_CYCLES)
+    out.swing_growth_per_s = growth_rate(t, swing, noise=SWING_NOISE_DEG, min_half_cycles=MIN_GROWTH_HALF_CYCLES)
     if out.vel_growth_per_s > GROWTH_RATE_LIMIT:
         amp = _max_amplitude(t, err, VEL_NOISE_MPS)
         reasons.append(
