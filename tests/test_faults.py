@@ -234,18 +234,34 @@ def _check_fuzzed(run: Run, code: int, res: dict, baseline: dict, keys: tuple[st
     return s
 
 
+def _swing_before_step_deg(s: dict) -> float:
+    """Largest |swing| in the 2 s before the step: the residual swing the step's kick adds to."""
+    from rig.analysis.extract import trace_from_recording
+
+    tr = trace_from_recording(load_recording(s["recording"]))
+    before = (tr.t >= tr.step_time_s - 2.0) & (tr.t < tr.step_time_s)
+    return float(np.degrees(np.abs(tr.swing_n[before])).max())
+
+
 def _assert_same_flight(s: dict, baseline: dict) -> None:
     """The fuzzed flight is the unfuzzed one, within run-to-run spread of real-time runs.
 
     Not the verdict label: this short PID step sits on the marginal/unstable boundary of the
     growth detector (velocity wiggles of 0.07 m/s against a 0.05 m/s noise floor), so two
     clean runs can differ in label. The step and swing metrics do not: rise time within
-    0.2 s, overshoot within 8 points, swing peak within 2 deg (measured spread of clean runs:
-    0.03 s, 3 points, 0.5 deg), and no crash."""
+    0.2 s, overshoot within 8 points, swing peak within 2 deg plus the residual swing each
+    run had before the step, and no crash.
+
+    Why the residual: the step's swing adds to the swing already there, in whatever phase it
+    happens to be. Ten clean runs (12 Dec): peak 11.7-12.9 deg with residuals of 0.1-1.1 deg;
+    peak plus residual 12.6-13.2 deg. A CI baseline with a 10.3 deg peak failed a flat 2 deg
+    bar against fuzzed runs at 12.9 and 13.3 deg."""
     a, b = s["step"], baseline["step"]
     assert abs(a["rise_time_s"] - b["rise_time_s"]) < 0.2, (a, b)
     assert abs(a["overshoot_pct"] - b["overshoot_pct"]) < 8.0, (a, b)
-    assert abs(s["swing"]["peak_deg"] - baseline["swing"]["peak_deg"]) < 2.0, (s["swing"], baseline["swing"])
+    residual = _swing_before_step_deg(s) + _swing_before_step_deg(baseline)
+    assert abs(s["swing"]["peak_deg"] - baseline["swing"]["peak_deg"]) < 2.0 + residual, \
+        (residual, s["swing"], baseline["swing"])
     crash = [r for r in s["verdict_reasons"] if "tilt" in r or "altitude" in r or "gap" in r]
     assert not crash, s["verdict_reasons"]
 

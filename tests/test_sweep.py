@@ -45,7 +45,8 @@ def test_retries_fly_a_missed_point_again_and_keep_every_attempt(cli, tmp_path: 
     assert (out / "seed1" / "summary.json").is_file() and (out / "seed1_try2" / "summary.json").is_file()
     assert rows["seed=1"]["run_dir"].endswith("seed1_try2")
     assert not (out / "seed2_try2").exists()
-    assert "marginal marginal" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "marginal marginal" in report and "2 points, 3 runs" in report
 
     # resumed: nothing is flown again, the same attempts are read back
     again = cli(["sweep", sweep, "--out", tmp_path / "out"], timeout=60)

@@ -304,7 +304,8 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
             f"grid {json.dumps(cfg.grid)}"
             + (f"; retries {cfg.retries} (a point off its expectation is flown again)" if cfg.retries else "")
             + ".", "",
-            f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} runs in {wall_s / 60:.1f} min.", "",
+            f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} points, "
+            f"{sum(int(r.get('attempts', 1)) for r in rows)} runs in {wall_s / 60:.1f} min.", "",
             markdown_table(rows, cols), ""]
     for f in figs:
         text += [f"![{f.stem}]({f.name})", ""]
