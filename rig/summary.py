@@ -121,7 +121,8 @@ def format_summary(s: dict[str, Any]) -> str:
     if sw:
         lines.append(f"payload     peak {_f(sw['peak_deg'], '.2f', ' deg')}  rms {_f(sw['rms_deg'], '.2f', ' deg')}"
                      f"  settling(<1 deg) {_f(sw['settling_time_s'], '.2f', ' s')}  damping ratio "
-                     f"{_f(sw['damping_ratio'], '.3f')}  log-dec {_f(sw['log_decrement'], '.3f')}")
+                     f"{_f(sw['damping_ratio'], '.3f')}  log-dec {_f(sw['log_decrement'], '.3f')}"
+                     f"  before the step {_f(sw.get('residual_deg'), '.2f', ' deg')}")
     c = s["compute"]
     if c["n_ticks"]:
         lines.append(f"controller  {c['n_ticks']} ticks  solve p50 {_f(c['solve_p50_ms'], '.3f', ' ms')}  p99 "

@@ -116,6 +116,17 @@ def test_damped_swing_zeta_and_frequency(noise_deg: float) -> None:
     assert abs(m.settling_time_s - math.log(8) / (zeta * WN)) < 1 / fd
 
 
+def test_swing_residual_before_the_step() -> None:
+    """residual_deg: the largest |theta| in the 2 s before the step, nothing after it counted."""
+    t = np.arange(0.0, 10.0, 0.01)
+    theta = np.radians(np.where(t < 2.0, 3.0, 0.0) + np.where((t >= 2.0) & (t < 4.0), 0.7, 0.0)
+                       + np.where(t >= 4.0, 9.0, 0.0) * np.sin(3.0 * t))
+    m = swing_metrics(t, theta, 4.0)
+    assert_allclose(m.residual_deg, 0.7)  # the 3 deg is more than 2 s before the step
+    assert swing_metrics(t, theta, 4.0, residual_window_s=3.0).residual_deg == pytest.approx(3.0)
+    assert swing_metrics(t, theta, None).residual_deg is None  # no samples before t[0]
+
+
 def test_swing_without_oscillation_has_no_damping() -> None:
     t = np.arange(0.0, 10.0, 0.01)
     m = swing_metrics(t, np.radians(0.05) * np.ones_like(t), 0.0)

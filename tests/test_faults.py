@@ -77,7 +77,7 @@ def test_sigkill_each_node_detected_and_reported(node: str, tmp_path: Path, proc
     err = run.stderr
     assert "Traceback" not in err, err
     assert f"node {node} killed by signal 9 at sim t=" in err, err
-    assert f"last lines of" in err and f"{node}.log" in err and f"{node} started" in err, err
+    assert "last lines of" in err and f"{node}.log" in err and f"{node} started" in err, err
     s = json.loads((d / "summary.json").read_text())
     assert s["launch"]["failed_node"] == node and s["launch"]["exit_code"] == 3
     assert s["launch"]["failed_at_s"] is not None and s["launch"]["failed_at_s"] > 0.5
@@ -234,15 +234,6 @@ def _check_fuzzed(run: Run, code: int, res: dict, baseline: dict, keys: tuple[st
     return s
 
 
-def _swing_before_step_deg(s: dict) -> float:
-    """Largest |swing| in the 2 s before the step: the residual swing the step's kick adds to."""
-    from rig.analysis.extract import trace_from_recording
-
-    tr = trace_from_recording(load_recording(s["recording"]))
-    before = (tr.t >= tr.step_time_s - 2.0) & (tr.t < tr.step_time_s)
-    return float(np.degrees(np.abs(tr.swing_n[before])).max())
-
-
 def _assert_same_flight(s: dict, baseline: dict) -> None:
     """The fuzzed flight is the unfuzzed one, within run-to-run spread of real-time runs.
 
@@ -259,7 +250,7 @@ def _assert_same_flight(s: dict, baseline: dict) -> None:
     a, b = s["step"], baseline["step"]
     assert abs(a["rise_time_s"] - b["rise_time_s"]) < 0.2, (a, b)
     assert abs(a["overshoot_pct"] - b["overshoot_pct"]) < 8.0, (a, b)
-    residual = _swing_before_step_deg(s) + _swing_before_step_deg(baseline)
+    residual = s["swing"]["residual_deg"] + baseline["swing"]["residual_deg"]
     assert abs(s["swing"]["peak_deg"] - baseline["swing"]["peak_deg"]) < 2.0 + residual, \
         (residual, s["swing"], baseline["swing"])
     crash = [r for r in s["verdict_reasons"] if "tilt" in r or "altitude" in r or "gap" in r]

@@ -6,7 +6,9 @@ relay. Integration tests run `rig up` (real processes, real Zenoh, real sockets/
 the native binding: its wheel ships libmavsdk, no separate server). Timeouts fail.
 
 Tolerances for "same behaviour as over Zenoh" (PID velocity step, 1 m/s North at t = 3 s):
-rise time +-0.15 s, overshoot +-6 percentage points, payload swing peak +-2 deg, RMS error
+rise time +-0.15 s, overshoot +-6 percentage points, payload swing peak +-2 deg (plus the
+residual swing both runs had before the step, which the step's swing adds to in whatever phase
+it happens to be: it shifted the peak by up to its size in ten clean runs), RMS error
 after settling +-0.02 m/s (when both settled within the run); the verdict must be the same, except
 that the PID's all-but-undamped swing may be "marginal" in one run and "unstable" in another if
 the swing damping ratios agree within 0.02 (see `_same_undamped_swing`). They cover run-to-run
@@ -260,7 +262,7 @@ def _metrics(run_dir: Path) -> dict:
     s = json.loads((run_dir / "summary.json").read_text())
     return {"verdict": s["verdict"], "rise": s["step"]["rise_time_s"], "overshoot": s["step"]["overshoot_pct"],
             "rms": s["step"]["rms_error_after_settling"], "swing_peak": s["swing"]["peak_deg"],
-            "damping": s["swing"]["damping_ratio"]}
+            "damping": s["swing"]["damping_ratio"], "residual": s["swing"]["residual_deg"] or 0.0}
 
 
 def _close(a: dict, b: dict) -> list[str]:
@@ -268,6 +270,8 @@ def _close(a: dict, b: dict) -> list[str]:
     for key, tol in (("rise", 0.15), ("overshoot", 6.0), ("swing_peak", 2.0), ("rms", 0.02)):
         if key == "rms" and (a[key] is None or b[key] is None):
             continue  # not settled within the run in one of them: nothing to compare
+        if key == "swing_peak":
+            tol += a["residual"] + b["residual"]
         if key == "rise" and a[key] is not None:
             # 0.15 s or 10 % of the rise time: the MPC rises in ~2 s, and the UART's frame
             # times and extra hop add a few ms per tick to its loop delay
@@ -287,6 +291,23 @@ def _same_undamped_swing(a: dict, b: dict) -> bool:
     if "stable" in (a["verdict"], b["verdict"]) or a["damping"] is None or b["damping"] is None:
         return False
     return abs(a["damping"] - b["damping"]) <= 0.02
+
+
+def _agree_or_fly_again(runs: dict[str, Path], fly, check) -> dict[str, dict]:  # type: ignore[no-untyped-def]
+    """The metrics of every run, after at most one re-flight per link: a link whose run does
+    not agree with the Zenoh run (`check(zenoh, link)` lists the differences) is flown again
+    together with a fresh Zenoh run, and the second pair is what the test judges. One shared-VM
+    stall during the step is enough to move a 14 s real-time run outside the tolerances (seen
+    once in five runs of the PID comparison); a link that is really different differs twice.
+    Every re-flight is printed with the differences that caused it."""
+    m = {k: _metrics(d) for k, d in runs.items()}
+    for k in [k for k in runs if k != "zenoh"]:
+        bad = check(m["zenoh"], m[k])
+        if bad:
+            print(f"{k} vs zenoh: {bad}; both flown once more")
+            runs["zenoh"], runs[k] = fly("zenoh", f"zenoh_for_{k}"), fly(k, f"{k}_again")
+            m["zenoh"], m[k] = _metrics(runs["zenoh"]), _metrics(runs[k])
+    return m
 
 
 # ------------------------------------------------------------------------ integration: clients
@@ -440,14 +461,16 @@ def test_pid_step_over_mavlink_udp_and_uart_921600_matches_zenoh(tmp_path: Path,
                                                                  proc_reaper: ProcReaper) -> None:
     """The PID step (velocity setpoints, 3527) over Zenoh, MAVLink/UDP and the emulated UART at
     921600 baud: same verdict and metrics within the tolerances in the module docstring."""
-    runs = {}
-    for name, extra in (("zenoh", []), ("udp", ["--set", "link.mode=mavlink"]),
-                        ("uart", ["--set", "link.mode=mavlink", "--set", "link.transport=uart",
-                                  "--set", "link.baud=921600"])):
-        out = tmp_path / name
-        _rig_up(proc_reaper, out, ["--set", "duration_s=14", *STEP, *extra], timeout=90)
-        runs[name] = _run_dir(out)
-    m = {k: _metrics(d) for k, d in runs.items()}
+    links = {"zenoh": [], "udp": ["--set", "link.mode=mavlink"],
+             "uart": ["--set", "link.mode=mavlink", "--set", "link.transport=uart", "--set", "link.baud=921600"]}
+
+    def fly(name: str, folder: str) -> Path:
+        out = tmp_path / folder
+        _rig_up(proc_reaper, out, ["--set", "duration_s=14", *STEP, *links[name]], timeout=90)
+        return _run_dir(out)
+
+    runs = {name: fly(name, name) for name in links}
+    m = _agree_or_fly_again(runs, fly, _close)
     print(json.dumps(m, indent=1))
     for k in ("udp", "uart"):
         assert not _close(m["zenoh"], m[k]), (k, _close(m["zenoh"], m[k]))
@@ -485,8 +508,12 @@ def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_r
     four suite runs: sim late ticks 3x the usual, odometry gone for 206 ms); the link is not
     what is tested then. A run that is unstable without a recorded stall fails at once."""
 
-    def fly(name: str, extra: list[str], out: Path) -> Path:
-        cmd_out = ["--set", "duration_s=14", *STEP, *extra]
+    links = {"zenoh": [], "udp": ["--set", "link.mode=mavlink"],
+             "uart": ["--set", "link.mode=mavlink", "--set", "link.transport=uart"]}
+
+    def fly(name: str, folder: str) -> Path:
+        out = tmp_path / folder
+        cmd_out = ["--set", "duration_s=14", *STEP, *links[name]]
         tree = proc_reaper.popen([sys.executable, "-m", "rig.cli", "up", "profiles/step_mpc.yaml", "--out",
                                   str(out), "--quiet", "--no-plots", *cmd_out], cwd=REPO_ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -497,15 +524,18 @@ def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_r
         return _run_dir(out)
 
     runs = {}
-    for name, extra in (("zenoh", []), ("udp", ["--set", "link.mode=mavlink"]),
-                        ("uart", ["--set", "link.mode=mavlink", "--set", "link.transport=uart"])):
-        runs[name] = fly(name, extra, tmp_path / name)
+    for name in links:
+        runs[name] = fly(name, name)
         s = json.loads((runs[name] / "summary.json").read_text())
         stalls = [e["detail"] for e in s["events"] if e["kind"] == "odometry_stale"]
         if s["verdict"] == "unstable" and stalls:
             print(f"{name}: unstable after odometry stalls {stalls}; flown once more")
-            runs[name] = fly(name, extra, tmp_path / f"{name}_again")
-    m = {k: _metrics(d) for k, d in runs.items()}
+            runs[name] = fly(name, f"{name}_after_stall")
+
+    def differences(a: dict, b: dict) -> list[str]:
+        return [d for d in _close(a, b) if not d.startswith(("verdict", "rise"))]
+
+    m = _agree_or_fly_again(runs, fly, differences)
     print(json.dumps(m, indent=1))
     # Stable in the measured runs; on this 2-core machine a real-time MPC run can come out
     # marginal on timing (README, "CI stability test"), so the bar here is "not unstable" and
@@ -517,8 +547,7 @@ def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_r
         # through one more hop, a delay the MPC's model has no term for. With the thesis's
         # weights the MPC rose ~25 % slower over MAVLink (2.6 s vs 2.1 s); with the default
         # tuning it rises alike (measured 1.44 s UDP, 1.47 s UART, 1.53 s Zenoh).
-        bad = [b for b in _close(m["zenoh"], m[k]) if not b.startswith(("verdict", "rise"))]
-        assert not bad, (k, bad)
+        assert not differences(m["zenoh"], m[k]), (k, differences(m["zenoh"], m[k]))
         assert m[k]["rise"] is not None and abs(m[k]["rise"] / m["zenoh"]["rise"] - 1) < 0.4, (k, m)
         ls = link_summary(load_recording(runs[k] / "run.mcap"))
         assert ls["setpoints"]["type_masks"].get("3135", 0) > 0 and not ls["saturated"]

@@ -237,6 +237,9 @@ class SwingMetrics:
     """Hz, damped swing frequency, 1 / (2 * mean spacing of successive extrema)."""
     n_peaks: int
     """Number of extrema above the noise after t_step."""
+    residual_deg: float | None = None
+    """deg, largest |theta| in the `residual_window_s` before t_step: the swing the step's
+    kick adds to, in whatever phase it happens to be (None: no samples before t_step)."""
 
 
 def swing_metrics(
@@ -247,6 +250,7 @@ def swing_metrics(
     settle_deg: float = 1.0,
     *,
     noise_deg: float = 0.1,
+    residual_window_s: float = 2.0,
 ) -> SwingMetrics:
     """Swing metrics of the payload angle `theta` (rad) after `t_step` (None: from t[0]).
 
@@ -254,7 +258,8 @@ def swing_metrics(
     starts at the largest half cycle (before it the step is still driving the swing). The
     log decrement per period is `delta = -slope / f_d`, which is exactly
     `2 pi zeta / sqrt(1 - zeta^2)` for a damped linear oscillator. `noise_deg` is the
-    amplitude below which wiggles are not counted as peaks.
+    amplitude below which wiggles are not counted as peaks. `residual_deg` is the swing
+    already there before the step (largest |theta| over `residual_window_s`).
     """
     t, theta = _pair(t, theta, "swing_metrics")
     if t.size == 0:
@@ -264,6 +269,8 @@ def swing_metrics(
     if not sel.any():
         raise RigError(f"swing_metrics: no samples after t_step = {t_step} s")
     tw, deg = t[sel], np.degrees(theta[sel])
+    before = (t < t_step) & (t >= t_step - residual_window_s)
+    residual = float(np.degrees(np.max(np.abs(theta[before])))) if before.any() else None
     absd = np.abs(deg)
     peak = float(np.max(absd))
     win = tw <= t_step + window_s
@@ -300,6 +307,7 @@ def swing_metrics(
         damping_ratio=zeta,
         frequency_hz=freq,
         n_peaks=int(ext.t.size),
+        residual_deg=residual,
     )
 
 
