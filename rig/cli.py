@@ -290,10 +290,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]
     print(f"{len(res.rows)} points; unstable: {', '.join(bad) if bad else 'none'}")
     missed = [f"{r['point']} ({r['verdict']}, expected {r['expected']}"
-              + (f"; {r['attempts']} attempts: {r['verdicts']}" if r.get("attempts", 1) > 1 else "") + ")"
+              + (f"; {r['attempts']} attempts: {r['verdicts']}" if r["attempts"] > 1 else "") + ")"
               for r in res.rows if r.get("as_expected") is False]
     again = [f"{r['point']} ({r['verdicts']})" for r in res.rows
-             if r.get("attempts", 1) > 1 and r.get("as_expected") is True]
+             if r["attempts"] > 1 and r.get("as_expected") is True]
     if again:
         print("as expected only on a later attempt: " + "; ".join(again))
     if missed:

@@ -297,7 +297,7 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
     if any("expected" in r for r in rows):
         cols[2:2] = ["expected", "as_expected"]
-    if any(r.get("attempts", 1) > 1 for r in rows):
+    if any(r["attempts"] > 1 for r in rows):
         cols[2:2] = ["verdicts"]  # every attempt's verdict, first to last
     text = [f"# Sweep {cfg.name}", "",
             f"Base profile `{cfg.base.name}`, mode {cfg.mode}, overrides {cfg.set or 'none'}; "
@@ -305,7 +305,7 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
             + (f"; retries {cfg.retries} (a point off its expectation is flown again)" if cfg.retries else "")
             + ".", "",
             f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} points, "
-            f"{sum(int(r.get('attempts', 1)) for r in rows)} runs in {wall_s / 60:.1f} min.", "",
+            f"{sum(r['attempts'] for r in rows)} runs in {wall_s / 60:.1f} min.", "",
             markdown_table(rows, cols), ""]
     for f in figs:
         text += [f"![{f.stem}]({f.name})", ""]
