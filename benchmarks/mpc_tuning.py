@@ -31,7 +31,7 @@ sys.path.insert(0, str(REPO))
 
 from rig.analysis.extract import trace_from_recording  # noqa: E402
 from rig.analysis.verdict import Verdict, verdict  # noqa: E402
-from rig.lockstep import run_lockstep  # noqa: E402
+from rig.fly import fly as fly_profile  # noqa: E402
 from rig.profile import load_profile  # noqa: E402
 from rig.record import load_recording  # noqa: E402
 from rig.sysid.workflow import identify  # noqa: E402
@@ -47,8 +47,7 @@ TUNINGS = {
 
 
 def fly(name: str, sets: list[str], out: Path) -> Verdict:
-    rec = run_lockstep(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out,
-                       compute_delay=False)
+    rec = fly_profile(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out, "lockstep", analyze=False, compute_delay=False).mcap
     tr = trace_from_recording(load_recording(rec))
     return verdict(dataclasses.replace(tr, deadline_met=np.ones_like(tr.deadline_met)))
 
@@ -78,8 +77,8 @@ def main() -> int:
         d = Path(tmp)
         models = []
         for ts in args.train_seeds:
-            rec = run_lockstep(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}", *plant]),
-                               d / f"train{ts}", compute_delay=False)
+            rec = fly_profile(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}", *plant]),
+                               d / f"train{ts}", "lockstep", analyze=False, compute_delay=False).mcap
             models.append(d / f"model{ts}.npz")
             identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=models[-1], plot=False)
         pid = {s: fly("step_pid", [f"seed={s}", *plant], d / f"pid{s}") for s in args.seeds}

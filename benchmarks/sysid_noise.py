@@ -25,7 +25,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.lockstep import run_lockstep  # noqa: E402
+from rig.fly import fly  # noqa: E402
 from rig.profile import load_profile  # noqa: E402
 from rig.sysid.data import load_id_data  # noqa: E402
 from rig.sysid.dmdc import fit_dmdc  # noqa: E402
@@ -45,7 +45,7 @@ NOISE_CASES = {
 def score(seed: int, sets: list[str], out: Path) -> list[tuple[str, float, float, float, float]]:
     """Per method: (method, NMAE v_n %, NMAE swing %, swing mode Hz, max |swing| deg)."""
     prof = load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={seed}", *sets])
-    rec = run_lockstep(prof, out, compute_delay=False)
+    rec = fly(prof, out, "lockstep", analyze=False, compute_delay=False).mcap
     data = load_id_data([rec], ts_s=0.03)
     train, test = data.split(50.0)
     peak = float(np.degrees(np.abs(data.y[:, 1]).max()))

@@ -1,7 +1,8 @@
-"""companion node: the offboard controller on its own clock (Ts), like the thesis's Jetson.
+"""companion node: the companion core (rig/cores/companion.py) on its own clock (Ts), like
+the thesis's Jetson.
 
-Every Ts (absolute deadlines): take the newest `fc/odometry`, evaluate the scenario's North
-velocity reference at the odometry's sim time, run the controller and send `fc/setpoint`:
+Every Ts (absolute deadlines): hand the newest `fc/odometry` to the core, which evaluates the
+scenario's North velocity reference, runs the controller and returns `fc/setpoint`:
 - `pid`: velocity pass-through, tracked by the fc's velocity PID (PX4's default behaviour);
 - `mpc`: a North acceleration setpoint from the MPC on the identified model.
 East and Down are left to the fc (null fields: position hold). `companion/stats` carries
@@ -18,13 +19,13 @@ from __future__ import annotations
 
 import time
 
+from rig.badinput import BadInputReporter, bad_input_report
 from rig.clock import Ticker
-from rig.control.companion import make_controller
+from rig.control.compute import ComputeModel
+from rig.cores.companion import CompanionCore
 from rig.errors import RigError
 from rig.messages import CompanionStats, TrajectorySetpoint, VehicleOdometry
-from rig.badinput import BadInputReporter, bad_input_report
 from rig.node import NodeContext, log, run_node
-from rig.scenario import make_reference
 
 
 class _MavlinkLink:
@@ -92,71 +93,40 @@ def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     cfg = prof.nodes.companion
     bus = ctx.bus
-    controller = make_controller(prof, ctx.run_dir)
-    reference = make_reference(prof.scenario, seed=prof.seed, duration_s=prof.duration_s)
+    model = ctx.run_dir / "model.npz" if cfg.controller == "mpc" else None  # staged by fly()
+    core = CompanionCore(prof, model, ComputeModel.from_profile(prof, lockstep=False),
+                         clock_scale=prof.nodes.sim.time_scale,
+                         emulation_name=f"hitl-rig-{ctx.run_dir.name}")
     link = _MavlinkLink(ctx) if prof.link.mode == "mavlink" else None
     odometry = bus.subscribe("fc/odometry", VehicleOdometry, maxsize=16) if link is None else None
     pub_sp = bus.publisher("fc/setpoint", TrajectorySetpoint, control=True) if link is None else None
     pub_stats = bus.publisher("companion/stats", CompanionStats)
     bus.announce()
-    log(f"controller {controller.name}, Ts {cfg.ts_s * 1e3:.0f} ms")
-    latest: VehicleOdometry | None = None
-    latest_wall = 0.0
+    log(f"controller {core.name}, Ts {cfg.ts_s * 1e3:.0f} ms")
     ticker = Ticker(cfg.ts_s)
-    last_tick = time.monotonic()
+    last_tick = time.monotonic_ns()
     reporter = BadInputReporter(ctx)
-    stale_rejects: dict[str, int] = {}
-    stale = False
-    last_setpoint: TrajectorySetpoint | None = None
+    rejects = {"fc/odometry": core.rejected}
     while not ctx.stopping:
         ticker.wait()
-        tick = time.monotonic()
-        period, last_tick = tick - last_tick, tick
+        tick = time.monotonic_ns()
+        period_s, last_tick = (tick - last_tick) / 1e9, tick
         newest = link.receive() if link is not None else odometry.latest()  # type: ignore[union-attr]
-        if newest is not None and latest is not None and newest.stamp_ns <= latest.stamp_ns:
-            stale_rejects["stamp_out_of_order"] = stale_rejects.get("stamp_out_of_order", 0) + 1
-            newest = None  # sim time only moves forward: a replayed or forged odometry
-        if newest is not None:
-            latest, latest_wall = newest, tick
+        out = core.step(tick, newest, period_s=period_s, overruns=ticker.overruns)
         ctx.beat()
-        reporter.maybe(lambda: bad_input_report(bus, {"fc/odometry": stale_rejects}),
-                       latest.stamp_ns if latest else 0)
-        if latest is None:
-            continue
-        age = tick - latest_wall
-        if age > 3 * cfg.ts_s:
-            # Stale measurement: the controller would act on the past. Hold the last safe
-            # command (resent, so the fc does not fail over to hold on this side's account).
-            if not stale:
-                stale = True
-                ctx.event("odometry_stale", f"no fresh fc/odometry for {age * 1e3:.0f} ms (> 3 Ts)",
-                          stamp_ns=latest.stamp_ns)
-            if last_setpoint is not None:
-                if link is not None:
-                    link.send(last_setpoint, latest.stamp_ns)
-                else:
-                    pub_sp.put(last_setpoint)  # type: ignore[union-attr]
-            continue
-        if stale:
-            stale = False
-            ctx.event("odometry_fresh", f"fc/odometry back after {age * 1e3:.0f} ms", stamp_ns=latest.stamp_ns)
-        t_s = latest.stamp_ns / 1e9 + (tick - latest_wall) * prof.nodes.sim.time_scale
-        r = reference(t_s)
-        out = controller.update(latest, r, t_s)
-        last_setpoint = out.setpoint
-        if link is not None:
-            link.send(out.setpoint, latest.stamp_ns)
-        else:
-            pub_sp.put(out.setpoint)  # type: ignore[union-attr]
-        pub_stats.put(CompanionStats(
-            stamp_ns=latest.stamp_ns, controller=controller.name, status=out.status,
-            iterations=out.iterations, solve_wall_s=out.solve_wall_s, solve_cpu_s=out.solve_cpu_s,
-            cycle_s=time.monotonic() - tick, period_s=period, deadline_met=out.deadline_met,
-            overruns=ticker.overruns, fallbacks=out.fallbacks, objective=out.objective,
-            u=out.u, reference_velocity=r, odom_age_s=tick - latest_wall))
-    close = getattr(controller, "close", None)
-    if close is not None:
-        close()
+        reporter.maybe(lambda: bad_input_report(bus, rejects),
+                       core.latest.stamp_ns if core.latest else 0)
+        for ev in out.events:
+            ctx.publish_event(ev)
+        if out.setpoint is not None:
+            if link is not None:
+                link.send(out.setpoint, core.latest.stamp_ns)  # type: ignore[union-attr]
+            else:
+                pub_sp.put(out.setpoint)  # type: ignore[union-attr]
+        if out.stats is not None:
+            out.stats.cycle_s = (time.monotonic_ns() - tick) / 1e9
+            pub_stats.put(out.stats)
+    core.close()
     if link is not None:
         link.close()
 

@@ -16,11 +16,19 @@ import math
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rig.bus import Bus, free_port, open_router
+from rig.fly import fly
+from rig.messages import SimState
+from rig.profile import load_profile
+from rig.record import load_recording
+from rig.replay import replay_bus
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PIPELINE = ("sim", "fc", "monitor", "recorder")
@@ -45,8 +53,6 @@ def bus_hop(duration_s: float = 10.0, rate_hz: float = 250.0) -> dict[str, float
     its subscription queue in its main thread (as the fc does). Latency = receive - sent_ns,
     in ms; no node logic at either end, so the rig's state -> actuator latency (one such hop
     plus the fc's cascade) cannot beat it."""
-    from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
-    from rig.messages import SimState  # noqa: PLC0415
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     ns = f"hop{int(time.time()) % 100000}"
@@ -103,18 +109,11 @@ def _floor_rows(floor: dict[str, float], hop: dict[str, float]) -> list[tuple[st
 
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes; the issue-2 budgets checked on it."""
-    from rig.launch import LaunchOptions, launch  # noqa: PLC0415
-    from rig.profile import load_profile, to_dict  # noqa: PLC0415
-    from rig.summary import analyze_recording  # noqa: PLC0415
-
-    import yaml  # noqa: PLC0415
-
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-"))
-    (run_dir / "logs").mkdir()
-    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
-    res = launch(prof, run_dir, f"bench{int(time.time()) % 100000}", LaunchOptions())
-    s = analyze_recording(run_dir, prof)
+    res = fly(prof, run_dir, "realtime", ns=f"bench{int(time.time()) % 100000}")
+    s = res.summary
+    assert s is not None
     cpu = {n: s["resources"].get(n, {}).get("cpu_mean") for n in PIPELINE}
     total = sum(v for v in cpu.values() if v is not None)
     sta = s["state_to_actuator_ms"]
@@ -145,16 +144,9 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
 def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float = 10.0
                  ) -> dict[str, Any]:
     """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber."""
-    from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
-    from rig.lockstep import run_lockstep  # noqa: PLC0415
-    from rig.messages import SimState  # noqa: PLC0415
-    from rig.profile import load_profile  # noqa: PLC0415
-    from rig.record import load_recording  # noqa: PLC0415
-    from rig.replay import replay_bus  # noqa: PLC0415
-
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-replay-"))
-    run_lockstep(prof, run_dir)
+    fly(prof, run_dir, "lockstep", analyze=False)
     rec = load_recording(run_dir, topics=["sim/state"])
     expected = np.diff(rec.log_times["sim/state"]).astype(float) / 1e6
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -162,8 +154,6 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
     with open_router("rb", [ep]) as router, Bus("rb", "probe", connect=[ep]) as probe:
         sub = probe.subscribe("sim/state", SimState, maxsize=100000)
         time.sleep(0.5)
-        import threading  # noqa: PLC0415
-
         done = threading.Event()
 
         def collect() -> None:

@@ -15,16 +15,17 @@ import argparse
 import json
 import math
 import os
-import secrets
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
 import yaml
 
 from rig.errors import RigError
+from rig.fly import fly, new_run_dir
+from rig.launch import ALL_NODES, LaunchOptions
 from rig.profile import Profile, load_profile, profile_schema, to_dict
+from rig.summary import EXIT_VERDICT, format_summary
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
@@ -129,14 +130,6 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _run_dir(out: Path, profile: Profile) -> tuple[Path, str]:
-    run_id = secrets.token_hex(3)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    run_dir = out / f"{stamp}_{profile.name}_{run_id}"
-    (run_dir / "logs").mkdir(parents=True, exist_ok=False)
-    return run_dir, run_id
-
-
 def _check_zenoh(profile: Profile, args: argparse.Namespace) -> None:
     """Endpoints and the Zenoh config file are checked before anything starts."""
     from rig.bus import check_endpoints, make_config  # noqa: PLC0415
@@ -149,36 +142,14 @@ def _check_zenoh(profile: Profile, args: argparse.Namespace) -> None:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
-    from rig.launch import ALL_NODES, LaunchOptions, launch  # noqa: PLC0415
-    from rig.summary import summarize_run  # noqa: PLC0415
-
     profile = load_profile(args.profile, args.set)
     for name in args.only + args.except_:
         if name not in ALL_NODES:
             raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)})")
     nodes = tuple(n for n in ALL_NODES if (not args.only or n in args.only) and n not in args.except_)
     _check_zenoh(profile, args)
-    from rig.control.companion import prepare_companion  # noqa: PLC0415
-
-    if "companion" in nodes:
-        prepare_companion(profile, say=lambda s: print(s, flush=True))
-    run_dir, run_id = _run_dir(args.out, profile)
-    ns = args.ns or run_id
-    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(profile), sort_keys=False))
-    if "companion" in nodes:
-        from rig.control.companion import stage_model  # noqa: PLC0415
-
-        stage_model(profile, run_dir)
-    print(f"run {run_dir}", flush=True)
+    run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()
-    if args.lockstep:
-        from rig.launch import LaunchResult  # noqa: PLC0415
-        from rig.lockstep import run_lockstep  # noqa: PLC0415
-
-        t0 = time.monotonic()
-        run_lockstep(profile, run_dir, compute_delay=not args.no_compute_delay)
-        result = LaunchResult(0, "finished (lockstep)", wall_s=time.monotonic() - t0)
-        return summarize_run(run_dir, profile, result, plots=not args.no_plots)
 
     def progress(line: str) -> None:
         if args.quiet:
@@ -192,19 +163,27 @@ def cmd_up(args: argparse.Namespace) -> int:
                          allow_remote=bool(args.listen or args.connect), progress=progress)
     if args.host_tag:
         os.environ["RIG_HOST_TAG"] = args.host_tag
-    result = launch(profile, run_dir, ns, opts)
-    if tty and not args.quiet:
+    mode = "lockstep" if args.lockstep else "realtime"
+    print(f"run {run_dir}", flush=True)
+    res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts, plots=not args.no_plots,
+              compute_delay=not args.no_compute_delay, say=lambda m: print(m, flush=True))
+    if tty and not args.quiet and mode == "realtime":
         print()
-    if result.exit_code != 0:
-        print(f"FAILED: {result.reason}", file=sys.stderr)
-        if result.log_tail:
-            print(f"--- last lines of {run_dir / 'logs' / (result.failed_node or '')}.log:\n{result.log_tail}",
+    if res.exit_code != 0:
+        print(f"FAILED: {res.reason}", file=sys.stderr)
+        if res.log_tail:
+            print(f"--- last lines of {run_dir / 'logs' / (res.failed_node or '')}.log:\n{res.log_tail}",
                   file=sys.stderr)
-    if "recorder" not in nodes:  # multi-host: the recording (and its summary) is elsewhere
-        print(f"done ({result.reason}); the recorder runs on the other host")
-        return result.exit_code
-    summary_code = summarize_run(run_dir, profile, result, plots=not args.no_plots)
-    return result.exit_code if result.exit_code != 0 else summary_code
+    if res.summary is None:  # multi-host: the recording (and its summary) is elsewhere
+        print(f"done ({res.reason}); the recorder runs on the other host")
+        return res.exit_code
+    s = res.summary
+    if "no_analysis" in s:
+        print(f"no summary: {s['no_analysis']}")
+        return res.exit_code or EXIT_VERDICT
+    print(format_summary(s))
+    print(f"summary: {run_dir / 'summary.json'}")
+    return res.exit_code or (0 if s["verdict_as_expected"] else EXIT_VERDICT)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:

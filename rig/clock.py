@@ -46,6 +46,17 @@ class Ticker:
         if now < deadline:
             _sleep_until(deadline)
             now = time.monotonic_ns()
+        return self.advance(now)
+
+    def next_start_ns(self, free_ns: int) -> int:
+        """When the next tick starts if the loop is free again at `free_ns` (virtual time:
+        a lockstep scheduler's wait). Call `advance` with it when the tick runs."""
+        return max(self.next_deadline_ns, free_ns)
+
+    def advance(self, now_ns: int) -> float:
+        """The tick starts at `now_ns`: count an overrun, skip missed deadlines; s late."""
+        deadline = self.next_deadline_ns
+        now = now_ns
         late_ns = now - deadline
         if late_ns > self._period_ns:
             self.overruns += 1

@@ -1,38 +1,47 @@
-"""Lockstep: the whole rig in one process, on sim time, faster than real time, deterministic.
+"""Lockstep: the rig's cores in one process, on virtual time. Faster than real time, bit-identical.
 
-    path = run_lockstep(profile, run_dir)      # -> run_dir/run.mcap, same topics as `rig up`
+    result = run_lockstep(profile, run_dir, model_file)   # -> run_dir/run.mcap, the topics of `rig up`
 
-The same cores as the processes (Plant, FlightController with its sensor model, the
-companion's controller) are stepped in order: physics every 1/physics_hz, the fc on every
-state sample, the companion every Ts of sim time on the newest odometry. Nothing waits on a
-wall clock, so a 20 s flight takes about 2 s and two runs with one seed are identical.
+A scheduler, not a second implementation: it steps the same cores the processes run
+(rig/cores: `SimCore`, `FcCore`, `CompanionCore`) in sim-time order, and writes every message
+they return to the MCAP, stamped as the bus would stamp it (seq per topic; `sent_ns` is sim
+time). One physics step at a time:
+- when the sim emits a state, the fc core steps on it, with the setpoints that have reached
+  it by then, and its motor command goes into the next physics step;
+- the companion core ticks on its own deadlines (a `Ticker` on virtual time: overruns and
+  skipped ticks follow the same rule as on the wall clock) with the newest odometry;
+- the companion's compute time comes from its compute model (rig/control/compute.py; by
+  default `work`: iterations x a calibrated cost x the slowdown, seeded residual). The
+  setpoint reaches the fc that much later, a tick that overran delays the next one, the
+  solver's time limit acts on the modelled time, and `monitor/companion` carries the
+  modelled %CPU (busy time over the last 0.2 s, as the monitor measures it).
 
-Compute stays visible: the companion's measured solve wall time is applied as actuation
-delay (the setpoint reaches the fc that much sim time later, as it would in real time), and
-a solve longer than Ts delays the next tick. `compute_delay=False` turns that off (then the
-run is bit-for-bit deterministic). Resource use (%CPU) needs processes: use `rig up`.
+What lockstep does not model: transport latency (zero), other nodes' compute (zero), the
+companion's memory (`ram_percent` and `rss_bytes` are 0), host noise (none: that is the point).
+Nothing here reads a wall clock into a message, so two runs of one profile give the same
+bytes (`rig hash`); the wall time is reported beside the recording (`LockstepResult`).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-import yaml
-
-from nodes.fc import acc_setpoint_msg, fc_params, odometry_msg, status_msg, to_plant_state, to_setpoint
-from nodes.sim import build_plant, state_msgs
-from rig import __version__
-from rig.control.companion import make_controller
-from rig.control.px4 import Estimate, FlightController
-from rig.messages import ActuatorMotors, CompanionStats, Message, SimClock, VehicleOdometry, encode
-from rig.physics import SensorNoise
-from rig.profile import Profile, to_dict
+from rig.clock import Ticker
+from rig.control.compute import ComputeModel
+from rig.cores.companion import CompanionCore
+from rig.cores.fc import FcCore, FcInputs, event_msg
+from rig.cores.sim import SimCore
+from rig.messages import Message, ProcessStats, TrajectorySetpoint, VehicleOdometry, encode
+from rig.profile import Profile
 from rig.record import McapRecorder
-from rig.scenario import make_reference
-from rig.sysinfo import git_commit, host_facts
+
+MONITOR_WINDOW_NS = 200_000_000
+"""%CPU window, as nodes/monitor.py measures it (0.2 s)."""
 
 
 class _Topics:
@@ -49,98 +58,113 @@ class _Topics:
         self.rec.write(topic, encode(msg), log_time_ns=msg.stamp_ns, publish_time_ns=msg.stamp_ns)
 
 
-def run_lockstep(profile: Profile, run_dir: Path, *, compute_delay: bool = True,
-                 progress=None) -> Path:  # type: ignore[no-untyped-def]
+@dataclass
+class LockstepResult:
+    mcap: Path
+    wall_s: float  # how long the flight took here
+    sim_s: float
+
+    @property
+    def speed(self) -> float:
+        """Sim seconds per wall second."""
+        return self.sim_s / max(1e-9, self.wall_s)
+
+
+class _CpuWindow:
+    """Busy intervals of the companion; %CPU over the trailing window, as the monitor samples."""
+
+    def __init__(self) -> None:
+        self.busy: deque[tuple[int, int]] = deque()
+
+    def add(self, start_ns: int, dur_ns: int) -> None:
+        if dur_ns > 0:
+            self.busy.append((start_ns, start_ns + dur_ns))
+
+    def percent(self, now_ns: int) -> float:
+        lo = now_ns - MONITOR_WINDOW_NS
+        while self.busy and self.busy[0][1] <= lo:
+            self.busy.popleft()
+        used = sum(max(0, min(b, now_ns) - max(a, lo)) for a, b in self.busy)
+        return 100.0 * used / MONITOR_WINDOW_NS
+
+
+def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None, *,
+                 metadata: dict[str, Any] | None = None, compute_delay: bool = True,
+                 progress: Any = None) -> LockstepResult:
+    """Fly `profile` in lockstep into `run_dir/run.mcap`.
+
+    `model_file`: the MPC's model (rig/models.py stages it). `compute_delay=False` delivers
+    setpoints at once (the compute model still gives the times in companion/stats)."""
     prof = profile
     run_dir.mkdir(parents=True, exist_ok=True)
-    plant = build_plant(prof)
-    fc = FlightController(fc_params(prof), initial_pos_ned=(0.0, 0.0, -prof.scenario.hover_alt_m))
-    n = prof.noise
-    noise = SensorNoise(pos_m=n.pos_m, vel_mps=n.vel_mps, att_rad=n.att_rad, rate_radps=n.rate_radps,
-                        swing_rad=n.swing_rad, seed=prof.seed + 1)
-    controller = make_controller(prof, run_dir)
-    reference = make_reference(prof.scenario, seed=prof.seed, duration_s=prof.duration_s)
-    dt_ns = round(1e9 / prof.nodes.sim.physics_hz)
-    pub_every = round(prof.nodes.sim.physics_hz / prof.nodes.sim.publish_hz)
-    odom_every = round(prof.nodes.sim.publish_hz / prof.nodes.fc.odometry_hz)
-    ts_ns = round(prof.nodes.companion.ts_s * 1e9)
-    status_ns = round(1e9 / prof.nodes.fc.status_hz)
-    metadata = {
-        "profile": {"yaml": yaml.safe_dump(to_dict(prof), sort_keys=False), "name": prof.name},
-        "rig": {"version": __version__, "git_commit": git_commit(), "ns": "lockstep",
-                "time": "lockstep", "compute_delay": str(compute_delay)},
-        "host": host_facts(),
-    }
-    n_steps = round(prof.duration_s * prof.nodes.sim.physics_hz)
+    sim = SimCore(prof)
+    fc = FcCore(prof)
+    compute = ComputeModel.from_profile(prof, lockstep=True)
+    companion = CompanionCore(prof, model_file, compute)
+    ticker = Ticker(prof.nodes.companion.ts_s, t0_ns=0)
+    monitor_every_ns = round(1e9 / prof.nodes.monitor.rate_hz)
+    cpu = _CpuWindow()
     wall0 = time.monotonic()
-    with McapRecorder(run_dir / "run.mcap", metadata=metadata) as rec:
-        model = run_dir / "model.npz"
-        if model.is_file():
-            rec.attach("model.npz", model.read_bytes())
+    with McapRecorder(run_dir / "run.mcap", metadata=metadata or {}) as rec:
+        if model_file is not None:
+            rec.attach("model.npz", model_file.read_bytes())
         out = _Topics(rec)
-        cmd = np.full(4, plant.hover_cmd)
-        odom: VehicleOdometry | None = None
-        pending: list[tuple[int, object]] = []  # (deliver at t_ns, setpoint)
+        pending: deque[tuple[int, TrajectorySetpoint]] = deque()  # (reaches the fc at, setpoint)
+        newest_odom: VehicleOdometry | None = None
+        seen_odom = False
         next_tick_ns = 0
-        last_tick_ns = None
-        last_status = -status_ns
-        k_state = 0
-        for k in range(n_steps + 1):
-            t_ns = k * dt_ns
-            if k % pub_every == 0:
-                s = plant.state()
-                state, payload = state_msgs(s)
-                state.stamp_ns = payload.stamp_ns = t_ns
-                out.put("sim/state", state)
-                out.put("sim/payload", payload)
-                # fc: setpoints that have arrived, then the cascade on the estimate
+        last_tick_ns: int | None = None
+        next_monitor_ns = 0
+        s = sim.start()
+        while True:
+            t_ns = sim.t_ns
+            actuators = []
+            if s.state is not None:
+                out.put("sim/state", s.state)
+                out.put("sim/payload", s.payload)  # type: ignore[arg-type]
+                arrived = []
                 while pending and pending[0][0] <= t_ns:
-                    fc.submit_setpoint(t_ns, to_setpoint(pending.pop(0)[1]))  # type: ignore[arg-type]
-                est = noise.apply(to_plant_state(state, payload))
-                last_vel = fc._last_vel_ns
-                cmd = fc.update(t_ns, Estimate(est.pos_ned, est.vel_ned, est.quat, est.omega_frd))
-                out.put("fc/actuators", ActuatorMotors(stamp_ns=t_ns, control=cmd.tolist(),
-                                                       state_seq=state.seq))
-                if k_state % odom_every == 0:
-                    odom = odometry_msg(t_ns, est)
-                    out.put("fc/odometry", odom)
-                k_state += 1
-                if fc._last_vel_ns != last_vel:
-                    out.put("fc/acc_setpoint", acc_setpoint_msg(t_ns, fc))
-                for ev in fc.pop_events():
-                    out.put("fc/event", _event(ev))
-                if t_ns - last_status >= status_ns:
-                    last_status = t_ns
-                    out.put("fc/status", status_msg(t_ns, fc, bad_messages=0))
-            # companion: every Ts of sim time (later if the last solve overran)
-            if t_ns >= next_tick_ns and odom is not None:
-                r = reference(t_ns / 1e9)
-                res = controller.update(odom, r, t_ns / 1e9)
-                delay_ns = math.ceil(res.solve_wall_s * 1e9) if compute_delay else 0
-                pending.append((t_ns + delay_ns, res.setpoint))
+                    arrived.append(pending.popleft()[1])
+                f = fc.step(FcInputs(s.state, s.payload, arrived))
+                assert f is not None  # sim time always moves forward here
+                out.put("fc/actuators", f.actuators)
+                actuators.append(f.actuators)
+                if f.odometry is not None:
+                    out.put("fc/odometry", f.odometry)
+                    newest_odom, seen_odom = f.odometry, True
+                if f.acc_setpoint is not None:
+                    out.put("fc/acc_setpoint", f.acc_setpoint)
+                for ev in f.events:
+                    out.put("fc/event", event_msg(ev))
+                if f.status is not None:
+                    out.put("fc/status", f.status)
+            if seen_odom and t_ns >= next_tick_ns:
+                ticker.advance(t_ns)
                 period = (t_ns - last_tick_ns) / 1e9 if last_tick_ns is not None else prof.nodes.companion.ts_s
                 last_tick_ns = t_ns
-                overran = delay_ns > ts_ns
-                next_tick_ns += ts_ns * (1 + (delay_ns // ts_ns if overran else 0))
-                out.put("companion/stats", CompanionStats(
-                    stamp_ns=t_ns, controller=controller.name, status=res.status, iterations=res.iterations,
-                    solve_wall_s=res.solve_wall_s, solve_cpu_s=res.solve_cpu_s, cycle_s=res.solve_wall_s,
-                    period_s=period, deadline_met=res.deadline_met, overruns=0, fallbacks=res.fallbacks,
-                    objective=res.objective, u=res.u, reference_velocity=r, odom_age_s=(t_ns - odom.stamp_ns) / 1e9))
-            if k % round(prof.nodes.sim.physics_hz / 10) == 0:
-                out.put("sim/clock", SimClock(stamp_ns=t_ns, realtime_factor=(t_ns / 1e9) / max(1e-9, time.monotonic() - wall0),
-                                              overruns=0, done=k == n_steps))
+                c = companion.step(t_ns, newest_odom, received_ns=newest_odom.stamp_ns if newest_odom else None,
+                                   period_s=period, overruns=ticker.overruns)
+                newest_odom = None
+                busy_ns = math.ceil(c.compute_s * 1e9)
+                cpu.add(t_ns, busy_ns)
+                if c.setpoint is not None:
+                    pending.append((t_ns + (busy_ns if compute_delay else 0), c.setpoint))
+                for ev in c.events:
+                    out.put("companion/event", ev)
+                if c.stats is not None:
+                    out.put("companion/stats", c.stats)
+                next_tick_ns = ticker.next_start_ns(t_ns + (busy_ns if compute_delay else 0))
+            if compute.modelled and t_ns >= next_monitor_ns:
+                next_monitor_ns += monitor_every_ns
+                out.put(f"monitor/{'companion'}", ProcessStats(
+                    stamp_ns=t_ns, node="companion", pid=0, cpu_percent=cpu.percent(t_ns),
+                    ram_percent=0.0, rss_bytes=0, threads=1, ctx_voluntary=0, ctx_involuntary=0))
+            if s.clock is not None:
+                out.put("sim/clock", s.clock)
                 if progress is not None:
                     progress(t_ns / 1e9)
-            if k < n_steps:
-                plant.step(cmd)
-        close = getattr(controller, "close", None)
-        if close is not None:
-            close()
-    return run_dir / "run.mcap"
-
-
-def _event(ev) -> Message:  # type: ignore[no-untyped-def]
-    from rig.messages import Event  # noqa: PLC0415
-
-    return Event(stamp_ns=ev.t_ns, node="fc", kind=ev.kind, detail=ev.detail)
+            if s.done:
+                break
+            s = sim.step(actuators)
+        companion.close()
+    return LockstepResult(run_dir / "run.mcap", wall_s=time.monotonic() - wall0, sim_s=sim.t_ns / 1e9)

@@ -66,10 +66,14 @@ class NodeContext:
 
     def event(self, kind: str, detail: str = "", stamp_ns: int = 0) -> None:
         """Publish an event on `<node>/event` and log it."""
+        self.publish_event(Event(stamp_ns=stamp_ns, node=self.name, kind=kind, detail=detail))
+
+    def publish_event(self, ev: Event) -> None:
+        """Publish a core's event on `<node>/event` and log it."""
         if self._events is None:
             self._events = self.bus.publisher(f"{self.name}/event", Event)
-        self._events.put(Event(stamp_ns=stamp_ns, node=self.name, kind=kind, detail=detail))
-        log(f"event {kind}: {detail}")
+        self._events.put(ev)
+        log(f"event {ev.kind}: {ev.detail}")
 
 
 def log(text: str) -> None:

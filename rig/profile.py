@@ -152,11 +152,27 @@ class EmulationCfg:
 
 
 @dataclass
+class ComputeCfg:
+    model: Literal["auto", "measured", "work", "fixed"] = _f(
+        "auto", "the companion's compute time (rig/control/compute.py): measured = each update's "
+        "wall time; work = slowdown x (base_s + iterations x per_iter_s) + a seeded residual; "
+        "fixed = slowdown x fixed_s; auto = work in lockstep, measured in real time")
+    base_s: float = _f(0.0004, "work: one controller update without the solver's iterations, s "
+                       "(rig calibrate)", ge=0, le=1)
+    per_iter_s: float = _f(2.0e-6, "work: one solver iteration, s (rig calibrate)", ge=0, le=0.1)
+    residual_quantiles_s: list[float] = _f(
+        [], "work: quantiles 0..1 (evenly spaced) of the residual time per update, s; drawn "
+        "seeded by inverse CDF (rig calibrate); empty: none")
+    fixed_s: float = _f(0.001, "fixed: the time of every update, s", ge=0, le=1)
+
+
+@dataclass
 class CompanionNodeCfg:
     controller: Literal["pid", "mpc"] = _f("pid", "pid: velocity pass-through; mpc: acceleration")
     ts_s: float = _f(0.02, "controller sample time, s", gt=0, le=1)
     mpc: MpcCfg = _f(MpcCfg, "MPC settings")
     emulation: EmulationCfg = _f(EmulationCfg, "slower-companion emulation")
+    compute: ComputeCfg = _f(ComputeCfg, "compute model (lockstep's virtual time)")
 
 
 @dataclass

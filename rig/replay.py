@@ -22,8 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from rig.control.compute import ComputeModel
+from rig.cores.companion import make_controller
 from rig.errors import RecordingError
-from rig.record import iter_raw
+from rig.fly import fly
+from rig.models import ensure_model
+from rig.record import iter_raw, load_recording
+from rig.scenario import make_reference
 
 
 @dataclass
@@ -113,16 +118,12 @@ class OpenLoopBench:
 
 def replay_open_loop(path: str | Path, profile: Any, run_dir: Path | None = None) -> OpenLoopBench:
     """Feed the recorded fc/odometry to the profile's companion controller at its Ts."""
-    from rig.control.companion import make_controller, prepare_companion  # noqa: PLC0415
-    from rig.record import load_recording  # noqa: PLC0415
-    from rig.scenario import make_reference  # noqa: PLC0415
-
     rec = load_recording(path, topics=["fc/odometry"])
     odom = rec.get("fc/odometry")
     if len(odom) < 10:
         raise RecordingError(f"{path}: no fc/odometry to feed the controller")
-    prepare_companion(profile, say=lambda s: None)
-    ctl = make_controller(profile, run_dir or Path("/nonexistent"))
+    model = ensure_model(profile, fly, say=lambda s: None)
+    ctl = make_controller(profile, model, ComputeModel.from_profile(profile, lockstep=False))
     ref = make_reference(profile.scenario, seed=profile.seed, duration_s=profile.duration_s)
     ts_ns = round(profile.nodes.companion.ts_s * 1e9)
     stamps = np.array([m.stamp_ns for m in odom])

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from rig.analysis.metrics import growth_rate
-from rig.lockstep import run_lockstep
+from rig.fly import fly
 from rig.profile import load_profile
 from rig.sysid.data import load_id_data
 from rig.sysid.length import free_floating_omega
@@ -35,7 +35,7 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 def training(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The shipped training flight (120 s of sim time), flown in lockstep."""
     run = tmp_path_factory.mktemp("train")
-    run_lockstep(load_profile(PROFILES / "train_pid.yaml"), run, compute_delay=False)
+    fly(load_profile(PROFILES / "train_pid.yaml"), run, "lockstep", analyze=False, compute_delay=False)
     return run
 
 
@@ -77,7 +77,7 @@ DRAG_PAYLOAD = ["payload.damping_nms=0", "payload.drag_ns_m=0.012"]
 def training_drag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The training flight with the same damping as air drag on the mass (no joint damping)."""
     run = tmp_path_factory.mktemp("train_drag")
-    run_lockstep(load_profile(PROFILES / "train_pid.yaml", DRAG_PAYLOAD), run, compute_delay=False)
+    fly(load_profile(PROFILES / "train_pid.yaml", DRAG_PAYLOAD), run, "lockstep", analyze=False, compute_delay=False)
     return run
 
 
@@ -118,7 +118,7 @@ def test_pareto_grid(training: Path, tmp_path: Path) -> None:
 @pytest.mark.parametrize("length_m", [0.3, 0.6, 1.0])
 def test_cable_length_from_free_swing(tmp_path: Path, length_m: float) -> None:
     prof = load_profile(PROFILES / "length_probe.yaml", [f"payload.length_m={length_m}", "duration_s=45"])
-    run_lockstep(prof, tmp_path, compute_delay=False)
+    fly(prof, tmp_path, "lockstep", analyze=False, compute_delay=False)
     rep = estimate_length_from_recording(tmp_path / "run.mcap")
     # within 5 % (the issue's bar); measured ~0.2 %: 0.01 Hz FFT bins, interpolated peak
     assert abs(rep.estimate.length_m / length_m - 1) < 0.05, rep.estimate
@@ -148,7 +148,7 @@ def test_joint_damping_feeds_the_swing_drag_damps_it(tmp_path: Path, damping: st
     prof = load_profile(PROFILES / "length_probe.yaml",
                         ["payload.damping_nms=0", "payload.drag_ns_m=0", damping,
                          "noise.swing_rad=0", "duration_s=60"])
-    run_lockstep(prof, tmp_path, compute_delay=False)
+    fly(prof, tmp_path, "lockstep", analyze=False, compute_delay=False)
     sigma = _swing_growth_rate(tmp_path / "run.mcap")
     if sign > 0:
         assert sigma > 0.012, sigma
@@ -160,7 +160,7 @@ def test_double_pendulum_reports_dominant_mode(tmp_path: Path) -> None:
     prof = load_profile(PROFILES / "length_probe.yaml",
                         ["payload.kind=double", "payload.mass_kg=0.2", "payload.length_m=0.5",
                          "payload.mass2_kg=0.1", "payload.length2_m=0.6", "duration_s=45"])
-    run_lockstep(prof, tmp_path, compute_delay=False)
+    fly(prof, tmp_path, "lockstep", analyze=False, compute_delay=False)
     rep = estimate_length_from_recording(tmp_path / "run.mcap")
     assert "dominant mode" in rep.mode_note
     assert 0.2 <= rep.estimate.length_m <= 3.0

@@ -30,7 +30,7 @@ import pytest
 
 from rig.analysis.extract import trace_from_recording
 from rig.analysis.verdict import Verdict, verdict
-from rig.lockstep import run_lockstep
+from rig.fly import fly
 from rig.profile import load_profile
 from rig.record import load_recording
 from rig.sysid.workflow import identify
@@ -43,7 +43,7 @@ SEEDS = (1, 2)
 @pytest.fixture(scope="session")
 def model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("mpc_closed_loop")
-    rec = run_lockstep(load_profile(PROFILES / "train_pid.yaml"), d / "train", compute_delay=False)
+    rec = fly(load_profile(PROFILES / "train_pid.yaml"), d / "train", "lockstep", analyze=False, compute_delay=False).mcap
     out = d / "model.npz"
     identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=out, plot=False)
     return out
@@ -51,7 +51,7 @@ def model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _fly(name: str, run_dir: Path, sets: list[str]) -> Verdict:
     prof = load_profile(PROFILES / f"{name}.yaml", sets)
-    path = run_lockstep(prof, run_dir, compute_delay=False)
+    path = fly(prof, run_dir, "lockstep", analyze=False, compute_delay=False).mcap
     tr = trace_from_recording(load_recording(path))
     tr = dataclasses.replace(tr, deadline_met=np.ones_like(tr.deadline_met))  # see the docstring
     return verdict(tr)

@@ -34,6 +34,7 @@ import csv
 import dataclasses
 import itertools
 import json
+import secrets
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -43,7 +44,8 @@ from typing import Any
 import yaml
 
 from rig.analysis.verdict import verdict_matches
-from rig.errors import ProfileError, RigError
+from rig.errors import ProfileError
+from rig.fly import fly
 from rig.profile import load_profile
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -183,34 +185,11 @@ def summary_row(s: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_point(cfg: SweepCfg, point: dict[str, Any], run_dir: Path, say: Callable[[str], None]) -> dict[str, Any]:
-    """One point: prepare the companion, run (realtime or lockstep), summarize."""
-    from rig.control.companion import prepare_companion, stage_model  # noqa: PLC0415
-    from rig.launch import LaunchOptions, launch  # noqa: PLC0415
-    from rig.lockstep import run_lockstep  # noqa: PLC0415
-    from rig.profile import to_dict  # noqa: PLC0415
-    from rig.summary import analyze_recording  # noqa: PLC0415
-
+    """One point: fly it (realtime or lockstep) and return its summary."""
     prof = load_profile(point_base(cfg, point), cfg.set + point_overrides(point))
-    prepare_companion(prof, say=say)
-    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
-    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
-    stage_model(prof, run_dir)
-    if cfg.mode == "lockstep":
-        run_lockstep(prof, run_dir)
-        launch_info: dict[str, Any] = {"exit_code": 0, "reason": "lockstep"}
-    else:
-        res = launch(prof, run_dir, f"sw{int(time.time() * 1e3) % 10**9}", LaunchOptions())
-        launch_info = {"exit_code": res.exit_code, "reason": res.reason, "failed_node": res.failed_node}
-    try:
-        s = analyze_recording(run_dir, prof)
-    except RigError as exc:
-        s = {"verdict": "unstable", "verdict_reasons": [f"no analysis: {exc}"], "verdict_as_expected": False}
-    s["launch"] = launch_info
-    if launch_info["exit_code"] not in (0,):
-        s["verdict"] = "unstable" if launch_info.get("failed_node") else s["verdict"]
-        s.setdefault("verdict_reasons", []).append(f"run ended: {launch_info['reason']}")
-    (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
-    return s
+    res = fly(prof, run_dir, cfg.mode, ns=f"sw{secrets.token_hex(4)}", say=say)  # type: ignore[arg-type]
+    assert res.summary is not None
+    return res.summary
 
 
 def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], None] = print) -> SweepResult:

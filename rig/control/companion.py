@@ -2,13 +2,14 @@
 
 - `VelocityPassThrough` (controller: pid): sends the reference as a North velocity setpoint;
   the fc's PX4 velocity PID does the control. This is the baseline and the training flight.
-- `MpcCompanion` (controller: mpc): see rig/control/mpc.py.
+- `MpcCompanion` (controller: mpc): rig/control/mpc_companion.py.
+
+rig/cores/companion.py picks one for a profile and runs it on the companion's tick.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
@@ -48,28 +49,3 @@ class VelocityPassThrough:
         acc = self.dither(t_s) if self.with_dither else None
         sp = TrajectorySetpoint(velocity=[r_mps, None, None], acceleration=[acc, None, None])
         return CompanionOutput(setpoint=sp, u=[r_mps])
-
-
-def make_controller(profile: Profile, run_dir: Path) -> VelocityPassThrough:
-    cfg = profile.nodes.companion
-    if cfg.controller == "pid":
-        return VelocityPassThrough(profile)
-    from rig.control.mpc_companion import MpcCompanion  # noqa: PLC0415 - OSQP only when needed
-
-    return MpcCompanion(profile, run_dir)  # type: ignore[return-value]
-
-
-def prepare_companion(profile: Profile, say=print) -> None:  # type: ignore[no-untyped-def]
-    """Before launch: make sure what the companion needs exists (the MPC's model file)."""
-    if profile.nodes.companion.controller == "mpc":
-        from rig.control.mpc_companion import ensure_model  # noqa: PLC0415
-
-        ensure_model(profile, say)
-
-
-def stage_model(profile: Profile, run_dir: Path) -> None:
-    """Copy the MPC's model into the run directory (the recorder attaches it to the MCAP)."""
-    if profile.nodes.companion.controller == "mpc":
-        from rig.control.mpc_companion import model_path  # noqa: PLC0415
-
-        (run_dir / "model.npz").write_bytes(model_path(profile).read_bytes())

@@ -71,6 +71,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -219,8 +220,14 @@ def horizon_steps(horizon_s: float, ts_s: float, name: str, rel_tol: float = 0.0
 class MpcController:
     """Swing-damping MPC on a delay-embedded model. Call ``update`` once per ``Ts``."""
 
-    def __init__(self, model: DelayModel, config: MpcConfig | None = None) -> None:
+    def __init__(self, model: DelayModel, config: MpcConfig | None = None,
+                 solve_time: Callable[[int], float] | None = None) -> None:
+        """``solve_time``: a compute model (iterations -> s) the deadline sees instead of the
+        measured time (lockstep's virtual time, rig/control/compute.py). The solver then runs
+        without a time limit of its own, and a modelled solve over the limit is cut: the
+        controller falls back to its shifted plan, as when a real solver runs out of time."""
         cfg = config if config is not None else MpcConfig()
+        self._solve_time = solve_time
         self.config = cfg
         self.model = model
         self._validate(model, cfg)
@@ -315,13 +322,16 @@ class MpcController:
         )
         t0 = time.perf_counter()
         settings = cfg.osqp_settings()
+        limit = settings.get("time_limit", math.inf)
+        if solve_time is not None:
+            settings.pop("time_limit", None)  # deterministic: the model applies the limit
         self.qp: CondensedQp | SparseQp
         if cfg.formulation == "condensed":
             self.qp = CondensedQp(self.problem, settings)
         else:
             self.qp = SparseQp(self.problem, settings)
         self.setup_s = time.perf_counter() - t0
-        self.time_limit_s = settings.get("time_limit", math.inf)
+        self.time_limit_s = limit
         self.reset()
 
     # ------------------------------------------------------------------ validation
@@ -478,12 +488,20 @@ class MpcController:
         u_ss = self.steady_input(d, r_t)
         warm = self._shifted_plan() if cfg.warm_start else None
         res = self.qp.solve(self._x, d, r_t, u_ss, self._u_prev, warm)
+        cut = False
+        if self._solve_time is not None:
+            t = self._solve_time(res.iterations)
+            cut = t > self.time_limit_s
+            if cut:  # the modelled solver ran out of time: its result is not used
+                t = self.time_limit_s
+                res.status = "run time limit reached"
+            res.solve_wall_s = res.solve_cpu_s = t
         st.solves += 1
         st.iterations_total += res.iterations
         st.max_solve_wall_s = max(st.max_solve_wall_s, res.solve_wall_s)
         status = _status(res.status)
         st.status_counts[status] = st.status_counts.get(status, 0) + 1
-        deadline_met = res.solve_wall_s <= self.time_limit_s
+        deadline_met = res.solve_wall_s <= self.time_limit_s and not cut
         if not deadline_met:
             st.deadline_misses += 1
         if status not in _OK or res.U is None:
