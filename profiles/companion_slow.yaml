@@ -17,4 +17,7 @@ nodes:
     ts_s: 0.03
     mpc: {q: 50, method: dmdc, formulation: condensed, solve_time_frac: 1.0}
     emulation: {slowdown: 40, basis: work, cpu_affinity: [1], isolate: true}
+    # lockstep's compute model, per unit slowdown (x 40 here): `rig calibrate` of a real-time
+    # run of this profile (see the README's results file for the run and its date)
+    compute: {model: work, base_s: 5.706e-05, per_iter_s: 2.401e-05}
 expect: {verdict: stable}

@@ -19,12 +19,16 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
+from rig.analysis.extract import recorded_profile
+from rig.control.compute import fit_work_model
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
 from rig.launch import ALL_NODES, LaunchOptions
 from rig.profile import Profile, load_profile, profile_schema, to_dict
+from rig.record import load_recording, payload_hash
 from rig.summary import EXIT_VERDICT, format_summary
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -115,6 +119,12 @@ def _parser() -> argparse.ArgumentParser:
     fz = sub.add_parser("fuzz", help="publish bad messages into a running rig (robustness test)",
                         add_help=False)
     fz.add_argument("fuzz_args", nargs=argparse.REMAINDER)
+
+    ca = sub.add_parser("calibrate", help="fit the companion's compute model from a real-time run")
+    ca.add_argument("run", type=Path, help="a real-time run (folder or run.mcap) with companion/stats")
+
+    hs = sub.add_parser("hash", help="sha256 over a recording's messages (lockstep: bit-identical)")
+    hs.add_argument("recordings", type=Path, nargs="+")
 
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
@@ -239,7 +249,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_estimate_length(args: argparse.Namespace) -> int:
-    import numpy as np  # noqa: PLC0415
 
     from rig.sysid.workflow import estimate_length_from_recording  # noqa: PLC0415
 
@@ -339,6 +348,34 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    rec = load_recording(args.run, topics=["companion/stats"])
+    prof = recorded_profile(rec)
+    if rec.metadata.get("rig", {}).get("time") == "lockstep":
+        raise RigError(f"{args.run}: a lockstep run: its compute times come from a model already; "
+                       "calibrate from a real-time run")
+    stats = [m for m in rec.get("companion/stats") if m.status != "pass-through"]
+    if len(stats) < 10:
+        raise RigError(f"{args.run}: {len(stats)} MPC ticks in companion/stats; need at least 10")
+    slow = prof.nodes.companion.emulation.slowdown
+    fit = fit_work_model(np.array([m.iterations for m in stats]), np.array([m.solve_wall_s for m in stats]),
+                         slowdown=slow)
+    it = np.array([m.iterations for m in stats])
+    print(f"# rig calibrate {args.run}: {len(stats)} ticks, {prof.nodes.companion.mpc.formulation} "
+          f"q={prof.nodes.companion.mpc.q}, solver iterations {it.min()}..{it.max()} (median "
+          f"{int(np.median(it))}), measured at slowdown {slow:g} (the fit is per unit slowdown)")
+    print(yaml.safe_dump({"nodes": {"companion": {"compute": fit}}}, sort_keys=False,
+                         default_flow_style=None), end="")
+    return 0
+
+
+def cmd_hash(args: argparse.Namespace) -> int:
+    for path in args.recordings:
+        digest, n = payload_hash(path / "run.mcap" if path.is_dir() else path)
+        print(f"{digest}  {n} messages  {path}")
+    return 0
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from rig.record import recover  # noqa: PLC0415
 
@@ -362,7 +399,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
             "estimate-length": cmd_estimate_length, "sweep": cmd_sweep,
-            "compare": cmd_compare, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
+            "compare": cmd_compare, "calibrate": cmd_calibrate, "hash": cmd_hash, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:

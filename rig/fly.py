@@ -109,8 +109,9 @@ def _summarize(res: RunResult, profile: Profile, plots: bool) -> dict[str, Any]:
     s["launch"] = {"mode": res.mode, "exit_code": res.exit_code, "reason": res.reason,
                    "failed_node": res.failed_node, "failed_at_s": res.failed_at_s,
                    "wall_s": res.wall_s, "restarts": res.restarts, "failures": res.failures}
-    if res.mode == "lockstep":
-        s["realtime_factor"] = res.sim_time_s / max(1e-9, res.wall_s)  # the wall speed, not recorded
+    if res.mode == "lockstep":  # no wall clock in the recording; the speed here is beside it
+        s["realtime_factor"] = None
+        s["launch"]["speed"] = res.sim_time_s / max(1e-9, res.wall_s)
     if res.exit_code != 0 and res.failed_node:
         s["verdict"] = "unstable"
         s.setdefault("verdict_reasons", []).append(f"run ended: {res.reason}")

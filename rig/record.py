@@ -21,6 +21,7 @@ Reading::
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import time
@@ -177,6 +178,22 @@ def iter_raw(path: str | Path, topics: list[str] | None = None) -> Iterator[tupl
                              f"try `rig recover`") from None
     except Exception as exc:  # noqa: BLE001 - zstandard.ZstdError and friends
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
+
+
+def payload_hash(path: str | Path, skip_topics: tuple[str, ...] = ()) -> tuple[str, int]:
+    """sha256 over every message's topic, log time and payload bytes, in log-time order, and
+    the message count: two lockstep runs of one profile give the same hash (`rig hash`).
+    Metadata (commit, host, date) is not hashed: it says where a run was made, not what."""
+    h = hashlib.sha256()
+    n = 0
+    for topic, msg in iter_raw(path):
+        if topic in skip_topics:
+            continue
+        h.update(topic.encode())
+        h.update(msg.log_time.to_bytes(8, "little"))
+        h.update(msg.data)
+        n += 1
+    return h.hexdigest(), n
 
 
 def load_recording(path: str | Path, topics: list[str] | None = None) -> Recording:

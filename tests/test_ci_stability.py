@@ -1,11 +1,15 @@
-"""The CI stability test: the MPC step in real time at Ts = 20, 30 and 40 ms (q = 50), on this
-machine and on the emulated slow companion, with the verdicts declared in
-profiles/ci_stability.yaml. Real processes, real Zenoh, real OSQP, real-time pacing.
+"""The CI stability test: the MPC step at Ts = 20, 30 and 40 ms (q = 50), on this machine's
+compute and on the emulated slow companion.
 
-The expectations are the rig's measured behaviour, not the thesis's: where they differ (the
-thesis found Ts = 40 ms unstable on its Jetson) the README explains why. A point off its
-expectation is flown again, up to twice (`retries` in the sweep file, which says why); the
-assertions judge the last attempt, and the failure messages show every attempt's verdict.
+Two stages, each asserting what it alone can show:
+- lockstep (profiles/ci_stability.yaml): the verdicts, exactly as declared, and the slow
+  companion's compute crossover through its modelled deadline misses and %CPU. The
+  companion's compute is its calibrated model, so a rerun gives the same results.csv; no
+  retries, nothing widened.
+- real time (profiles/ci_realtime.yaml): real processes, Zenoh, the solver on the wall clock.
+  Compute and transport facts only: %CPU falls with Ts, the slow companion misses most 20 ms
+  deadlines and few 30 ms ones, and nothing is lost on the bus. No verdict is asserted: a
+  real-time verdict depends on this machine's noise (README, "What lockstep models").
 """
 
 from __future__ import annotations
@@ -16,60 +20,77 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-SWEEP = REPO / "profiles" / "ci_stability.yaml"
+LOCKSTEP = REPO / "profiles" / "ci_stability.yaml"
+REALTIME = REPO / "profiles" / "ci_realtime.yaml"
+
+
+def _sweep(path: Path, out: Path, timeout_s: float) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
+    r = subprocess.run([sys.executable, "-m", "rig.cli", "sweep", str(path), "--out", str(out)],
+                       capture_output=True, text=True, cwd=REPO, timeout=timeout_s)
+    csv_path = out / path.stem / "results.csv"
+    assert csv_path.is_file(), f"no results.csv\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    return r, list(csv.DictReader(open(csv_path)))
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
-    out = tmp_path_factory.mktemp("ci_stability")
-    n_points = 1
-    for values in yaml.safe_load(SWEEP.read_text())["grid"].values():
-        n_points *= len(values)
-    # each point: ~20 s of flight + ~10 s start/stop, up to three attempts; a timeout is a failure
-    r = subprocess.run([sys.executable, "-m", "rig.cli", "sweep", str(SWEEP), "--out", str(out)],
-                       capture_output=True, text=True, cwd=REPO, timeout=60 * n_points + 3 * 60 * 2 + 120)
-    rows = list(csv.DictReader(open(out / "ci_stability" / "results.csv")))
-    return r, rows
+def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    # six 20 s flights at >= 5x real time; a timeout is a failure
+    return _sweep(LOCKSTEP, tmp_path_factory.mktemp("ci_lockstep"), timeout_s=180)
 
 
-def _brief(row: dict[str, str]) -> dict[str, str]:
-    """The fields a failure message needs, first."""
-    keys = ("point", "verdicts", "verdict_reasons", "deadline_miss_frac", "companion_cpu_mean", "verdict")
-    return {k: row[k] for k in keys} | {k: v for k, v in row.items() if k not in keys}
+@pytest.fixture(scope="module")
+def realtime(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    # four 8 s flights, ~6 s start and stop each
+    return _sweep(REALTIME, tmp_path_factory.mktemp("ci_realtime"), timeout_s=150)
+
+
+def _by_point(rows: list[dict[str, str]], base: str) -> dict[float, dict[str, str]]:
+    return {float(r["nodes.companion.ts_s"]): r for r in rows if f"base={base}" in r["point"]}
 
 
 @pytest.mark.integration
-def test_every_point_has_an_expectation(results) -> None:  # type: ignore[no-untyped-def]
-    _, rows = results
-    assert rows and all(r.get("expected") for r in rows), rows
-
-
-@pytest.mark.integration
-def test_verdicts_as_declared(results) -> None:  # type: ignore[no-untyped-def]
-    r, rows = results
-    wrong = [(row["point"], row["verdicts"], row["expected"], row["verdict_reasons"])
+def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignore[no-untyped-def]
+    r, rows = lockstep
+    assert len(rows) == 6 and all(row.get("expected") for row in rows), rows
+    assert all(row["expected"] in ("stable", "marginal", "unstable") for row in rows), \
+        "CI declares exact verdicts"
+    wrong = [(row["point"], row["verdict"], row["expected"], row["verdict_reasons"])
              for row in rows if row["as_expected"] != "True"]
     assert not wrong, f"{wrong}\n{r.stdout[-3000:]}\n{r.stderr[-2000:]}"
     assert r.returncode == 0, r.stderr
+    assert all(row["attempts"] == "1" for row in rows)  # never flown twice
 
 
 @pytest.mark.integration
-def test_slow_companion_shows_the_compute_crossover(results) -> None:  # type: ignore[no-untyped-def]
-    """On the emulated slow companion, Ts = 20 ms misses deadlines and is not stable;
-    Ts = 30 ms meets them and control holds (the thesis's compute crossover)."""
-    _, rows = results
-    slow = {float(row["nodes.companion.ts_s"]): _brief(row) for row in rows if "companion_slow" in row["point"]}
-    miss20 = float(slow[0.02]["deadline_miss_frac"])
-    miss30 = float(slow[0.03]["deadline_miss_frac"])
-    assert miss20 > 0.5, slow[0.02]  # the ~24 ms solve does not fit a 20 ms period
-    assert slow[0.02]["verdict"] != "stable", slow[0.02]
-    # at 30 ms it fits: few misses, and control holds (stable, or marginal on a bad draw of
-    # this shared machine's timing; see profiles/ci_stability.yaml)
-    assert miss30 < 0.1, slow[0.03]
-    assert slow[0.03]["verdict"] != "unstable", slow[0.03]
-    # and %CPU falls as Ts grows (seed Figure 7.21)
-    assert float(slow[0.02]["companion_cpu_mean"]) > float(slow[0.03]["companion_cpu_mean"]) \
-        > float(slow[0.04]["companion_cpu_mean"])
+def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: ignore[no-untyped-def]
+    """The slow companion's modelled update (~22 ms) misses nearly every 20 ms deadline and
+    none at 30 ms; its modelled %CPU falls with Ts (seed Figure 7.21). The fast one has
+    room to spare everywhere."""
+    _, rows = lockstep
+    slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
+    assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
+    assert float(slow[0.03]["deadline_miss_frac"]) == 0.0, slow[0.03]
+    assert float(slow[0.04]["deadline_miss_frac"]) == 0.0, slow[0.04]
+    cpu = [float(slow[ts]["companion_cpu_mean"]) for ts in (0.02, 0.03, 0.04)]
+    assert cpu[0] > 90 > cpu[1] > cpu[2] > 20, cpu  # busy / Ts: ~22/22, ~12/30 ms (+ overhead)
+    assert all(float(fast[ts]["deadline_miss_frac"]) == 0.0 for ts in fast), fast
+    assert all(float(fast[ts]["companion_cpu_mean"]) < 10 for ts in fast), fast
+
+
+@pytest.mark.integration
+def test_realtime_compute_and_transport_facts(realtime) -> None:  # type: ignore[no-untyped-def]
+    r, rows = realtime
+    assert len(rows) == 4, f"{rows}\n{r.stderr[-2000:]}"
+    slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
+    # deadline misses: the slow companion's update does not fit 20 ms and fits 30 ms with room
+    # (measured on a quiet 2-core VM: ~0.95 and ~0.01; the bars are the issue's)
+    assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
+    assert float(slow[0.03]["deadline_miss_frac"]) < 0.1, slow[0.03]
+    # %CPU falls with Ts, on either companion (busy time per tick over Ts)
+    for kind in (slow, fast):
+        assert float(kind[0.02]["companion_cpu_mean"]) > float(kind[0.03]["companion_cpu_mean"]), kind
+    # nothing lost on the bus (seq gaps over every topic), in every run
+    gaps = {row["point"]: row["seq_gaps"] for row in rows}
+    assert all(g == "0" for g in gaps.values()), gaps

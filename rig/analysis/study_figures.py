@@ -97,7 +97,7 @@ def _overlay(rows: list[dict[str, Any]], out: Path) -> list[Path]:
     traces = {}
     for r in rows:
         try:
-            traces[r["point"]] = trace_from_recording(load_recording(Path(r["run_dir"])))
+            traces[r["point"]] = trace_from_recording(load_recording(out / r["run_dir"]))
         except Exception:  # noqa: BLE001 - a failed point is simply not overlaid
             continue
     return plot_overlay(traces, out, prefix="overlay_") if traces else []

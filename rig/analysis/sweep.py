@@ -163,7 +163,7 @@ class SweepResult:
 ROW_FIELDS = ("verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max", "companion_rss_mb",
               "solve_p50_ms", "solve_p99_ms", "solve_max_ms", "deadline_misses", "deadline_miss_frac",
               "fallbacks", "swing_rms_deg", "swing_peak_deg", "swing_settling_s", "rise_s", "settling_s",
-              "overshoot_pct", "realtime_factor")
+              "overshoot_pct", "realtime_factor", "seq_gaps")
 
 
 def summary_row(s: dict[str, Any]) -> dict[str, Any]:
@@ -181,6 +181,7 @@ def summary_row(s: dict[str, Any]) -> dict[str, Any]:
         "swing_settling_s": sw.get("settling_time_s"), "rise_s": st.get("rise_time_s"),
         "settling_s": st.get("settling_time_s"), "overshoot_pct": st.get("overshoot_pct"),
         "realtime_factor": s.get("realtime_factor"),
+        "seq_gaps": sum(t.get("gaps", 0) for t in (s.get("topics") or {}).values()),
     }
 
 
@@ -229,7 +230,7 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
             why = "; ".join(s.get("verdict_reasons") or []) or "no reason given"
             say(f"    not as expected ({want}): {why}\n    flying it again (attempt {attempt + 1} "
                 f"of {cfg.retries + 1}, retries: {cfg.retries})")
-        row = {"point": label(point), **point, **summary_row(s), "run_dir": str(run_dir),
+        row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name,
                "attempts": len(verdicts), "verdicts": " ".join(verdicts),
                "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
         if want:
