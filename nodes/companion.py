@@ -24,7 +24,7 @@ from rig.clock import Ticker
 from rig.control.compute import ComputeModel
 from rig.cores.companion import CompanionCore
 from rig.errors import RigError
-from rig.messages import CompanionStats, TrajectorySetpoint, VehicleOdometry
+from rig.messages import CompanionStats, LinkStats, TrajectorySetpoint, VehicleOdometry
 from rig.node import NodeContext, log, run_node
 
 
@@ -36,7 +36,6 @@ class _MavlinkLink:
         from rig.mavlink.companion_link import CompanionLink  # noqa: PLC0415
         from rig.mavlink.io import MavIO  # noqa: PLC0415
         from rig.mavlink.link import resolve  # noqa: PLC0415
-        from rig.messages import LinkStats  # noqa: PLC0415
 
         urls = resolve(ctx.profile, ctx.run_dir)
         if not urls.companion:

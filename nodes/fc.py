@@ -20,10 +20,20 @@ from __future__ import annotations
 import time
 
 from rig.badinput import BadInputReporter, bad_input_report
+from rig.bus import Subscription
 from rig.control.px4 import FlightController
 from rig.cores.fc import FcCore, FcInputs, event_msg
-from rig.messages import (AccSetpoint, ActuatorMotors, FcStatus, PayloadState, SimState,
-                          TrajectorySetpoint, VehicleOdometry)
+from rig.messages import (
+    AccSetpoint,
+    ActuatorMotors,
+    FcStatus,
+    LinkStats,
+    MavlinkSetpoint,
+    PayloadState,
+    SimState,
+    TrajectorySetpoint,
+    VehicleOdometry,
+)
 from rig.node import NodeContext, log, run_node
 from rig.physics import PlantState
 
@@ -36,7 +46,6 @@ class _MavlinkSide:
         from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415
         from rig.mavlink.io import MavIO  # noqa: PLC0415
         from rig.mavlink.link import resolve  # noqa: PLC0415
-        from rig.messages import LinkStats, MavlinkSetpoint  # noqa: PLC0415
 
         urls = resolve(ctx.profile, ctx.run_dir)
         self.ends = []
@@ -102,6 +111,17 @@ class _MavlinkSide:
             io.close()
 
 
+def _paired_payload(payloads: Subscription[PayloadState], stamp_ns: int,
+                    last: PayloadState | None, wait_s: float) -> PayloadState | None:
+    """The payload sample of this state (as lockstep pairs them). The sim sends it just
+    before the state, so it is normally here already; if not, wait for it at most `wait_s`
+    (one state period: by then the next state is due), else use the newest one."""
+    got = payloads.latest() or last
+    if got is None or got.stamp_ns < stamp_ns:
+        got = payloads.wait(timeout=wait_s) or got
+    return got
+
+
 def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     bus = ctx.bus
@@ -117,6 +137,7 @@ def run(ctx: NodeContext) -> None:
     pub_acc = bus.publisher("fc/acc_setpoint", AccSetpoint)
     pub_status = bus.publisher("fc/status", FcStatus)
     payload: PayloadState | None = None
+    payload_wait_s = 1.0 / prof.nodes.sim.publish_hz
     reporter = BadInputReporter(ctx)
     own_rejects = {"sim/state": core.rejected}
     last_stamp = 0
@@ -127,7 +148,7 @@ def run(ctx: NodeContext) -> None:
         state = states.wait(timeout=0.2)
         if state is None:
             continue
-        payload = payloads.latest() or payload
+        payload = _paired_payload(payloads, state.stamp_ns, payload, payload_wait_s)
         if mav is not None:
             mav.receive(state.stamp_ns)
         out = core.step(FcInputs(state, payload, setpoints.drain()))

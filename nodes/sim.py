@@ -30,7 +30,7 @@ def run(ctx: NodeContext) -> None:
     actuators = bus.subscribe("fc/actuators", ActuatorMotors, maxsize=8)
     ctl = bus.subscribe("ctl", RunControl, maxsize=8)
     pub_state = bus.publisher("sim/state", SimState, control=True)
-    pub_payload = bus.publisher("sim/payload", PayloadState)
+    pub_payload = bus.publisher("sim/payload", PayloadState, control=True)  # same path as the state
     pub_clock = bus.publisher("sim/clock", SimClock)
     bus.announce()
 
@@ -49,9 +49,9 @@ def run(ctx: NodeContext) -> None:
     wall0 = time.monotonic()
     out = core.start()
     while not ctx.stopping:
-        if out.state is not None:
-            pub_state.put(out.state)
+        if out.state is not None:  # the payload first: the state is what the fc steps on
             pub_payload.put(out.payload)  # type: ignore[arg-type]
+            pub_state.put(out.state)
         if out.clock is not None:
             out.clock.realtime_factor = core.plant.t_s / max(1e-9, time.monotonic() - wall0)
             out.clock.overruns = ticker.overruns

@@ -22,14 +22,25 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from rig import bench, fuzz
+from rig.analysis.compare import compare
 from rig.analysis.extract import recorded_profile
+from rig.analysis.sweep import markdown_table, run_sweep
+from rig.bus import Bus, check_endpoints, free_port, make_config, open_router
 from rig.control.compute import fit_work_model
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
 from rig.launch import ALL_NODES, LaunchOptions
 from rig.profile import Profile, load_profile, profile_schema, to_dict
-from rig.record import load_recording, payload_hash
-from rig.summary import EXIT_VERDICT, format_summary
+from rig.record import load_recording, payload_hash, recover
+from rig.replay import replay_bus, replay_open_loop
+from rig.summary import EXIT_VERDICT, analyze_path, format_summary
+from rig.sysid.workflow import (
+    estimate_length_from_recording,
+    identify,
+    pareto,
+    parse_range,
+)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
@@ -142,7 +153,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def _check_zenoh(profile: Profile, args: argparse.Namespace) -> None:
     """Endpoints and the Zenoh config file are checked before anything starts."""
-    from rig.bus import check_endpoints, make_config  # noqa: PLC0415
 
     allow = bool(args.listen or args.connect)
     check_endpoints(profile.zenoh.listen, allow, "zenoh.listen")
@@ -197,14 +207,10 @@ def cmd_up(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from rig.summary import analyze_path  # noqa: PLC0415
-
     return analyze_path(args.run, plots=args.plots, as_json=args.json)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from rig.sysid.workflow import identify, pareto, parse_range  # noqa: PLC0415
-
     if args.ts <= 0:
         raise RigError(f"--ts: expected a number > 0, got {args.ts:g}")
     if args.pareto:
@@ -249,9 +255,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_estimate_length(args: argparse.Namespace) -> int:
-
-    from rig.sysid.workflow import estimate_length_from_recording  # noqa: PLC0415
-
     rep = estimate_length_from_recording(args.recording)
     e = rep.estimate
     g = 9.81
@@ -272,8 +275,6 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from rig.analysis.sweep import run_sweep  # noqa: PLC0415
-
     res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True))
     bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]
     print(f"{len(res.rows)} points; unstable: {', '.join(bad) if bad else 'none'}")
@@ -291,9 +292,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from rig.analysis.compare import compare  # noqa: PLC0415
-    from rig.analysis.sweep import markdown_table  # noqa: PLC0415
-
     res = compare(args.runs, args.output)
     print(markdown_table(res.rows, list(res.rows[0].keys())))
     print(f"report: {res.report}")
@@ -301,9 +299,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from rig.bus import Bus, free_port, open_router  # noqa: PLC0415
-    from rig.replay import replay_bus, replay_open_loop  # noqa: PLC0415
-
     if args.open_loop:
         prof = load_profile(args.open_loop, args.set)
         b = replay_open_loop(args.recording, prof)
@@ -328,8 +323,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from rig import bench  # noqa: PLC0415
-
     if args.what == "rig":
         bench.bench_rig(args.duration, args.out)
     elif args.what == "replay":
@@ -342,8 +335,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_fuzz(args: argparse.Namespace) -> int:
-    from rig import fuzz  # noqa: PLC0415
-
     fuzz.main(args.fuzz_args)
     return 0
 
@@ -377,8 +368,6 @@ def cmd_hash(args: argparse.Namespace) -> int:
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from rig.record import recover  # noqa: PLC0415
-
     res = recover(args.part, args.output)
     tail = " (input was truncated: the unflushed tail is lost)" if res.truncated else ""
     print(f"recovered {res.messages} messages on {res.channels} channels into {res.out_path}{tail}")
@@ -405,7 +394,6 @@ COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["fuzz"]:  # its own argument parser (rig/fuzz.py)
-        from rig import fuzz  # noqa: PLC0415
 
         fuzz.main(argv[1:])
         sys.exit(0)

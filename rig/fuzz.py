@@ -44,8 +44,6 @@ Nodes report what they dropped as a `<node>/event` of kind `bad_input` whose det
 
 from __future__ import annotations
 
-from rig.badinput import BadInputReporter, SeqGate, bad_input_from_events, bad_input_report  # noqa: F401
-
 import argparse
 import json
 import re
@@ -58,7 +56,15 @@ from typing import Any
 
 import numpy as np
 
+from rig.badinput import (  # noqa: F401
+    BadInputReporter,
+    SeqGate,
+    bad_input_from_events,
+    bad_input_report,
+)
+from rig.bus import Bus
 from rig.errors import RigError
+from rig.messages import decoder_for, type_for_topic
 
 NODES = ("recorder", "monitor", "sim", "fc", "companion")
 FUZZ_KEYS: tuple[str, ...] = (
@@ -169,7 +175,6 @@ class Fuzzer:
         q = self.captured.get(key)
         if q is None or len(payload) >= 65536 or hash(payload) in self._mine_set:
             return
-        from rig.messages import decoder_for, type_for_topic  # noqa: PLC0415
 
         try:
             decoder_for(type_for_topic(key)).decode(payload).validate()
@@ -335,7 +340,6 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--keys", default="", help="comma-separated keys (default: all subscribed keys)")
     ap.add_argument("--exclude", default="", help="comma-separated keys to leave alone")
     args = ap.parse_args(argv)
-    from rig.bus import Bus  # noqa: PLC0415
 
     try:
         if args.run_dir:

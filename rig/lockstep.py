@@ -36,7 +36,13 @@ from rig.control.compute import ComputeModel
 from rig.cores.companion import CompanionCore
 from rig.cores.fc import FcCore, FcInputs, event_msg
 from rig.cores.sim import SimCore
-from rig.messages import Message, ProcessStats, TrajectorySetpoint, VehicleOdometry, encode
+from rig.messages import (
+    Message,
+    ProcessStats,
+    TrajectorySetpoint,
+    VehicleOdometry,
+    encode,
+)
 from rig.profile import Profile
 from rig.record import McapRecorder
 
@@ -148,6 +154,7 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
                 busy_ns = math.ceil(c.compute_s * 1e9)
                 cpu.add(t_ns, busy_ns)
                 if c.setpoint is not None:
+                    out.put("fc/setpoint", c.setpoint)
                     pending.append((t_ns + (busy_ns if compute_delay else 0), c.setpoint))
                 for ev in c.events:
                     out.put("companion/event", ev)

@@ -14,6 +14,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from rig.analysis.extract import trace_from_recording
+from rig.record import load_recording
+
 VERDICT_COLOR = {"stable": "tab:green", "marginal": "tab:orange", "unstable": "tab:red"}
 THESIS = {
     "cpu_vs_q": "thesis (Jetson Nano, Ts 30 ms): q=50 82.8 %, q=70 98.7 % (unstable)",
@@ -90,9 +93,7 @@ def make_figures(cfg: Any, rows: list[dict[str, Any]], out: Path) -> list[Path]:
 
 
 def _overlay(rows: list[dict[str, Any]], out: Path) -> list[Path]:
-    from rig.analysis.extract import trace_from_recording  # noqa: PLC0415
     from rig.analysis.plots import plot_overlay  # noqa: PLC0415
-    from rig.record import load_recording  # noqa: PLC0415
 
     traces = {}
     for r in rows:

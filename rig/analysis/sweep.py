@@ -43,10 +43,12 @@ from typing import Any
 
 import yaml
 
+from rig.analysis.study_figures import make_figures
 from rig.analysis.verdict import verdict_matches
 from rig.errors import ProfileError
 from rig.fly import fly
 from rig.profile import load_profile
+from rig.sysinfo import cpu_model, git_commit
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 FIGURES = ("cpu_vs_q", "ram_vs_q", "cpu_vs_ts", "solve_vs_q", "step_overlay", "stability_map")
@@ -245,7 +247,6 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
         w = csv.DictWriter(f, fieldnames=names, restval="")
         w.writeheader()
         w.writerows(rows)
-    from rig.analysis.study_figures import make_figures  # noqa: PLC0415
 
     figs = make_figures(cfg, rows, out)
     report = write_sweep_report(cfg, rows, figs, out, time.monotonic() - t0)
@@ -271,7 +272,6 @@ def markdown_table(rows: list[dict[str, Any]], cols: list[str]) -> str:
 
 def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Path], out: Path,
                        wall_s: float) -> Path:
-    from rig.sysinfo import cpu_model, git_commit  # noqa: PLC0415
 
     cols = ["point", "verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max",
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]

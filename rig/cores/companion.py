@@ -103,6 +103,7 @@ class CompanionCore:
         t_s = tick_ns / 1e9
         r = self.reference(t_s)
         out = self.controller.update(latest, r, t_s)
+        out.setpoint.stamp_ns = tick_ns
         self._last_setpoint = out.setpoint
         stats = CompanionStats(
             stamp_ns=tick_ns, controller=self.controller.name, status=out.status,

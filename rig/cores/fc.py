@@ -26,8 +26,16 @@ import numpy as np
 
 from rig.control.px4 import Estimate, FcParams, FlightController, Mode, Setpoint
 from rig.control.px4 import Event as FcEvent
-from rig.messages import (AccSetpoint, ActuatorMotors, Event, FcStatus, PayloadState, SimState,
-                          TrajectorySetpoint, VehicleOdometry)
+from rig.messages import (
+    AccSetpoint,
+    ActuatorMotors,
+    Event,
+    FcStatus,
+    PayloadState,
+    SimState,
+    TrajectorySetpoint,
+    VehicleOdometry,
+)
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
 from rig.profile import Profile
 

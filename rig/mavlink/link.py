@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from rig.errors import RigError
+from rig.messages import LinkStats
 from rig.profile import Profile
 
 LINK_FILE = "mavlink.json"
@@ -85,7 +86,6 @@ class LinkRuntime:
         """Publish the relay's stats on `mavlink/uart` through `bus` (the launcher's router)."""
         if self.relay is None:
             return
-        from rig.messages import LinkStats  # noqa: PLC0415
 
         pub = bus.publisher("mavlink/uart", LinkStats)
         self.relay.publish = pub.put

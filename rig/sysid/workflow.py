@@ -18,14 +18,24 @@ from typing import Any
 import numpy as np
 
 from rig import __version__
+from rig.analysis.extract import recorded_profile
 from rig.errors import RigError
+from rig.physics import VEHICLES
+from rig.record import load_recording
 from rig.sysid.data import IdData, load_id_data
 from rig.sysid.dmdc import fit_dmdc
 from rig.sysid.havokc import fit_havokc
 from rig.sysid.length import convergence, estimate_length
 from rig.sysid.metrics import evaluate, open_loop
 from rig.sysid.model import LinearModel
-from rig.sysid.pareto import ParetoPoint, knee, pareto_front, pareto_search, plot_pareto, plot_prediction
+from rig.sysid.pareto import (
+    ParetoPoint,
+    knee,
+    pareto_front,
+    pareto_search,
+    plot_pareto,
+    plot_prediction,
+)
 
 
 @dataclass
@@ -160,9 +170,6 @@ class LengthReport:
 
 def estimate_length_from_recording(path: Path) -> LengthReport:
     """The FFT cable-length estimate from a recording's cable-angle sensor (fc/odometry)."""
-    from rig.analysis.extract import recorded_profile  # noqa: PLC0415
-    from rig.physics import VEHICLES  # noqa: PLC0415
-    from rig.record import load_recording  # noqa: PLC0415
 
     rec = load_recording(path, topics=["fc/odometry"])
     prof = recorded_profile(rec)
