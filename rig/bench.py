@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from rig.bus import Bus, free_port, open_router
+from rig.cores.sim import build_plant
 from rig.fly import fly
 from rig.messages import SimState
 from rig.profile import load_profile
@@ -190,6 +191,45 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
         *_floor_rows(floor, hop),
     ])
     _write(out, "bench_replay.json", result)
+    return result
+
+
+def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "step_mpc") -> dict[str, Any]:
+    """Lockstep speed: a 20 s step_mpc flight with recording, beside its limit measured in the
+    same run (the plant alone: the same MuJoCo model stepped with no controller, no messages
+    and no recording), and `rig up --lockstep` end to end (start-up and summary included)."""
+    prof = load_profile(REPO_ROOT / "profiles" / f"{profile}.yaml")
+    tmp = Path(tempfile.mkdtemp(prefix="rig-bench-lockstep-"))
+    fly(prof, tmp / "warm", "lockstep", analyze=False)  # builds the model once, warms caches
+    plant_s, flight_s, up_s = [], [], []
+    n = round(prof.duration_s * prof.nodes.sim.physics_hz)
+    for i in range(repeats):
+        plant = build_plant(prof)
+        cmd = np.full(4, plant.hover_cmd)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            plant.step(cmd)
+        plant_s.append(time.perf_counter() - t0)
+        flight_s.append(fly(prof, tmp / f"f{i}", "lockstep", analyze=False).wall_s)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "rig.cli", "up", str(REPO_ROOT / "profiles" / f"{profile}.yaml"),
+                        "--lockstep", "--quiet", "--out", str(tmp / "up")], check=True,
+                       capture_output=True, cwd=REPO_ROOT)
+        up_s.append(time.perf_counter() - t0)
+    med = {k: float(np.median(v)) for k, v in (("plant", plant_s), ("flight", flight_s), ("up", up_s))}
+    sim_s = prof.duration_s
+    result = {"profile": profile, "sim_s": sim_s, "repeats": repeats,
+              "plant_alone_wall_s": plant_s, "flight_wall_s": flight_s, "rig_up_wall_s": up_s,
+              "plant_alone_x_realtime": sim_s / med["plant"], "flight_x_realtime": sim_s / med["flight"],
+              "flight_over_plant": med["flight"] / med["plant"], "rig_up_median_s": med["up"]}
+    _print(result, [
+        (f"{profile}, {sim_s:g} s of sim time, median of {repeats}", ""),
+        ("plant alone (MuJoCo model, hover command)", f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time"),
+        ("lockstep flight (cores + compute model + MCAP)", f"{med['flight']:.3f} s = {result['flight_x_realtime']:.0f}x real time "
+         f"({result['flight_over_plant']:.1f}x the plant alone)"),
+        ("rig up --lockstep end to end (start, fly, summary)", f"{med['up']:.2f} s"),
+    ])
+    _write(out, "bench_lockstep.json", result)
     return result
 
 

@@ -75,7 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("--host-tag", default="", help="multi-host: tag this host's monitor "
                     "(monitor_<tag>/...) so two hosts' monitors do not collide")
     up.add_argument("--quiet", action="store_true", help="no live progress")
-    up.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    up.add_argument("--plots", action="store_true", help="write the PNG plots (rig analyze --plots "
+                    "draws them later from the recording)")
+    up.add_argument("--no-plots", action="store_true", help="the default (kept for old scripts)")
     up.add_argument("--lockstep", action="store_true",
                     help="one process on sim time: faster than real time, deterministic (no %%CPU)")
     up.add_argument("--no-compute-delay", action="store_true",
@@ -121,8 +123,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="instead: feed the recorded odometry to this profile's companion controller")
     rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
-    bn = sub.add_parser("bench", help="benchmarks: rig | replay | mpc | sysid")
-    bn.add_argument("what", choices=["rig", "replay", "mpc", "sysid"])
+    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid")
+    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid"])
     bn.add_argument("--duration", type=float, default=60.0, help="rig: seconds of real time")
     bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")
     bn.add_argument("--out", type=Path, default=REPO_ROOT / "recordings" / "bench")
@@ -185,7 +187,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         os.environ["RIG_HOST_TAG"] = args.host_tag
     mode = "lockstep" if args.lockstep else "realtime"
     print(f"run {run_dir}", flush=True)
-    res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts, plots=not args.no_plots,
+    res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts, plots=args.plots and not args.no_plots,
               compute_delay=not args.no_compute_delay, say=lambda m: print(m, flush=True))
     if tty and not args.quiet and mode == "realtime":
         print()
@@ -325,6 +327,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "rig":
         bench.bench_rig(args.duration, args.out)
+    elif args.what == "lockstep":
+        bench.bench_lockstep(args.out)
     elif args.what == "replay":
         bench.bench_replay(args.out)
     elif args.what == "mpc":

@@ -27,7 +27,8 @@ from rig.launch import LaunchOptions, LaunchResult, launch
 from rig.lockstep import run_lockstep
 from rig.models import ensure_model, stage_model
 from rig.profile import Profile, to_dict
-from rig.summary import analyze_recording, write_plots
+from rig.record import load_recording
+from rig.summary import summarize, write_plots
 from rig.sysinfo import git_commit, host_facts
 
 Mode = Literal["realtime", "lockstep"]
@@ -101,8 +102,10 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
 
 
 def _summarize(res: RunResult, profile: Profile, plots: bool) -> dict[str, Any]:
+    rec = None
     try:
-        s = analyze_recording(res.run_dir, profile)
+        rec = load_recording(res.run_dir)  # read once, for the summary and the plots
+        s = summarize(rec, profile)
     except RigError as exc:
         s = {"verdict": "unstable", "verdict_reasons": [f"no analysis: {exc}"],
              "verdict_as_expected": False, "no_analysis": str(exc)}
@@ -117,6 +120,6 @@ def _summarize(res: RunResult, profile: Profile, plots: bool) -> dict[str, Any]:
         s.setdefault("verdict_reasons", []).append(f"run ended: {res.reason}")
         s["verdict_as_expected"] = False
     (res.run_dir / "summary.json").write_text(json.dumps(s, indent=2))
-    if plots and "no_analysis" not in s:
-        write_plots(res.run_dir / "run.mcap", res.run_dir / "plots")
+    if plots and rec is not None and "no_analysis" not in s:
+        write_plots(rec, res.run_dir / "plots")
     return s

@@ -19,7 +19,6 @@ import numpy as np
 from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator_latency_s, trace_from_recording
 from rig.analysis.metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.verdict import verdict, verdict_matches
-from rig.errors import RecordingError
 from rig.mavlink.summary import link_summary
 from rig.profile import Profile
 from rig.record import Recording, load_recording
@@ -158,30 +157,13 @@ def format_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_plots(rec_path: Path, out_dir: Path) -> list[Path]:
+def write_plots(rec: Path | Recording, out_dir: Path) -> list[Path]:
+    """The run's PNG plots, from a recording's path or an already loaded recording."""
     from rig.analysis.plots import plot_run  # noqa: PLC0415 - matplotlib only when asked
 
-    rec = load_recording(rec_path)
+    if not isinstance(rec, Recording):
+        rec = load_recording(rec)
     return plot_run(trace_from_recording(rec), out_dir)
-
-
-def summarize_run(run_dir: Path, profile: Profile, result: Any, plots: bool = True) -> int:
-    """After `rig up`: analyze, write summary.json (+ plots), print; exit 0 or 1 (verdict)."""
-    try:
-        s = analyze_recording(run_dir, profile)
-    except RecordingError as exc:
-        print(f"no summary: {exc}")
-        return EXIT_VERDICT
-    s["launch"] = {"exit_code": result.exit_code, "reason": result.reason,
-                   "failed_node": result.failed_node, "failed_at_s": result.failed_at_s,
-                   "wall_s": result.wall_s, "restarts": getattr(result, "restarts", {}),
-                   "failures": getattr(result, "failures", [])}
-    (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
-    if plots:
-        write_plots(run_dir / "run.mcap", run_dir / "plots")
-    print(format_summary(s))
-    print(f"summary: {run_dir / 'summary.json'}")
-    return EXIT_OK if s["verdict_as_expected"] else EXIT_VERDICT
 
 
 def analyze_path(path: Path, plots: bool = False, as_json: bool = False) -> int:

@@ -20,6 +20,8 @@ from pathlib import Path
 import psutil
 import pytest
 
+import rig  # noqa: F401,E402 - first, so numpy starts with one BLAS thread (rig/__init__.py)
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
