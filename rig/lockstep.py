@@ -10,6 +10,9 @@ time). One physics step at a time:
   it by then, and its motor command goes into the next physics step;
 - the companion core ticks on its own deadlines (a `Ticker` on virtual time: overruns and
   skipped ticks follow the same rule as on the wall clock) with the newest odometry;
+- over MAVLink (`link.mode: mavlink`), the fc's endpoint and the companion's link talk
+  through a virtual wire: pymavlink packs and parses every message, with the link's latency
+  and, on a UART, its byte budget (rig/mavlink/virtual.py);
 - the companion's compute time comes from its compute model (rig/control/compute.py; by
   default `work`: iterations x a calibrated cost x the slowdown, seeded residual). The
   setpoint reaches the fc that much later, a tick that overran delays the next one, the
@@ -36,6 +39,7 @@ from rig.control.compute import ComputeModel
 from rig.cores.companion import CompanionCore
 from rig.cores.fc import FcCore, FcInputs, event_msg
 from rig.cores.sim import SimCore
+from rig.mavlink.virtual import LockstepMavlink
 from rig.messages import (
     Message,
     ProcessStats,
@@ -104,7 +108,9 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
     prof = profile
     run_dir.mkdir(parents=True, exist_ok=True)
     sim = SimCore(prof)
-    fc = FcCore(prof)
+    mavlink_mode = prof.link.mode == "mavlink"
+    fc = FcCore(prof, auto_offboard=not mavlink_mode)  # over MAVLink: DO_SET_MODE, as on PX4
+    mav = LockstepMavlink(prof, fc.fc) if mavlink_mode else None
     compute = ComputeModel.from_profile(prof, lockstep=True)
     companion = CompanionCore(prof, model_file, compute)
     ticker = Ticker(prof.nodes.companion.ts_s, t0_ns=0)
@@ -131,31 +137,45 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
                 arrived = []
                 while pending and pending[0][0] <= t_ns:
                     arrived.append(pending.popleft()[1])
+                if mav is not None:
+                    mav.fc_receive(t_ns)
                 f = fc.step(FcInputs(s.state, s.payload, arrived))
                 assert f is not None  # sim time always moves forward here
                 out.put("fc/actuators", f.actuators)
                 actuators.append(f.actuators)
                 if f.odometry is not None:
                     out.put("fc/odometry", f.odometry)
-                    newest_odom, seen_odom = f.odometry, True
+                    if mav is None:
+                        newest_odom, seen_odom = f.odometry, True
                 if f.acc_setpoint is not None:
                     out.put("fc/acc_setpoint", f.acc_setpoint)
                 for ev in f.events:
                     out.put("fc/event", event_msg(ev))
                 if f.status is not None:
                     out.put("fc/status", f.status)
+                if mav is not None:
+                    mav.fc_send(t_ns, f.estimate, f.events)
+            if mav is not None and t_ns >= next_tick_ns:  # the companion polls its link at its ticks
+                od = mav.companion_receive(t_ns)
+                if od is not None:
+                    out.put("companion/odometry", od)
+                    newest_odom, seen_odom = od, True
             if seen_odom and t_ns >= next_tick_ns:
                 ticker.advance(t_ns)
                 period = (t_ns - last_tick_ns) / 1e9 if last_tick_ns is not None else prof.nodes.companion.ts_s
                 last_tick_ns = t_ns
-                c = companion.step(t_ns, newest_odom, received_ns=newest_odom.stamp_ns if newest_odom else None,
-                                   period_s=period, overruns=ticker.overruns)
+                c = companion.step(t_ns, newest_odom, period_s=period, overruns=ticker.overruns,
+                                   received_ns=None if mav is not None or newest_odom is None
+                                   else newest_odom.stamp_ns)
                 newest_odom = None
                 busy_ns = math.ceil(c.compute_s * 1e9)
                 cpu.add(t_ns, busy_ns)
-                if c.setpoint is not None:
+                sent_ns = t_ns + (busy_ns if compute_delay else 0)
+                if c.setpoint is not None and mav is not None:
+                    mav.companion_send(sent_ns, c.setpoint, c.setpoint.stamp_ns)
+                elif c.setpoint is not None:
                     out.put("fc/setpoint", c.setpoint)
-                    pending.append((t_ns + (busy_ns if compute_delay else 0), c.setpoint))
+                    pending.append((sent_ns, c.setpoint))
                 for ev in c.events:
                     out.put("companion/event", ev)
                 if c.stats is not None:

@@ -245,6 +245,8 @@ class LinkCfg:
                       "udpout:127.0.0.1:14550 (empty: none)")
     odometry_hz: float = _f(100.0, "ODOMETRY (and swing DEBUG_VECT) rate the companion "
                             "requests with SET_MESSAGE_INTERVAL", gt=0, le=250)
+    lockstep_latency_s: float = _f(0.0003, "lockstep: the link's one-way latency, s (a loopback "
+                                   "UDP hop; add a UART adapter's own)", ge=0, le=1)
 
 
 @dataclass
