@@ -33,6 +33,7 @@ from rig.fly import fly, new_run_dir
 from rig.launch import ALL_NODES, LaunchOptions
 from rig.profile import Profile, load_profile, profile_schema, to_dict
 from rig.record import load_recording, payload_hash, recover
+from rig.results import SECTIONS, write_results
 from rig.replay import replay_bus, replay_open_loop
 from rig.summary import EXIT_VERDICT, analyze_path, format_summary
 from rig.sysid.workflow import (
@@ -135,6 +136,10 @@ def _parser() -> argparse.ArgumentParser:
 
     ca = sub.add_parser("calibrate", help="fit the companion's compute model from a real-time run")
     ca.add_argument("run", type=Path, help="a real-time run (folder or run.mcap) with companion/stats")
+
+    rs = sub.add_parser("results", help="run the benchmarks and sweeps; write docs/results.md")
+    rs.add_argument("--only", nargs="+", default=None, metavar="SECTION",
+                    help=f"re-run only these sections ({', '.join(s.name for s in SECTIONS)})")
 
     hs = sub.add_parser("hash", help="sha256 over a recording's messages (lockstep: bit-identical)")
     hs.add_argument("recordings", type=Path, nargs="+")
@@ -364,6 +369,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_results(args: argparse.Namespace) -> int:
+    try:
+        path = write_results(args.only, say=lambda m: print(m, flush=True))
+    except ValueError as exc:
+        raise RigError(f"--only: {exc}") from None
+    print(f"results: {path}")
+    return 0
+
+
 def cmd_hash(args: argparse.Namespace) -> int:
     for path in args.recordings:
         digest, n = payload_hash(path / "run.mcap" if path.is_dir() else path)
@@ -392,7 +406,7 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
             "estimate-length": cmd_estimate_length, "sweep": cmd_sweep,
-            "compare": cmd_compare, "calibrate": cmd_calibrate, "hash": cmd_hash, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
+            "compare": cmd_compare, "calibrate": cmd_calibrate, "hash": cmd_hash, "results": cmd_results, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:

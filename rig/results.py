@@ -1,0 +1,104 @@
+"""The results file: every measured figure the README talks about, made by one command.
+
+    rig results                      # run every section, write docs/results.md
+    rig results --only lockstep rig  # re-run some sections, keep the others as they were
+
+Each section is one command (a `rig bench`, a sweep, a benchmark script); its output goes in
+the file as printed, under a stamp of the commit, the date and the host it ran on, so a
+figure is always next to the command that made it and the machine it was made on. The
+README explains the figures and links here; it carries no per-machine numbers itself.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from rig.sysinfo import cpu_model, git_commit
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+RESULTS = REPO_ROOT / "docs" / "results.md"
+RIG = [sys.executable, "-m", "rig.cli"]
+PY = [sys.executable]
+
+
+@dataclass(frozen=True)
+class Section:
+    name: str
+    title: str
+    argv: tuple[str, ...]
+    about: str
+    timeout_s: float = 1800.0
+
+
+SECTIONS = (
+    Section("lockstep", "Lockstep speed", (*RIG, "bench", "lockstep"),
+            "A 20 s step_mpc flight in lockstep (q = 50, recorded) beside the plant alone, and "
+            "`rig up --lockstep` end to end. Medians of 5."),
+    Section("rig", "The real-time pipeline", (*RIG, "bench", "rig", "--duration", "30"),
+            "A real-time step_pid run: %CPU of sim + fc + monitor + recorder, state -> actuator "
+            "latency beside the bare bus hop and the sleep floor, measured in the same run."),
+    Section("mpc", "The MPC's QP: solvers and model size", (*RIG, "bench", "mpc", "--quick"),
+            "Solve times of the condensed QP against q, both solvers on the same QPs."),
+    Section("ci_stability", "The CI stability test (lockstep)",
+            (*RIG, "sweep", "profiles/ci_stability.yaml", "--out", "recordings/results"),
+            "The six points of profiles/ci_stability.yaml in lockstep: verdicts, modelled "
+            "deadline misses and %CPU. Deterministic: any machine prints the same table."),
+    Section("agreement", "How well lockstep predicts real time",
+            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "3"),
+            "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
+            timeout_s=3600.0),
+)
+
+
+def _stamp() -> str:
+    now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return f"commit `{git_commit()}`, {now}, host: {cpu_model()}"
+
+
+def _block(sec: Section) -> str:
+    t0 = time.monotonic()
+    try:
+        r = subprocess.run(sec.argv, capture_output=True, text=True, cwd=REPO_ROOT, timeout=sec.timeout_s)
+        text, code = r.stdout + (f"\n{r.stderr.strip()[-2000:]}" if r.returncode else ""), r.returncode
+    except subprocess.TimeoutExpired:
+        text, code = f"timed out after {sec.timeout_s:.0f} s", -1
+    text = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", text).strip()
+    lines = text.splitlines()[-120:]
+    cmd = " ".join(["rig" if a == "rig.cli" else a for a in sec.argv[len(PY):] if a not in ("-m",)])
+    return "\n".join([
+        f"<!-- section:{sec.name} -->", f"## {sec.title}", "", sec.about, "",
+        f"`{cmd}` ({_stamp()}; {time.monotonic() - t0:.0f} s, exit {code})", "",
+        "```", *lines, "```", f"<!-- end:{sec.name} -->", ""])
+
+
+def write_results(only: list[str] | None = None, path: Path = RESULTS,
+                  say=print) -> Path:  # type: ignore[no-untyped-def]
+    names = [s.name for s in SECTIONS]
+    for n in only or []:
+        if n not in names:
+            raise ValueError(f"no section {n!r} (sections: {', '.join(names)})")
+    old = path.read_text() if path.is_file() else ""
+    blocks = {}
+    for sec in SECTIONS:
+        m = re.search(rf"<!-- section:{sec.name} -->.*?<!-- end:{sec.name} -->\n?", old, re.S)
+        if only and sec.name not in only and m:
+            blocks[sec.name] = m.group(0)
+            continue
+        if only and sec.name not in only:
+            continue
+        say(f"running {sec.name}: {' '.join(sec.argv[1:])}")
+        blocks[sec.name] = _block(sec)
+    head = ["# Results", "", "Made by `rig results` (rig/results.py). Each section is the output of "
+            "the command above it, stamped with the commit, date and host it ran on. The README "
+            "explains what the figures mean.", ""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".md.part")
+    tmp.write_text("\n".join(head) + "\n" + "\n".join(blocks[s.name] for s in SECTIONS if s.name in blocks))
+    tmp.replace(path)
+    return path
