@@ -31,7 +31,7 @@ from rig.messages import Heartbeat, HostStats, ProcessStats, decoder_for
 from rig.node import NodeContext, run_node
 from rig.sysinfo import process_cpu_ns
 
-KNOWN_NODES = ("sim", "fc", "companion", "monitor", "recorder")
+KNOWN_NODES = ("sim", "fc", "companion", "monitor", "recorder", "foxglove")
 
 CPU_WINDOW_S = 0.2
 """%CPU is CPU time over the last 0.2 s of wall time (a sliding window, updated every sample).

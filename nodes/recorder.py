@@ -21,8 +21,9 @@ from rig.badinput import BadInputReporter, SeqGate
 from rig.messages import decoder_for, type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
-from rig.record import McapRecorder
+from rig.record import McapRecorder, decode_payload
 from rig.sysinfo import git_commit, host_facts
+from rig.viz.recording import scene_for
 
 QUARANTINE = "_quarantine/"
 QUARANTINE_MAX_BYTES = 64 * 1024
@@ -52,8 +53,9 @@ def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     cfg = prof.nodes.recorder
     prefix = f"rig/{ctx.ns}/"
+    profile_yaml = yaml.safe_dump(to_dict(prof), sort_keys=False)
     metadata = {
-        "profile": {"yaml": yaml.safe_dump(to_dict(prof), sort_keys=False), "name": prof.name},
+        "profile": {"yaml": profile_yaml, "name": prof.name},
         "rig": {"version": __version__, "git_commit": git_commit(), "ns": ctx.ns},
         "host": host_facts(),
     }
@@ -66,6 +68,8 @@ def run(ctx: NodeContext) -> None:
         model = ctx.run_dir / "model.npz"
         if model.is_file():
             rec.attach("model.npz", model.read_bytes())
+        rec.attach_profile(profile_yaml)
+        scene = scene_for(prof, rec)  # the 3D scene, from what is recorded (rig/viz/scene.py)
 
         def write(sample) -> None:
             topic = sample.key.removeprefix(prefix)
@@ -78,6 +82,10 @@ def run(ctx: NodeContext) -> None:
                 data = data[:QUARANTINE_MAX_BYTES]
             rec.write(topic, data, log_time_ns=sample.recv_ns,
                       publish_time_ns=_sent_ns(data, sample.recv_ns))
+            if scene is not None and not reason and scene.wants(topic):
+                for viz in scene.on_message(topic, decode_payload(topic, data), sample.recv_ns):
+                    rec.write(viz.topic, viz.data, log_time_ns=sample.recv_ns,
+                              publish_time_ns=sample.recv_ns)
 
         def drain() -> None:
             while True:

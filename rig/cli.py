@@ -30,7 +30,7 @@ from rig.bus import Bus, check_endpoints, free_port, make_config, open_router
 from rig.control.compute import fit_work_model
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
-from rig.launch import ALL_NODES, LaunchOptions
+from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.profile import Profile, load_profile, profile_schema, to_dict
 from rig.record import load_recording, payload_hash, recover
 from rig.replay import replay_bus, replay_open_loop
@@ -82,6 +82,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="one process on sim time: faster than real time, deterministic (no %%CPU)")
     up.add_argument("--no-compute-delay", action="store_true",
                     help="lockstep: do not apply the solve time as actuation delay")
+    up.add_argument("--foxglove", action="store_true",
+                    help="serve the run live to Foxglove on 127.0.0.1 (profile foxglove.enabled)")
+    up.add_argument("--foxglove-port", type=int, default=None, metavar="N",
+                    help="live view port (profile foxglove.port, default 8765; 0: a free port)")
 
     an = sub.add_parser("analyze", help="metrics and verdict of a recording")
     an.add_argument("run", type=Path)
@@ -122,6 +126,10 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--open-loop", type=Path, default=None, metavar="PROFILE",
                     help="instead: feed the recorded odometry to this profile's companion controller")
     rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    rp.add_argument("--foxglove", action="store_true",
+                    help="instead: stream it to Foxglove (WebSocket on 127.0.0.1) at its recorded timing")
+    rp.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
+                    help="--foxglove: port (0: a free port)")
 
     bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid")
     bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid"])
@@ -138,6 +146,13 @@ def _parser() -> argparse.ArgumentParser:
 
     hs = sub.add_parser("hash", help="sha256 over a recording's messages (lockstep: bit-identical)")
     hs.add_argument("recordings", type=Path, nargs="+")
+
+    rn = sub.add_parser("render", help="draw a recording's 3D scene (what Foxglove shows) to a PNG")
+    rn.add_argument("run", type=Path, help="run directory or run.mcap")
+    rn.add_argument("--out", type=Path, default=None, help="PNG (default: <run>/plots/scene.png)")
+    rn.add_argument("--t", type=float, default=None, metavar="SECONDS",
+                    help="time after the first scene message (default: the peak payload swing)")
+    rn.add_argument("--span", type=float, default=1.6, help="edge of the drawn cube, m")
 
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
@@ -164,11 +179,20 @@ def _check_zenoh(profile: Profile, args: argparse.Namespace) -> None:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
-    profile = load_profile(args.profile, args.set)
+    if args.foxglove and args.lockstep:
+        raise RigError("--foxglove: a lockstep run is one process on sim time and cannot serve "
+                       "live; open its run.mcap, or stream it with `rig replay RUN --foxglove`")
+    viewer = ["foxglove.enabled=true"] if args.foxglove else []
+    if args.foxglove_port is not None:
+        viewer.append(f"foxglove.port={args.foxglove_port}")
+    profile = load_profile(args.profile, args.set + viewer)
     for name in args.only + args.except_:
-        if name not in ALL_NODES:
-            raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)})")
+        if name not in ALL_NODES + (VIEWER,):
+            raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)}, {VIEWER})")
     nodes = tuple(n for n in ALL_NODES if (not args.only or n in args.only) and n not in args.except_)
+    if (profile.foxglove.enabled and not args.only and VIEWER not in args.except_
+            and not args.lockstep) or VIEWER in args.only:
+        nodes += (VIEWER,)
     _check_zenoh(profile, args)
     run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()
@@ -309,6 +333,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
               f"fallbacks {b.fallbacks}; statuses {b.statuses}")
         return 0
     topics = [t for t in args.topics.split(",") if t] or None
+    if args.foxglove:
+        from rig.replay import replay_foxglove  # noqa: PLC0415
+
+        st = replay_foxglove(args.recording, port=args.foxglove_port, speed=args.speed, topics=topics,
+                             loop=args.loop, say=lambda m: print(m, flush=True))
+        print(f"streamed {st.messages} messages over {st.duration_s:.1f} s ({st.loops} pass(es)); "
+              f"send error p50 {st.send_error_p50_ms:.3f} ms p99 {st.send_error_p99_ms:.3f} ms")
+        return 0
     if args.connect:
         bus = Bus(args.ns, "replay", connect=args.connect, allow_remote=True)
     else:
@@ -378,6 +410,17 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from rig.viz.render import render_run  # noqa: PLC0415 - matplotlib only when asked
+
+    if args.span <= 0:
+        raise RigError(f"--span: expected a number > 0, got {args.span:g}")
+    run_dir = args.run if args.run.is_dir() else args.run.parent
+    out = render_run(args.run, args.out or run_dir / "plots" / "scene.png", t_s=args.t, span_m=args.span)
+    print(f"written: {out}")
+    return 0
+
+
 def cmd_profile(args: argparse.Namespace) -> int:
     if args.profile_cmd == "schema":
         print(json.dumps(profile_schema(), indent=2))
@@ -392,7 +435,8 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
             "estimate-length": cmd_estimate_length, "sweep": cmd_sweep,
-            "compare": cmd_compare, "calibrate": cmd_calibrate, "hash": cmd_hash, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
+            "compare": cmd_compare, "calibrate": cmd_calibrate, "hash": cmd_hash, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "render": cmd_render,
+            "profile": cmd_profile}
 
 
 def main(argv: list[str] | None = None) -> None:

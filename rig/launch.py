@@ -14,6 +14,7 @@ The recorder is stopped last, so it records the others' final messages; if it di
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -30,7 +31,8 @@ from rig.profile import Profile
 from rig.record import PART_SUFFIX, recover
 
 ALL_NODES = ("recorder", "monitor", "sim", "fc", "companion")
-STOP_ORDER = ("companion", "sim", "fc", "monitor", "recorder")
+STOP_ORDER = ("foxglove", "companion", "sim", "fc", "monitor", "recorder")
+VIEWER = "foxglove"  # the live view's node (profile foxglove.enabled / rig up --foxglove)
 EXIT_OK, EXIT_VERDICT, EXIT_USAGE, EXIT_NODE_FAILED = 0, 1, 2, 3
 
 
@@ -176,6 +178,8 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         _wait_ready(router, procs, opts, result, interrupted)
         if result.exit_code != EXIT_OK:
             return result
+        if VIEWER in procs:
+            say(f"foxglove: open {_viewer_url(run_dir)} in Foxglove (layout docs/foxglove/layout.json)")
         clock = router.subscribe("sim/clock", SimClock, maxsize=16)
         stats = router.subscribe("companion/stats", CompanionStats, maxsize=256)
         mon = router.subscribe("monitor/*", ProcessStats, maxsize=256)
@@ -214,6 +218,13 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
             _journal(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
             part.unlink(missing_ok=True)
+
+
+def _viewer_url(run_dir: Path) -> str:
+    try:
+        return str(json.loads((run_dir / "foxglove.json").read_text())["url"])
+    except (OSError, ValueError, KeyError):
+        return "(address not found: see logs/foxglove.log)"
 
 
 def _isolate_companion(profile: Profile, procs: dict[str, NodeProc]) -> None:

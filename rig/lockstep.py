@@ -31,6 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from rig.clock import Ticker
 from rig.control.compute import ComputeModel
 from rig.cores.companion import CompanionCore
@@ -43,8 +45,10 @@ from rig.messages import (
     VehicleOdometry,
     encode,
 )
-from rig.profile import Profile
+from rig.profile import Profile, to_dict
 from rig.record import McapRecorder
+from rig.viz.recording import scene_for
+from rig.viz.scene import SceneBuilder
 
 MONITOR_WINDOW_NS = 200_000_000
 """%CPU window, as nodes/monitor.py measures it (0.2 s)."""
@@ -53,15 +57,20 @@ MONITOR_WINDOW_NS = 200_000_000
 class _Topics:
     """Stamps seq/sent_ns like `Publisher` and writes straight to the MCAP."""
 
-    def __init__(self, rec: McapRecorder) -> None:
+    def __init__(self, rec: McapRecorder, scene: SceneBuilder | None = None) -> None:
         self.rec = rec
         self.seq: dict[str, int] = {}
+        self.scene = scene  # the 3D scene (rig/viz/scene.py), written next to the messages
 
     def put(self, topic: str, msg: Message) -> None:
         msg.seq = self.seq.get(topic, 0)
         self.seq[topic] = msg.seq + 1
         msg.sent_ns = msg.stamp_ns  # lockstep: "wall" time is sim time
         self.rec.write(topic, encode(msg), log_time_ns=msg.stamp_ns, publish_time_ns=msg.stamp_ns)
+        if self.scene is not None and self.scene.wants(topic):
+            for viz in self.scene.on_message(topic, msg, msg.stamp_ns):
+                self.rec.write(viz.topic, viz.data, log_time_ns=msg.stamp_ns,
+                               publish_time_ns=msg.stamp_ns)
 
 
 @dataclass
@@ -114,7 +123,8 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
     with McapRecorder(run_dir / "run.mcap", metadata=metadata or {}) as rec:
         if model_file is not None:
             rec.attach("model.npz", model_file.read_bytes())
-        out = _Topics(rec)
+        rec.attach_profile(yaml.safe_dump(to_dict(prof), sort_keys=False))
+        out = _Topics(rec, scene_for(prof, rec))
         pending: deque[tuple[int, TrajectorySetpoint]] = deque()  # (reaches the fc at, setpoint)
         newest_odom: VehicleOdometry | None = None
         seen_odom = False

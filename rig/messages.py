@@ -162,6 +162,8 @@ class CompanionStats(Message, kw_only=True):
     u: list[float]  # command sent (acc m/s^2 for mpc, velocity m/s for pid)
     reference_velocity: float  # m/s North
     odom_age_s: float  # age of the measurement used
+    plan: list[float] = msgspec.field(default_factory=list)  # mpc: planned North acc, m/s^2
+    plan_dt_s: float = 0.0  # time between plan entries (0: no plan)
 
 
 # -- monitor ---------------------------------------------------------------------------

@@ -94,7 +94,7 @@ def _die_with_parent() -> None:
 #: Scheduling niceness per node: the control path (sim, fc) ahead of the bookkeeping
 #: (recorder's zstd chunks, monitor), so a compression burst does not delay a motor command.
 #: Negative values need root (or CAP_SYS_NICE); without it the node keeps its priority.
-NICENESS = {"sim": -10, "fc": -10, "companion": -5, "monitor": 5, "recorder": 5}
+NICENESS = {"sim": -10, "fc": -10, "companion": -5, "monitor": 5, "recorder": 5, "foxglove": 10}
 
 
 def _set_priority(name: str) -> None:

@@ -248,6 +248,17 @@ class LinkCfg:
 
 
 @dataclass
+class FoxgloveCfg:
+    """Seeing the flight (rig/viz/): the 3D scene in every recording, and the live view."""
+
+    enabled: bool = _f(False, "serve the run live to Foxglove from a node of its own "
+                       "(rig up --foxglove)")
+    port: int = _f(8765, "live view: WebSocket port on 127.0.0.1 (0: a free port)", ge=0, le=65535)
+    scene_hz: float = _f(30.0, "3D scene rate (sim time) in every recording and the live view, "
+                         "Hz (0: no scene)", ge=0, le=250)
+
+
+@dataclass
 class ExpectCfg:
     verdict: Literal["any", "stable", "marginal", "unstable", "not_stable", "not_unstable"] = _f(
         "any", "verdict this run is expected to reach (exit 1 if not)")
@@ -267,6 +278,7 @@ class Profile:
     zenoh: ZenohCfg = _f(ZenohCfg, "Zenoh endpoints")
     link: LinkCfg = _f(LinkCfg, "companion <-> fc link (zenoh or mavlink)")
     supervise: SuperviseCfg = _f(SuperviseCfg, "node failure policy (restart / continue)")
+    foxglove: FoxgloveCfg = _f(FoxgloveCfg, "Foxglove: 3D scene and live view")
     expect: ExpectCfg = _f(ExpectCfg, "expected outcome")
 
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message as McapMessage, Schema
@@ -42,6 +43,7 @@ from rig.errors import RecordingError
 from rig.messages import Message, decoder_for, json_schema, type_for_topic
 
 PART_SUFFIX = ".part"
+PROFILE_ATTACHMENT = "profile.yaml"
 
 
 class McapRecorder:
@@ -94,6 +96,19 @@ class McapRecorder:
         self._channels[topic] = cid
         return cid
 
+    def declare(self, topic: str, schema_name: str, schema: dict[str, Any]) -> None:
+        """Give `topic` a JSON channel with this schema (for types that are not the rig's own,
+        e.g. Foxglove's `foxglove.SceneUpdate`); call it before the topic's first `write`."""
+        if topic in self._channels:
+            return
+        schema_id = self._schemas.get(schema_name, 0)
+        if not schema_id:
+            schema_id = self._writer.register_schema(name=schema_name, encoding="jsonschema",
+                                                     data=json.dumps(schema).encode())
+            self._schemas[schema_name] = schema_id
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=schema_id)
+
     def write(self, topic: str, data: bytes, *, log_time_ns: int, publish_time_ns: int) -> None:
         cid = self._channel_for(topic)
         seq = self._seq.get(topic, 0)
@@ -114,6 +129,12 @@ class McapRecorder:
         now = time.time_ns()
         self._writer.add_attachment(create_time=now, log_time=now, name=name,
                                     media_type=media_type, data=data)
+
+    def attach_profile(self, yaml_text: str) -> None:
+        """The resolved profile as an attachment (`profile.yaml`). Every run has one, which
+        also keeps the summary valid: the mcap writer always writes a SummaryOffset for the
+        attachment index, and an empty group draws "SummaryOffset points to missing group"."""
+        self.attach(PROFILE_ATTACHMENT, yaml_text.encode(), "application/yaml")
 
     def finish(self) -> None:
         """Write the summary and index, close, and rename `.part` to the final name."""
@@ -163,6 +184,19 @@ def _open_checked(path: str | Path) -> Path:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise RecordingError(f"{p}: not an MCAP file")
     return p
+
+
+def read_profile(path: str | Path) -> dict[str, Any]:
+    """The resolved profile a recording carries (its metadata), without reading the messages."""
+    p = _open_checked(path)
+    try:
+        with open(p, "rb") as f:
+            for md in make_reader(f).iter_metadata():
+                if md.name == "profile":
+                    return yaml.safe_load(md.metadata.get("yaml", "")) or {}
+    except Exception as exc:  # noqa: BLE001
+        raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
+    return {}
 
 
 def iter_raw(path: str | Path, topics: list[str] | None = None) -> Iterator[tuple[str, McapMessage]]:

@@ -27,7 +27,7 @@ from rig.cores.companion import make_controller
 from rig.errors import RecordingError
 from rig.fly import fly
 from rig.models import ensure_model
-from rig.record import iter_raw, load_recording
+from rig.record import iter_raw, load_recording, read_profile
 from rig.scenario import make_reference
 
 
@@ -103,6 +103,44 @@ def _replay(msgs: list[tuple[str, int, bytes]], t_first: int, bus: Any, speed: f
                        send_error_p99_ms=float(np.percentile(err, 99)),
                        interval_error_p50_ms=float(np.percentile(ierr, 50)),
                        interval_error_p99_ms=float(np.percentile(ierr, 99)), loops=loops)
+
+
+class _FoxgloveSink:
+    """`put_raw` for `_replay`: into the Foxglove bridge, stamped with the send time."""
+
+    def __init__(self, bridge: Any) -> None:
+        self.bridge = bridge
+
+    def put_raw(self, topic: str, data: bytes) -> None:
+        self.bridge.on_raw(topic, data, time.time_ns())
+
+
+def replay_foxglove(path: str | Path, *, port: int = 8765, speed: float = 1.0,
+                    topics: list[str] | None = None, loop: bool = False, max_loops: int = 1000,
+                    stop: Any = None, say: Any = None, on_ready: Any = None) -> ReplayStats:
+    """Stream a recording to Foxglove (the SDK's WebSocket server on 127.0.0.1:`port`) at its
+    recorded timing / `speed`. The rig topics go out as recorded; the 3D scene is rebuilt from
+    them, stamped with the send time (so a live viewer's transforms and timeline agree)."""
+    from rig.viz.live import FoxgloveBridge  # noqa: PLC0415 - the Foxglove SDK only when asked
+    from rig.viz.scene import SceneBuilder, scene_params  # noqa: PLC0415
+
+    if speed <= 0:
+        raise RecordingError(f"--speed: expected a number > 0, got {speed:g}")
+    p = Path(path)
+    msgs = [m for m in _schedule(p, topics) if not m[0].startswith("viz/")]
+    prof = read_profile(p)
+    fox = prof.get("foxglove", {})
+    hz = float(fox.get("scene_hz", 30.0)) or 30.0
+    scene = SceneBuilder(scene_params(str(prof.get("vehicle", {}).get("name", ""))), rate_hz=hz)
+    bridge = FoxgloveBridge.serve(port, scene, name=f"hitl-rig replay {p.parent.name}")
+    try:
+        if say is not None:
+            say(f"streaming {p} to Foxglove on {bridge.url} (layout docs/foxglove/layout.json)")
+        if on_ready is not None:
+            on_ready(bridge)
+        return _replay(msgs, msgs[0][1], _FoxgloveSink(bridge), speed, loop, max_loops, stop)
+    finally:
+        bridge.close()
 
 
 @dataclass

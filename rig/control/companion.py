@@ -28,6 +28,8 @@ class CompanionOutput:
     fallbacks: int = 0
     objective: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
+    plan: list[float] = field(default_factory=list)  # planned inputs (for the 3D scene)
+    plan_dt_s: float = 0.0
 
 
 class VelocityPassThrough:

@@ -25,6 +25,7 @@ from rig.sysid.model import LinearModel
 OUTPUTS = ("v_n", "swing_n")
 INPUTS = ("acc_sp_n",)
 MEAS_STD_FLOOR = (1e-4, 2e-5)  # m/s, rad: Kalman measurement std when the profile has no noise
+PLAN_POINTS = 40  # companion/stats carries the plan decimated to at most this many entries
 
 
 def check_model(profile: Profile, path: Path) -> LinearModel:
@@ -81,9 +82,13 @@ class MpcCompanion:
             wall = cpu = self.compute.update_time_s(out.iterations, wall, solve_s=out.solve_wall_s)
         sp = TrajectorySetpoint(acceleration=[out.u, None, None])
         obj = out.objective if math.isfinite(out.objective) else 0.0
+        plan = self.mpc.plan  # (Nc, nu), absolute: for the 3D scene's planned trajectory
+        stride = 1 if plan is None else -(-len(plan) // PLAN_POINTS)
         return CompanionOutput(setpoint=sp, u=[out.u], status=out.status, iterations=out.iterations,
                                solve_wall_s=wall, solve_cpu_s=cpu, deadline_met=wall <= self.budget_s,
-                               fallbacks=self.mpc.stats.fallbacks, objective=obj)
+                               fallbacks=self.mpc.stats.fallbacks, objective=obj,
+                               plan=[] if plan is None else plan[::stride, 0].tolist(),
+                               plan_dt_s=0.0 if plan is None else stride * self.config.ts_s)
 
     def close(self) -> None:
         self.emulation.release()

@@ -110,7 +110,7 @@ class CompanionCore:
             iterations=out.iterations, solve_wall_s=out.solve_wall_s, solve_cpu_s=out.solve_cpu_s,
             cycle_s=out.solve_wall_s, period_s=period_s, deadline_met=out.deadline_met,
             overruns=overruns, fallbacks=out.fallbacks, objective=out.objective, u=out.u,
-            reference_velocity=r, odom_age_s=age_ns / 1e9)
+            reference_velocity=r, odom_age_s=age_ns / 1e9, plan=out.plan, plan_dt_s=out.plan_dt_s)
         return CompanionTick(out.setpoint, stats, events, compute_s=out.solve_wall_s)
 
     def close(self) -> None:

@@ -1,0 +1,78 @@
+"""The shipped Foxglove layout (docs/foxglove/layout.json), built with the SDK's layout types.
+
+    python -m rig.viz.layout docs/foxglove/layout.json     # regenerate the shipped file
+
+One layout serves a recording and a live run alike: the topic names are the rig's own
+(`sim/state`, ..., and the scene's `viz/*`), the same in run.mcap and on the live server.
+- 3D panel: display frame `map` (z up), following the vehicle's position;
+- plots: North velocity against its setpoint; the swing angles in degrees; the MPC's solve
+  time against its tick period (Ts); %CPU per node (monitor/<node>, real-time runs);
+- the event log (`viz/log`, every `*/event` as a foxglove.Log).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import foxglove.layouts as fl
+
+from rig.viz.scene import LOG_TOPIC, SCENE_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC
+
+NODES = ("sim", "fc", "companion", "recorder", "monitor", "foxglove")
+LAYOUT_PATH = Path(__file__).resolve().parents[2] / "docs" / "foxglove" / "layout.json"
+
+
+def _plot(title: str, series: list[tuple[str, str]], y_label: str) -> fl.PlotPanel:
+    return fl.PlotPanel(title=title, config=fl.PlotConfig(
+        paths=[fl.PlotSeries(value=path, label=label, enabled=True) for path, label in series],
+        show_legend=True, legend_display="top", y_axis_label=y_label))
+
+
+def three_dee() -> fl.ThreeDeePanel:
+    topics = {t: fl.BaseRendererSceneUpdateTopicSettings(visible=True)
+              for t in (SCENE_TOPIC, VEHICLE_TOPIC, TRAIL_TOPIC)}
+    return fl.ThreeDeePanel(title="3D: vehicle, cable, payload, setpoints, MPC plan", config=fl.ThreeDeeConfig(
+        follow_tf="body", fixed_frame="map", follow_mode="follow-position",
+        camera_state=fl.ThreeDeeCameraState(distance=4.0, perspective=True, phi=65.0,
+                                            theta_offset=-60.0, target_offset=(0.0, 0.0, 0.0)),
+        topics=topics,  # type: ignore[arg-type]
+        layers={"grid": fl.BaseRendererGridLayerSettings(frame_id="map", size=20, divisions=20,
+                                                         visible=True)}))
+
+
+def make_layout() -> fl.Layout:
+    velocity = _plot("North velocity vs setpoint", [
+        ("sim/state.velocity[0]", "v North (truth)"),
+        ("companion/stats.reference_velocity", "reference"),
+        ("fc/acc_setpoint.velocity_setpoint[0]", "fc velocity setpoint"),
+    ], "m/s")
+    swing = _plot("Swing angle", [
+        ("sim/payload.swing_n.@degrees", "swing North"),
+        ("sim/payload.swing_e.@degrees", "swing East"),
+    ], "deg")
+    solve = _plot("Solve time vs Ts", [
+        ("companion/stats.solve_wall_s", "solve (wall)"),
+        ("companion/stats.period_s", "tick period (Ts)"),
+    ], "s")
+    cpu = _plot("%CPU per node", [(f"monitor/{n}.cpu_percent", n) for n in NODES], "% of one core")
+    log = fl.LogPanel(title="Events", config=fl.LogConfig(topic_to_render=LOG_TOPIC, show_name=True))
+    right = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=velocity), fl.SplitItem(content=swing),
+        fl.SplitItem(content=solve), fl.SplitItem(content=cpu)])
+    left = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(proportion=3, content=three_dee()), fl.SplitItem(proportion=1, content=log)])
+    return fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=3, content=left), fl.SplitItem(proportion=2, content=right)]))
+
+
+def layout_json() -> str:
+    return json.dumps(json.loads(make_layout().to_json()), indent=2) + "\n"
+
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else LAYOUT_PATH
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(layout_json())
+    print(f"written: {out}")
