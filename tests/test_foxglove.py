@@ -16,8 +16,10 @@ from __future__ import annotations
 import asyncio
 import io
 import json
+import queue
 import struct
 import sys
+import threading
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -33,6 +35,7 @@ from mcap.stream_reader import StreamReader
 from rig.lockstep import run_lockstep
 from rig.profile import load_profile
 from rig.record import PROFILE_ATTACHMENT, iter_raw
+from rig.replay import replay_foxglove
 from rig.viz.layout import LAYOUT_PATH, layout_json
 from rig.viz.render import frame_poses
 from rig.viz.scene import SCENE_TOPIC, TF_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC, VIZ_TOPICS
@@ -92,7 +95,8 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
     """Subscribe to every channel; return the channels and up to 20 payloads per topic."""
     channels: dict[int, dict] = {}
     got: dict[str, list] = {}
-    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None,
+                                  close_timeout=1) as ws:
         assert ws.subprotocol == "foxglove.sdk.v1"
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and not want <= set(got):
@@ -161,6 +165,33 @@ def test_live_view_serves_scene_and_state(tmp_path: Path, proc_reaper) -> None:
     assert summary_groups_ok(mcap) == []
     # the monitor samples the viewer like every node
     assert any(True for _ in iter_raw(mcap, ["monitor/foxglove"]))
+
+
+def test_replay_streams_to_foxglove(lockstep_run: Path) -> None:
+    """`rig replay --foxglove`: a recording at its timing (x4 here), scene rebuilt, over the
+    SDK's server; the client's messages validate against the advertised schemas."""
+    ready: queue.Queue[int] = queue.Queue()
+    done = threading.Event()
+    stats: list = []
+    th = threading.Thread(target=lambda: stats.append(replay_foxglove(
+        lockstep_run, port=0, speed=4.0, loop=True, max_loops=40, stop=done.is_set,
+        on_ready=lambda b: ready.put(b.port))), daemon=True)
+    th.start()
+    try:
+        port = ready.get(timeout=20)
+        channels, got = asyncio.run(_collect(f"ws://127.0.0.1:{port}", {"sim/state", TF_TOPIC, SCENE_TOPIC},
+                                             timeout_s=20))
+    finally:
+        done.set()
+        th.join(timeout=20)
+    assert not th.is_alive() and stats, "replay did not stop"
+    assert {"sim/state", TF_TOPIC, SCENE_TOPIC} <= set(got), sorted(got)
+    for topic, msgs in got.items():
+        v = _validator(channels[topic]["schema"])
+        for m in msgs:
+            v.validate(m)
+    # 2.5 s recorded at x4: the schedule's intervals are the recorded ones / 4
+    assert stats[0].interval_error_p50_ms < 1.0
 
 
 def test_foxglove_with_lockstep_is_a_usage_error(cli) -> None:

@@ -16,6 +16,7 @@ rig's control path nothing at all (this runs in a node of its own, at low priori
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import Any
 
 import foxglove
@@ -59,14 +60,15 @@ class FoxgloveBridge:
     def url(self) -> str:
         return f"ws://{HOST}:{self.port}"
 
-    def _channel(self, topic: str, schema_name: str, schema: dict[str, Any]) -> foxglove.Channel | None:
+    def _channel(self, topic: str, schema_name: str, schema: Callable[[], dict[str, Any]]
+                 ) -> foxglove.Channel | None:
         ch = self._channels.get(topic)
         if ch is None:
             if len(self._channels) >= MAX_CHANNELS:
                 return None
             ch = foxglove.Channel(topic, message_encoding="json", context=self.context,
                                   schema=foxglove.Schema(name=schema_name, encoding="jsonschema",
-                                                         data=json.dumps(schema).encode()))
+                                                         data=json.dumps(schema()).encode()))
             self._channels[topic] = ch
         return ch
 
@@ -81,7 +83,7 @@ class FoxgloveBridge:
         except Exception:  # noqa: BLE001 - malformed input is not forwarded
             self.dropped += 1
             return
-        ch = self._channel(topic, f"hitl_rig.{msg_type.__name__}", json_schema(msg_type))
+        ch = self._channel(topic, f"hitl_rig.{msg_type.__name__}", lambda: json_schema(msg_type))
         if ch is None:
             self.dropped += 1
             return
@@ -89,7 +91,8 @@ class FoxgloveBridge:
         self.forwarded += 1
         if self.scene is not None and self.scene.wants(topic):
             for viz in self.scene.on_message(topic, msg, log_time_ns):
-                vch = self._channel(viz.topic, viz.schema_name, foxglove_schema(viz.schema_name))
+                vch = self._channel(viz.topic, viz.schema_name,
+                                    lambda: foxglove_schema(viz.schema_name))  # noqa: B023 - called at once
                 if vch is not None:
                     vch.log(viz.data, log_time=log_time_ns)
 

@@ -208,6 +208,12 @@ class SceneBuilder:
         self._next_vehicle_ns = 0
         self._vehicle = vehicle_primitives(self.p.arm_length_m)
 
+    def _restart(self) -> None:
+        self._next_ns = None
+        self._next_trail_ns = self._next_vehicle_ns = 0
+        self._trail.clear()
+        self._ptrail.clear()
+
     @staticmethod
     def wants(topic: str) -> bool:
         return topic in INPUT_TOPICS or topic.endswith("/event")
@@ -236,6 +242,8 @@ class SceneBuilder:
     # ------------------------------------------------------------------ the scene tick
     def _on_state(self, s: Any, log_ns: int) -> list[VizMessage]:
         t = s.stamp_ns
+        if self._next_ns is not None and t < self._next_ns - self.period_ns:
+            self._restart()  # sim time went back: a replay's next pass, or a new run
         if self._next_ns is not None and t < self._next_ns:
             return []
         self._next_ns = (t if self._next_ns is None else self._next_ns) + self.period_ns
