@@ -4,6 +4,7 @@
     rig bench replay                 replay timing: inter-message intervals at a subscriber
     rig bench mpc [--quick]          solve time and %CPU against q (benchmarks/bench_mpc.py)
     rig bench sysid                  DMDc identification time at q = 50 (benchmarks/bench_sysid.py)
+    rig bench viewer [--duration 30] latency / RTF / %CPU without, with a fast, with a slow viewer
 
 This machine is shared and noisy: figures are medians and percentiles of one run, and
 ratios are measured side by side in the same run.
@@ -139,6 +140,101 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
         *_floor_rows(floor, hop),
     ])
     _write(out, "bench_rig.json", result)
+    return result
+
+
+_VIEWER = """
+import asyncio, json, sys, time
+import websockets
+url, delay = sys.argv[1], float(sys.argv[2])
+async def main():
+    n, subscribed = 0, set()
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None,
+                                  close_timeout=1) as ws:
+        try:
+            while True:
+                m = await ws.recv()
+                if isinstance(m, str):
+                    d = json.loads(m)
+                    if d["op"] == "advertise":
+                        new = [c["id"] for c in d["channels"] if c["id"] not in subscribed]
+                        subscribed.update(new)
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": i, "channelId": i} for i in new]}))
+                else:
+                    n += 1
+                    if n % 100 == 0:  # the last line is the count when it is stopped
+                        print(json.dumps({"received": n, "channels": len(subscribed)}), flush=True)
+                    if delay > 0:
+                        await asyncio.sleep(delay)  # a slow viewer: reads at most 1/delay a second
+        except websockets.ConnectionClosed:
+            pass
+    print(json.dumps({"received": n, "channels": len(subscribed)}), flush=True)
+asyncio.run(main())
+"""
+
+
+def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
+    """One real-time step_pid run; viewer "none" (no foxglove node), "fast" (a WebSocket client
+    reading as fast as it can) or "slow" (one reading 100 messages a second: the server drops
+    the rest). The client is its own process, as a Foxglove app would be."""
+    from rig.launch import ALL_NODES, VIEWER, LaunchOptions, launch  # noqa: PLC0415
+    from rig.profile import load_profile, to_dict  # noqa: PLC0415
+    from rig.summary import analyze_recording  # noqa: PLC0415
+
+    import yaml  # noqa: PLC0415
+
+    sets = [f"duration_s={duration_s}"] + (["foxglove.enabled=true", "foxglove.port=0"]
+                                            if viewer != "none" else [])
+    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", sets)
+    run_dir = Path(tempfile.mkdtemp(prefix=f"rig-bench-viewer-{viewer}-"))
+    (run_dir / "logs").mkdir()
+    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
+    client: list[subprocess.Popen[str]] = []
+
+    def say(line: str) -> None:  # the launcher prints the viewer's address once it is up
+        if viewer != "none" and line.startswith("foxglove: open ws://") and not client:
+            url = line.split()[2]
+            client.append(subprocess.Popen(
+                [sys.executable, "-c", _VIEWER, url, "0.01" if viewer == "slow" else "0"],
+                stdout=subprocess.PIPE, text=True, cwd=REPO_ROOT))
+
+    nodes = ALL_NODES + ((VIEWER,) if viewer != "none" else ())
+    res = launch(prof, run_dir, f"bv{int(time.time() * 1000) % 10**8}", LaunchOptions(nodes=nodes, progress=say))
+    got: dict[str, Any] = {}
+    for c in client:
+        try:
+            c.wait(timeout=10)  # the server is gone: the client returns
+        except subprocess.TimeoutExpired:
+            c.kill()
+            c.wait()
+        lines = (c.stdout.read() if c.stdout else "").splitlines()
+        got = json.loads(lines[-1]) if lines else {}
+    s = analyze_recording(run_dir, prof)
+    sta = s["state_to_actuator_ms"]
+    cpu = {n: s["resources"].get(n, {}).get("cpu_mean") for n in (*PIPELINE, "companion", VIEWER)}
+    return {"viewer": viewer, "exit_code": res.exit_code, "state_to_actuator_p50_ms": sta["p50"],
+            "state_to_actuator_p99_ms": sta["p99"], "realtime_factor": s["realtime_factor"],
+            "cpu_percent_per_node": cpu, "viewer_received": got.get("received"),
+            "seq_gaps": sum(t["gaps"] for t in s["topics"].values()), "run_dir": str(run_dir)}
+
+
+def bench_viewer(duration_s: float = 30.0, rounds: int = 2, out: Path | None = None) -> dict[str, Any]:
+    """The live view's cost to the control path: runs without a viewer, with a fast and with
+    a slow one, back to back, `rounds` times (none, fast, slow, none, fast, slow, ...)."""
+    runs = [_viewer_run(duration_s, v) for _ in range(rounds) for v in ("none", "fast", "slow")]
+    rows = []
+    for r in runs:
+        c = r["cpu_percent_per_node"]
+        rows.append((f"{r['viewer']:<4} (exit {r['exit_code']})",
+                     f"state->actuator p50 {r['state_to_actuator_p50_ms']:.3f} / p99 "
+                     f"{r['state_to_actuator_p99_ms']:.3f} ms  rtf {r['realtime_factor']:.5f}  "
+                     f"sim {c['sim'] or 0:.1f} % fc {c['fc'] or 0:.1f} % foxglove "
+                     f"{c['foxglove'] or 0:.1f} %  viewer got {r['viewer_received'] or 0}  gaps {r['seq_gaps']}"))
+    result = {"duration_s": duration_s, "runs": runs, **sleep_jitter()}
+    _print(result, rows + [("machine floor: bare 2.5 ms sleep wakes late p50 / p99",
+                            f"{result['sleep_late_p50_ms']:.3f} / {result['sleep_late_p99_ms']:.3f} ms")])
+    _write(out, "bench_viewer.json", result)
     return result
 
 

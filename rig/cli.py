@@ -131,9 +131,10 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                     help="--foxglove: port (0: a free port)")
 
-    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid")
-    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid"])
-    bn.add_argument("--duration", type=float, default=60.0, help="rig: seconds of real time")
+    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid | viewer")
+    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid", "viewer"])
+    bn.add_argument("--duration", type=float, default=None,
+                    help="rig / viewer: seconds of real time per run (default 60 / 30)")
     bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")
     bn.add_argument("--out", type=Path, default=REPO_ROOT / "recordings" / "bench")
 
@@ -358,11 +359,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "rig":
-        bench.bench_rig(args.duration, args.out)
+        bench.bench_rig(args.duration or 60.0, args.out)
     elif args.what == "lockstep":
         bench.bench_lockstep(args.out)
     elif args.what == "replay":
         bench.bench_replay(args.out)
+    elif args.what == "viewer":
+        bench.bench_viewer(args.duration or 30.0, out=args.out)
     elif args.what == "mpc":
         return bench.run_script("bench_mpc.py", ["--quick"] if args.quick else [])
     else:
