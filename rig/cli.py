@@ -194,6 +194,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     if (profile.foxglove.enabled and not args.only and VIEWER not in args.except_
             and not args.lockstep) or VIEWER in args.only:
         nodes += (VIEWER,)
+        from rig.viz.live import check_port  # noqa: PLC0415 - the Foxglove SDK only when asked
+
+        check_port(profile.foxglove.port)
     _check_zenoh(profile, args)
     run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()

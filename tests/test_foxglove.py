@@ -17,6 +17,7 @@ import asyncio
 import io
 import json
 import queue
+import socket
 import struct
 import sys
 import threading
@@ -194,10 +195,16 @@ def test_replay_streams_to_foxglove(lockstep_run: Path) -> None:
     assert stats[0].interval_error_p50_ms < 1.0
 
 
-def test_foxglove_with_lockstep_is_a_usage_error(cli) -> None:
-    r = cli(["up", PROFILE, "--lockstep", "--foxglove"])
+def test_foxglove_usage_errors(cli, tmp_path: Path) -> None:
+    r = cli(["up", PROFILE, "--lockstep", "--foxglove", "--out", tmp_path])
     assert r.returncode == 2 and r.stderr.startswith("error: --foxglove:"), r.stderr
-    assert "Traceback" not in r.stderr
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        r = cli(["up", PROFILE, "--foxglove", "--foxglove-port", port, "--out", tmp_path])
+    assert r.returncode == 2 and f"foxglove.port: 127.0.0.1:{port} is not free" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and list(tmp_path.iterdir()) == []  # nothing started
 
 
 # -- (b) + (c) a lockstep recording ---------------------------------------------------------

@@ -48,9 +48,9 @@ def make_layout() -> fl.Layout:
         ("companion/stats.reference_velocity", "reference"),
         ("fc/acc_setpoint.velocity_setpoint[0]", "fc velocity setpoint"),
     ], "m/s")
-    swing = _plot("Swing angle", [
-        ("sim/payload.swing_n.@degrees", "swing North"),
-        ("sim/payload.swing_e.@degrees", "swing East"),
+    swing = _plot("Swing angle", [  # .@rad2deg: one of the Plot panel's math functions
+        ("sim/payload.swing_n.@rad2deg", "swing North"),
+        ("sim/payload.swing_e.@rad2deg", "swing East"),
     ], "deg")
     solve = _plot("Solve time vs Ts", [
         ("companion/stats.solve_wall_s", "solve (wall)"),

@@ -16,6 +16,7 @@ rig's control path nothing at all (this runs in a node of its own, at low priori
 from __future__ import annotations
 
 import json
+import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -100,6 +101,18 @@ class FoxgloveBridge:
         if self.server is not None:
             self.server.stop()
             self.server = None
+
+
+def check_port(port: int) -> None:
+    """Before anything starts: a fixed port that is taken is a usage error, not a node failure."""
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((HOST, port))
+        except OSError as exc:
+            raise RigError(f"foxglove.port: {HOST}:{port} is not free ({exc.strerror}); pick another "
+                           "with --foxglove-port N, or 0 for any free port") from None
 
 
 def viz_schemas() -> dict[str, dict[str, Any]]:
