@@ -27,6 +27,7 @@ import numpy as np
 from rig.bus import Bus, free_port, open_router
 from rig.cores.sim import build_plant
 from rig.fly import fly
+from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.messages import SimState
 from rig.profile import load_profile
 from rig.record import load_recording
@@ -178,18 +179,10 @@ def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
     """One real-time step_pid run; viewer "none" (no foxglove node), "fast" (a WebSocket client
     reading as fast as it can) or "slow" (one reading 100 messages a second: the server drops
     the rest). The client is its own process, as a Foxglove app would be."""
-    from rig.launch import ALL_NODES, VIEWER, LaunchOptions, launch  # noqa: PLC0415
-    from rig.profile import load_profile, to_dict  # noqa: PLC0415
-    from rig.summary import analyze_recording  # noqa: PLC0415
-
-    import yaml  # noqa: PLC0415
-
     sets = [f"duration_s={duration_s}"] + (["foxglove.enabled=true", "foxglove.port=0"]
                                             if viewer != "none" else [])
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", sets)
     run_dir = Path(tempfile.mkdtemp(prefix=f"rig-bench-viewer-{viewer}-"))
-    (run_dir / "logs").mkdir()
-    (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(prof), sort_keys=False))
     client: list[subprocess.Popen[str]] = []
 
     def say(line: str) -> None:  # the launcher prints the viewer's address once it is up
@@ -200,7 +193,8 @@ def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
                 stdout=subprocess.PIPE, text=True, cwd=REPO_ROOT))
 
     nodes = ALL_NODES + ((VIEWER,) if viewer != "none" else ())
-    res = launch(prof, run_dir, f"bv{int(time.time() * 1000) % 10**8}", LaunchOptions(nodes=nodes, progress=say))
+    res = fly(prof, run_dir, "realtime", ns=f"bv{int(time.time() * 1000) % 10**8}",
+              options=LaunchOptions(nodes=nodes, progress=say), say=lambda m: None)
     got: dict[str, Any] = {}
     for c in client:
         try:
@@ -210,7 +204,8 @@ def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
             c.wait()
         lines = (c.stdout.read() if c.stdout else "").splitlines()
         got = json.loads(lines[-1]) if lines else {}
-    s = analyze_recording(run_dir, prof)
+    s = res.summary
+    assert s is not None
     sta = s["state_to_actuator_ms"]
     cpu = {n: s["resources"].get(n, {}).get("cpu_mean") for n in (*PIPELINE, "companion", VIEWER)}
     return {"viewer": viewer, "exit_code": res.exit_code, "state_to_actuator_p50_ms": sta["p50"],
