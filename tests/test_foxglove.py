@@ -33,7 +33,7 @@ from mcap.reader import make_reader
 from mcap.records import SummaryOffset
 from mcap.stream_reader import StreamReader
 
-from rig.lockstep import run_lockstep
+from rig.fly import fly
 from rig.profile import load_profile
 from rig.record import PROFILE_ATTACHMENT, iter_raw
 from rig.replay import replay_foxglove
@@ -212,7 +212,7 @@ def test_foxglove_usage_errors(cli, tmp_path: Path) -> None:
 def lockstep_run(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("lockstep")
     prof = load_profile(PROFILE, ["duration_s=2.5", "scenario.step_time_s=1"])
-    return run_lockstep(prof, d)
+    return fly(prof, d, "lockstep", analyze=False, say=lambda m: None).mcap
 
 
 def test_lockstep_scene_entities_validate(lockstep_run: Path) -> None:
