@@ -33,7 +33,7 @@ from rig.fly import fly, new_run_dir
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.profile import Profile, load_profile, profile_schema, to_dict
 from rig.record import load_recording, payload_hash, recover
-from rig.replay import replay_bus, replay_open_loop
+from rig.replay import replay_bus, replay_foxglove, replay_open_loop
 from rig.summary import EXIT_VERDICT, analyze_path, format_summary
 from rig.sysid.workflow import (
     estimate_length_from_recording,
@@ -41,6 +41,7 @@ from rig.sysid.workflow import (
     pareto,
     parse_range,
 )
+from rig.viz.live import check_port
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
@@ -194,8 +195,6 @@ def cmd_up(args: argparse.Namespace) -> int:
     if (profile.foxglove.enabled and not args.only and VIEWER not in args.except_
             and not args.lockstep) or VIEWER in args.only:
         nodes += (VIEWER,)
-        from rig.viz.live import check_port  # noqa: PLC0415 - the Foxglove SDK only when asked
-
         check_port(profile.foxglove.port)
     _check_zenoh(profile, args)
     run_dir, run_id = new_run_dir(args.out, profile)
@@ -338,8 +337,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return 0
     topics = [t for t in args.topics.split(",") if t] or None
     if args.foxglove:
-        from rig.replay import replay_foxglove  # noqa: PLC0415
-
         st = replay_foxglove(args.recording, port=args.foxglove_port, speed=args.speed, topics=topics,
                              loop=args.loop, say=lambda m: print(m, flush=True))
         print(f"streamed {st.messages} messages over {st.duration_s:.1f} s ({st.loops} pass(es)); "

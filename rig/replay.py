@@ -29,6 +29,8 @@ from rig.fly import fly
 from rig.models import ensure_model
 from rig.record import iter_raw, load_recording, read_profile
 from rig.scenario import make_reference
+from rig.viz.live import FoxgloveBridge
+from rig.viz.scene import SceneBuilder, scene_params
 
 
 @dataclass
@@ -121,9 +123,6 @@ def replay_foxglove(path: str | Path, *, port: int = 8765, speed: float = 1.0,
     """Stream a recording to Foxglove (the SDK's WebSocket server on 127.0.0.1:`port`) at its
     recorded timing / `speed`. The rig topics go out as recorded; the 3D scene is rebuilt from
     them, stamped with the send time (so a live viewer's transforms and timeline agree)."""
-    from rig.viz.live import FoxgloveBridge  # noqa: PLC0415 - the Foxglove SDK only when asked
-    from rig.viz.scene import SceneBuilder, scene_params  # noqa: PLC0415
-
     if speed <= 0:
         raise RecordingError(f"--speed: expected a number > 0, got {speed:g}")
     p = Path(path)

@@ -140,7 +140,7 @@ def test_lockstep_is_bit_identical(name: str, tmp_path: Path) -> None:
 
 
 # -- the import graph ------------------------------------------------------------------------
-LAZY_OK = ("rig.mavlink", "rig.analysis.plots")
+LAZY_OK = ("rig.mavlink", "rig.analysis.plots", "rig.viz.render")
 """Heavy optional dependencies a module may import inside a function (pymavlink, matplotlib)."""
 
 

@@ -35,6 +35,8 @@ from typing import Any, NamedTuple
 
 import msgspec
 
+from rig.physics.vehicles import VEHICLES
+
 TF_TOPIC = "viz/tf"
 SCENE_TOPIC = "viz/scene"
 VEHICLE_TOPIC = "viz/vehicle"
@@ -88,8 +90,6 @@ class SceneParams:
 
 def scene_params(vehicle: str) -> SceneParams:
     """The scene's geometry for an airframe (profile `vehicle.name`): its arm length."""
-    from rig.physics.vehicles import VEHICLES  # noqa: PLC0415 - rig.physics imports MuJoCo (0.3 s)
-
     v = VEHICLES.get(vehicle)
     return SceneParams() if v is None else SceneParams(arm_length_m=v.arm_length_m)
 
