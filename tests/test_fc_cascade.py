@@ -1,4 +1,4 @@
-"""Tests for the PX4-like fc core (rig/control/px4.py): hand-computed cases and closed loops.
+"""Tests for the PX4-like fc core (rig/control/px4/): hand-computed cases and closed loops.
 
 Tolerances: the pure-math pieces (tilt, thrust, mixer, PID steps) are closed-form float
 computations, checked to 1e-9 (float rounding only). The attitude P is checked against the

@@ -24,8 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.control.px4 import Estimate, FcParams, FlightController, Mode, Setpoint
-from rig.control.px4 import Event as FcEvent
+from rig.control.px4 import Estimate, FcEvent, FcParams, FlightController, Mode, Setpoint
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -159,9 +158,8 @@ class FcCore:
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
         est = self._noise.apply(to_plant_state(state, inputs.payload))
-        last_vel = fc._last_vel_ns  # noqa: SLF001 - the core owns its controller
         motors = fc.update(t_ns, Estimate(est.pos_ned, est.vel_ned, est.quat, est.omega_frd))
-        velocity_ran = fc._last_vel_ns != last_vel  # noqa: SLF001
+        velocity_ran = fc.velocity_loop_ran
         odom = odometry_msg(t_ns, est) if self._k % self._odom_every == 0 else None
         self._k += 1
         status = None

@@ -26,8 +26,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from rig.control.px4 import FlightController, Mode, Setpoint
-from rig.control.px4 import Event as FcEvent
+from rig.control.px4 import FcEvent, FlightController, Mode, Setpoint
+from rig.geometry import euler_from_quat, rotate_world_to_body
 from rig.mavlink import px4
 from rig.mavlink.px4 import mavlink
 
@@ -102,24 +102,6 @@ def decode_setpoint(msg: Any) -> DecodedSetpoint:
     vel = (_f(msg.vx), _f(msg.vy), _f(msg.vz)) if use_vel else (NAN, NAN, NAN)
     acc = (_f(msg.afx), _f(msg.afy), _f(msg.afz)) if use_acc else (NAN, NAN, NAN)
     return DecodedSetpoint(Setpoint(velocity=vel, acceleration=acc, yaw=yaw), "", tm, frame)
-
-
-def euler_from_quat(q: Sequence[float]) -> tuple[float, float, float]:
-    """ZYX roll, pitch, yaw (rad) of a w-first body->world quaternion (PX4's Eulerf)."""
-    w, x, y, z = (float(v) for v in q)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def rotate_world_to_body(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
-    """R(q)^T v: a NED vector in body FRD."""
-    w, x, y, z = (float(a) for a in q)
-    r = ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-         (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-         (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
-    return tuple(sum(r[i][j] * float(v[i]) for i in range(3)) for j in range(3))  # type: ignore[return-value]
 
 
 @dataclass

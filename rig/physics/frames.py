@@ -2,7 +2,9 @@
 
 Only rig/physics/ uses MuJoCo frames; everything the plant returns is NED/FRD (see
 docs/conventions.md). Quaternions are w-first [w, x, y, z] and rotate body vectors into the
-world frame.
+world frame. The quaternion maths itself (products, rotation matrices, Euler angles) is in
+rig/geometry.py; ``quat_mul``, ``quat_to_rotmat``, ``quat_from_rotvec`` and ``quat_from_euler``
+are re-exported here for existing imports.
 
 Both axis changes are 180-degree rotations, hence their own inverses:
 - ENU <-> NED: (x, y, z) -> (y, x, -z), rotation P = 180 deg about (1, 1, 0)/sqrt(2).
@@ -16,6 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from rig.geometry import quat_from_euler, quat_from_rotvec, quat_mul, quat_to_rotmat
 
 _S = math.sqrt(0.5)
 
@@ -48,56 +52,7 @@ def quat_mujoco_to_ned(q: np.ndarray) -> np.ndarray:
 quat_ned_to_mujoco = quat_mujoco_to_ned  # the map is an involution (up to sign)
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b (w-first)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ),
-        dtype=float,
-    )
-
-
-def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3x3) of a unit quaternion (w-first): v_world = R @ v_body."""
-    w, x, y, z = q
-    return np.array(
-        (
-            (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-        ),
-        dtype=float,
-    )
-
-
-def quat_from_rotvec(r: np.ndarray) -> np.ndarray:
-    """Quaternion of a rotation vector (axis * angle, rad)."""
-    angle = float(np.linalg.norm(r))
-    if angle < 1e-12:
-        return np.array((1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]), dtype=float) / math.sqrt(
-            1.0 + 0.25 * angle * angle
-        )
-    s = math.sin(0.5 * angle) / angle
-    return np.array((math.cos(0.5 * angle), r[0] * s, r[1] * s, r[2] * s), dtype=float)
-
-
-def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Quaternion (FRD -> NED) from aerospace Z-Y-X Euler angles (rad): yaw, then pitch, roll."""
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    return np.array(
-        (
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ),
-        dtype=float,
-    )
+__all__ = [
+    "enu_to_ned", "flu_to_frd", "frd_to_flu", "ned_to_enu", "quat_from_euler", "quat_from_rotvec",
+    "quat_mujoco_to_ned", "quat_mul", "quat_ned_to_mujoco", "quat_to_rotmat",
+]

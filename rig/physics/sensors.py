@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.physics.frames import quat_from_rotvec, quat_mul
+from rig.geometry import quat_from_rotvec, quat_mul
 from rig.physics.plant import PlantState
 
 
