@@ -4,6 +4,7 @@
     rig analyze RUN_DIR|RUN.mcap         metrics, verdict, summary.json, plots
     rig recover RUN.mcap.part            make a killed recorder's file valid again
     rig profile validate FILE | schema   check a profile / print its JSON Schema
+    rig params VEHICLE                   the vehicle's fc parameters by PX4 name
 
 Exit codes: 0 ok, 1 verdict not as expected, 2 bad profile or usage, 3 a node failed.
 User mistakes print one line (`error: ...`), never a traceback.
@@ -147,6 +148,11 @@ def _parser() -> argparse.ArgumentParser:
     rc = sub.add_parser("recover", help="turn a killed recorder's run.mcap.part into a valid MCAP")
     rc.add_argument("part", type=Path)
     rc.add_argument("-o", "--output", type=Path, default=None)
+
+    pa = sub.add_parser("params", help="a vehicle's fc parameters by PX4 name (airframe-file style)")
+    pa.add_argument("vehicle")
+    pa.add_argument("--profile", type=Path, default=None, help="take payload and fc settings from this profile")
+    pa.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
     pr = sub.add_parser("profile", help="validate a profile or print its JSON Schema")
     prs = pr.add_subparsers(dest="profile_cmd", required=True, parser_class=_Parser)
@@ -404,7 +410,26 @@ def cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"up": cmd_up, "analyze": cmd_analyze, "identify": cmd_identify,
+def cmd_params(args: argparse.Namespace) -> int:
+    import dataclasses  # noqa: PLC0415 - only this command
+
+    from rig.control.px4.airframe import airframe_text, vehicle_params  # noqa: PLC0415 - loads MuJoCo
+    from rig.physics import VEHICLES, Payload  # noqa: PLC0415
+
+    if args.vehicle not in VEHICLES:
+        raise RigError(f"params: unknown vehicle {args.vehicle!r} (vehicles: {', '.join(VEHICLES)})")
+    if args.set and not args.profile:
+        raise RigError("params: --set needs --profile")
+    prof = load_profile(args.profile, args.set) if args.profile else Profile()
+    fc = prof.nodes.fc
+    params = vehicle_params(VEHICLES[args.vehicle], Payload(**dataclasses.asdict(prof.payload)),
+                            velocity_dt_s=1.0 / fc.velocity_hz, of_loss_t_s=fc.offboard_timeout_s,
+                            rate_loop_hz=prof.nodes.sim.publish_hz)
+    print(airframe_text(args.vehicle, params, VEHICLES[args.vehicle]))
+    return 0
+
+
+COMMANDS = {"up": cmd_up, "params": cmd_params, "analyze": cmd_analyze, "identify": cmd_identify,
             "estimate-length": cmd_estimate_length, "sweep": cmd_sweep,
             "compare": cmd_compare, "calibrate": cmd_calibrate, "hash": cmd_hash, "results": cmd_results, "replay": cmd_replay, "bench": cmd_bench, "fuzz": cmd_fuzz, "recover": cmd_recover, "profile": cmd_profile}
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from rig.control.mpc_companion import check_model
+from rig.control.px4 import FC_BEHAVIOUR
 from rig.errors import ModelFileError
 from rig.profile import Profile, load_profile, to_dict
 from rig.sysid.workflow import identify
@@ -36,8 +37,9 @@ def plant_key(profile: Profile) -> str:
 
 
 def training_key() -> str:
-    """A short hash of the training profile: a changed profile means a new training flight."""
-    return hashlib.sha256(TRAINING_PROFILE.read_bytes()).hexdigest()[:6]
+    """A short hash of the training profile and the fc's behaviour (FC_BEHAVIOUR): a changed
+    profile or fc means a new training flight."""
+    return hashlib.sha256(TRAINING_PROFILE.read_bytes() + FC_BEHAVIOUR.encode()).hexdigest()[:6]
 
 
 def model_path(profile: Profile) -> Path:

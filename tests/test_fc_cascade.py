@@ -27,7 +27,6 @@ from rig.control.px4 import (
     VelSaturation,
     accel_to_attitude,
     mix_quad_x,
-    mix_quad_x_detail,
     position_p,
     yaw_from_quat,
 )
@@ -38,6 +37,16 @@ HB_J = (9.305e-4, 1.326e-3, 1.95e-3)  # honeybee inertia, kg m^2
 HB_M, HB_L, HB_TMAX, HB_TAU, HB_KYAW = 0.66, 0.11, 6.85, 0.015, 0.016
 HB_DRAG = (0.064, 0.067, 0.089)
 HB_HOVER = HB_M * G / (4 * HB_TMAX)
+
+
+def VEL(n: float) -> Setpoint:
+    """North velocity as PX4 needs it: East velocity 0, altitude 2 m by position."""
+    return Setpoint.vel(n, 0.0, z=-2.0)
+
+
+def ACC(n: float, **kw: float) -> Setpoint:
+    """North acceleration as PX4 needs it: East acceleration 0, altitude 2 m by position."""
+    return Setpoint.accel(n, 0.0, z=-2.0, **kw)
 
 
 def hb_params(**kw: object) -> FcParams:
@@ -212,20 +221,7 @@ def test_mixer_moments_match_conventions():
         assert mom[axis] > 0 and all(abs(mom[j]) < 1e-12 for j in range(3) if j != axis)
 
 
-def test_desaturation_keeps_collective_when_yaw_saturates():
-    r = mix_quad_x_detail(0.9, (0.0, 0.0, 0.5))
-    assert np.all(r.motors <= 1.0) and np.all(r.motors >= 0.0)
-    assert r.motors.mean() == pytest.approx(0.9, abs=1e-12)  # collective kept
-    assert r.yaw_scale == pytest.approx(0.2, abs=1e-12)  # yaw cut to the 0.1 headroom
-    assert r.sat_pos[2] and not r.sat_neg[2]
-    # roll/pitch kept in full while yaw is cut
-    r = mix_quad_x_detail(0.8, (0.2, 0.0, 0.3))
-    assert r.rp_scale == 1.0 and r.yaw_scale < 1.0
-    assert r.motors.mean() == pytest.approx(0.8, abs=1e-12)
-    # roll alone too large: roll scaled, collective kept, direction kept
-    r = mix_quad_x_detail(0.9, (1.0, 0.5, 0.0))
-    assert r.motors.mean() == pytest.approx(0.9, abs=1e-12) and r.rp_scale < 1.0
-    assert r.motors.max() == pytest.approx(1.0, abs=1e-12)
+# the allocator's sequential desaturation: tests/test_fc_px4_rules.py
 
 
 # ------------------------------------------------------------------ velocity / position
@@ -348,7 +344,7 @@ def test_failsafe_timing_and_events():
     t = 0
     while t <= 4_100 * MS:
         if t % (20 * MS) == 0 and t <= 3_000 * MS:
-            assert fc.submit_setpoint(t, Setpoint.vel(0.5))
+            assert fc.submit_setpoint(t, VEL(0.5))
         fc.update(t, est)
         if t == 3_990 * MS:
             assert fc.mode == Mode.OFFBOARD_VELOCITY and not fc.failsafe
@@ -372,41 +368,41 @@ def test_offboard_refused_without_stream():
     ok, reason = fc.request_mode(0, Mode.OFFBOARD_ACCEL)
     assert not ok and "stream" in reason
     assert [e.kind for e in fc.pop_events()] == ["mode_refused"]
-    fc.submit_setpoint(10 * MS, Setpoint.accel(0.5))
+    fc.submit_setpoint(10 * MS, ACC(0.5))
     assert not fc.request_mode(12 * MS, Mode.OFFBOARD_ACCEL)[0]  # one setpoint is no stream
-    fc.submit_setpoint(30 * MS, Setpoint.accel(0.5))
+    fc.submit_setpoint(30 * MS, ACC(0.5))
     fc.update(32 * MS, est)
     assert fc.mode == Mode.HOLD  # no auto engagement
     assert fc.request_mode(32 * MS, Mode.OFFBOARD_ACCEL) == (True, "ok")
     assert fc.mode == Mode.OFFBOARD_ACCEL
     # a stale stream (older than 0.5 s) is refused too
     fc2 = FlightController(hb_params(), auto_offboard=False)
-    fc2.submit_setpoint(0, Setpoint.vel(0.1))
-    fc2.submit_setpoint(20 * MS, Setpoint.vel(0.1))
+    fc2.submit_setpoint(0, VEL(0.1))
+    fc2.submit_setpoint(20 * MS, VEL(0.1))
     assert not fc2.request_mode(600 * MS, Mode.OFFBOARD_VELOCITY)[0]
 
 
 def test_auto_offboard_engages_and_hold_request_suspends_it():
     fc = FlightController(hb_params())
     est = hover_est()
-    fc.submit_setpoint(0, Setpoint.accel(0.5))
+    fc.submit_setpoint(0, ACC(0.5))
     fc.update(0, est)
     assert fc.mode == Mode.HOLD  # one setpoint only
-    fc.submit_setpoint(20 * MS, Setpoint.accel(0.5))
+    fc.submit_setpoint(20 * MS, ACC(0.5))
     fc.update(20 * MS, est)
     assert fc.mode == Mode.OFFBOARD_ACCEL
     assert fc.request_mode(24 * MS, Mode.HOLD) == (True, "ok")
-    fc.submit_setpoint(40 * MS, Setpoint.accel(0.5))
+    fc.submit_setpoint(40 * MS, ACC(0.5))
     fc.update(40 * MS, est)
     assert fc.mode == Mode.HOLD
 
 
-GARBAGE = [
-    (Setpoint(), "empty"),
-    (Setpoint.vel(float("inf")), "inf"),
-    (Setpoint.accel(NAN, NAN, float("-inf")), "inf"),
-    (Setpoint.accel(25.0), "acc_range"),
-    (Setpoint.vel(30.0), "vel_range"),
+GARBAGE = [  # PX4's validity rules (tests/test_fc_px4_rules.py); out-of-range values are valid
+    (Setpoint(), "axis_uncontrolled"),
+    (Setpoint.vel(float("inf"), 0.0, z=-2.0), "non_finite"),
+    (Setpoint.accel(NAN, NAN, float("-inf")), "non_finite"),
+    (Setpoint.accel(1.0), "xy_unpaired"),
+    (Setpoint.vel(1.0, 0.0), "axis_uncontrolled"),
     (Setpoint(velocity=(1.0, 2.0)), "malformed"),
 ]
 
@@ -422,7 +418,7 @@ def test_rejected_setpoints_counted_and_never_change_motors():
     for k in range(500):  # 2 s at 250 Hz
         t = k * 4 * MS
         if k % 5 == 0:
-            sp = Setpoint.accel(0.5 * math.sin(k / 50), yaw=0.1)
+            sp = ACC(0.5 * math.sin(k / 50), yaw=0.1)
             assert clean.submit_setpoint(t, sp) and dirty.submit_setpoint(t, sp)
         if k % 5 == 2:
             g, reason = GARBAGE[(k // 5) % len(GARBAGE)]
@@ -433,34 +429,14 @@ def test_rejected_setpoints_counted_and_never_change_motors():
                        0.02 * rng.standard_normal(3))
         assert np.array_equal(clean.update(t, est), dirty.update(t, est))
     assert dirty.rejected == expected and clean.rejected == {}
-    assert dirty.mode == Mode.OFFBOARD_ACCEL and not dirty.failsafe
+    # an invalid setpoint is flown as PX4's failsafe setpoint until the next valid one (20 ms
+    # later, before the next velocity-loop run): the mode follows it, the motors do not
+    assert dirty.mode in (Mode.OFFBOARD_ACCEL, Mode.OFFBOARD_VELOCITY) and not dirty.failsafe
     rej = [e for e in dirty.pop_events() if e.kind == "setpoint_rejected"]
     assert 1 <= len(rej) <= 3  # rate limited: first one, then one report per second
 
 
-def test_invalid_setpoint_uses_last_valid_for_200ms_then_hold():
-    p = hb_params()
-    fc = FlightController(p)
-    ref = FlightController(p)
-    est = hover_est()
-    for k in range(0, 400):  # 1.6 s
-        t = k * 4 * MS
-        if k % 5 == 0:
-            if t <= 1_000 * MS:
-                sp = Setpoint.accel(1.0)
-                fc.submit_setpoint(t, sp)
-                ref.submit_setpoint(t, sp)
-            else:
-                assert not fc.submit_setpoint(t, Setpoint.vel(NAN, NAN, NAN))  # invalid from 1.02 s
-        m = fc.update(t, est)
-        mr = ref.update(t, est)
-        if 20 * MS <= t <= 1_220 * MS:  # engaged at the 2nd setpoint; last valid in use for 200 ms after the first invalid one
-            assert fc.mode == Mode.OFFBOARD_ACCEL and np.array_equal(m, mr)
-            assert fc.applied_acc_sp[0] == pytest.approx(1.0, abs=1e-12)
-        if t >= 1_224 * MS:
-            assert fc.mode == Mode.FAILSAFE_HOLD and fc.failsafe
-    assert ref.mode == Mode.OFFBOARD_ACCEL  # the reference has merely gone quiet (< 1 s)
-    assert "invalid" in fc.status().failsafe_reason
+# an invalid setpoint flies PX4's failsafe setpoint: tests/test_fc_px4_rules.py
 
 
 def test_failsafe_then_new_stream_reengages():
@@ -469,30 +445,31 @@ def test_failsafe_then_new_stream_reengages():
     for k in range(0, 500):
         t = k * 4 * MS
         if k % 5 == 0 and (t <= 200 * MS or t >= 1_500 * MS):
-            fc.submit_setpoint(t, Setpoint.vel(0.2))
+            fc.submit_setpoint(t, VEL(0.2))
         fc.update(t, est)
         if t == 1_400 * MS:
             assert fc.mode == Mode.FAILSAFE_HOLD
     assert fc.mode == Mode.OFFBOARD_VELOCITY and not fc.failsafe
 
 
-def test_applied_acc_sp_and_nan_axes_held():
+def test_applied_acc_sp_and_uncontrolled_fields():
     fc = FlightController(hb_params())
     est = hover_est()
     for k in range(0, 50):
         t = k * 4 * MS
         if k % 5 == 0:
-            fc.submit_setpoint(t, Setpoint.accel(2.0))
+            fc.submit_setpoint(t, ACC(2.0))
         fc.update(t, est)
     a = fc.applied_acc_sp
     assert a[0] == pytest.approx(2.0, abs=1e-12)  # companion's North acceleration
-    assert a[1] == pytest.approx(0.0, abs=1e-9)  # East held by the PID (at rest, on position)
+    assert a[1] == 0.0  # East: the companion's 0
     st = fc.status()
-    assert np.isnan(st.vel_sp[0]) and st.vel_sp[1] == pytest.approx(0.0, abs=1e-9)
+    # no velocity setpoint North or East (acceleration only); Down from the altitude P (at rest)
+    assert np.isnan(st.vel_sp[0]) and np.isnan(st.vel_sp[1]) and st.vel_sp[2] == pytest.approx(0.0, abs=1e-9)
     assert st.tilt_rad == pytest.approx(math.atan2(2.0, G), abs=1e-3)
     # tilt-limited request: applied = what 45 deg produces (g tan 45 = g < 9.9)
-    fc.submit_setpoint(200 * MS, Setpoint.accel(9.9))
-    fc.submit_setpoint(220 * MS, Setpoint.accel(9.9))
+    fc.submit_setpoint(200 * MS, ACC(9.9))
+    fc.submit_setpoint(220 * MS, ACC(9.9))
     fc.update(224 * MS, est)
     assert fc.applied_acc_sp[0] == pytest.approx(G, abs=1e-6)
 
@@ -534,11 +511,14 @@ def _axis_linear(torque_scale: float, axis: int, extra_delay_ms: int, gain: floa
 
 
 def test_linear_model_gain_margin_with_scaling():
-    """Roll, pitch, yaw stay stable at 3x loop gain with 4 ms extra latency (a HITL bus) when
-    scaled; the unscaled PX4 defaults are unstable on the honeybee with that latency."""
+    """Roll, pitch, yaw stay stable at 2x loop gain with 4 ms extra latency (a HITL bus) when
+    scaled; the unscaled PX4 defaults are unstable on the honeybee with that latency. With
+    PX4's gyro (40 Hz) and D-term (20 Hz) filters at the 250 Hz rate loop the roll/pitch gain
+    margin is 2.2x with 4 ms extra latency and 3.0x without (it was 4.7x and > 8x before the
+    filters; yaw now 4.7x / > 6x, was > 8x); bisected on this model."""
     p = hb_params()
     for axis in range(3):
-        assert _axis_linear(p.torque_scale[axis], axis, 4, 3.0) < 1e-3
+        assert _axis_linear(p.torque_scale[axis], axis, 4, 2.0) < 1e-3
         assert _axis_linear(p.torque_scale[axis], axis, 0, 1.0) < 1e-3
     assert _axis_linear(1.0, 0, 4, 1.0) > 1e-2  # unscaled roll: diverges
 
@@ -580,7 +560,7 @@ def test_closed_loop_velocity_step_north():
     defaults). Checked: matches the linear prediction within 20 %, in the 10 % band < 5 s,
     overshoot < 10 %, tilt < 45 deg, East and Down held."""
     p = hb_params()
-    fc, quad, log = fly(16.0, params=p, sp_fn=lambda t: Setpoint.vel(1.0 if t >= 1.0 else 0.0, 0.0, 0.0))
+    fc, quad, log = fly(16.0, params=p, sp_fn=lambda t: VEL(1.0 if t >= 1.0 else 0.0))
     t, vn = col(log, 0), col(log, 4)
     m = t >= 1.0
     ts, vs = t[m] - 1.0, vn[m]
@@ -596,8 +576,9 @@ def test_closed_loop_velocity_step_north():
 
 
 def test_closed_loop_accel_offboard_north():
-    """Companion sends North acceleration only: East and Down stay held by the fc."""
-    sp = lambda t: Setpoint.accel(1.0 if 1.0 <= t < 2.0 else (-1.0 if 2.0 <= t < 3.0 else 0.0))  # noqa: E731
+    """Companion sends North acceleration, East acceleration 0 and the altitude (PX4's rules):
+    East does not move (nothing pushes it), Down is held by the altitude setpoint."""
+    sp = lambda t: ACC(1.0 if 1.0 <= t < 2.0 else (-1.0 if 2.0 <= t < 3.0 else 0.0))  # noqa: E731
     fc, quad, log = fly(5.0, sp_fn=sp)
     vn = col(log, 4)
     t = col(log, 0)

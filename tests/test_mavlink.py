@@ -47,9 +47,9 @@ STEP = ["--set", "scenario.step_time_s=3"]
 
 # ------------------------------------------------------------------------ helpers
 def _sp_msg(type_mask: int, vx: float = 0.0, afx: float = 0.0, yaw: float = 0.0,
-            yaw_rate: float = 0.0, frame: int = mavlink.MAV_FRAME_LOCAL_NED):
+            yaw_rate: float = 0.0, frame: int = mavlink.MAV_FRAME_LOCAL_NED, z: float = 0.0):
     return mavlink.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, frame, type_mask, 0, 0, 0, vx, 0, 0, afx, 0, 0, yaw, yaw_rate)
+        0, 1, 1, frame, type_mask, 0, 0, z, vx, 0, 0, afx, 0, 0, yaw, yaw_rate)
 
 
 def _wire(msg, src=(1, px4.COMPANION_COMPID)):
@@ -76,12 +76,15 @@ def _cmd(command: int, *p: float):
 # ------------------------------------------------------------------------ unit: type_mask
 @pytest.mark.parametrize("mask", [3135, 3527, 3135 & ~px4.TM_YAW, 3527 & ~px4.TM_YAW,
                                   3135 & ~px4.TM_YAW_RATE, 3527 & ~(px4.TM_YAW | px4.TM_YAW_RATE),
-                                  px4.TM_POS | px4.TM_YAW | px4.TM_YAW_RATE])
+                                  px4.TM_POS | px4.TM_YAW | px4.TM_YAW_RATE,
+                                  3128, 3520, 3576])  # with the altitude: acc, vel; position only
 def test_px4_type_masks_accepted(mask: int) -> None:
-    dec = decode_setpoint(_sp_msg(mask, vx=1.0, afx=0.5))
+    dec = decode_setpoint(_sp_msg(mask, vx=1.0, afx=0.5, z=-2.0))
     assert dec.setpoint is not None, dec.reason
+    pos_used = mask & px4.TM_POS == 0
     vel_used = mask & px4.TM_VEL == 0
     acc_used = mask & px4.TM_ACC == 0
+    assert (dec.setpoint.position[2] == -2.0) == pos_used
     assert (dec.setpoint.velocity[0] == 1.0) == vel_used
     assert (dec.setpoint.acceleration[0] == 0.5) == acc_used
 
@@ -89,13 +92,11 @@ def test_px4_type_masks_accepted(mask: int) -> None:
 @pytest.mark.parametrize("mask,frame,words", [
     (3135 | px4.TM_FORCE, mavlink.MAV_FRAME_LOCAL_NED, "force"),
     (3135 & ~1, mavlink.MAV_FRAME_LOCAL_NED, "some axes"),       # x position not ignored alone
-    (3135 & ~64 | 128 | 256, mavlink.MAV_FRAME_LOCAL_NED, "position"),
-    (3527 | px4.TM_ACC | px4.TM_VEL, mavlink.MAV_FRAME_LOCAL_NED, "both ignored"),
+    (3135 & ~64 | 128 | 256, mavlink.MAV_FRAME_LOCAL_NED, "some axes"),  # ax used, ay/az ignored
+    (3527 | px4.TM_ACC | px4.TM_VEL, mavlink.MAV_FRAME_LOCAL_NED, "all ignored"),
     (3135, mavlink.MAV_FRAME_BODY_NED, "frame"),
 ])
 def test_other_type_masks_refused_with_reason(mask: int, frame: int, words: str) -> None:
-    if words == "position":
-        mask = px4.TM_VEL | px4.TM_ACC | px4.TM_YAW | px4.TM_YAW_RATE  # position setpoint
     dec = decode_setpoint(_sp_msg(mask, frame=frame))
     assert dec.setpoint is None and words in dec.reason
 
@@ -104,6 +105,9 @@ def test_companion_type_masks() -> None:
     assert type_mask_for(TrajectorySetpoint(velocity=[1.0, None, None])) == 3527
     assert type_mask_for(TrajectorySetpoint(acceleration=[0.3, None, None])) == 3135
     assert type_mask_for(TrajectorySetpoint(velocity=[1.0, None, None], acceleration=[0.1, None, None])) == 3079
+    # what the companions send (PX4's validity rules): the altitude by position as well
+    assert type_mask_for(TrajectorySetpoint(position=[None, None, -2.0], acceleration=[0.3, 0.0, None])) == 3128
+    assert type_mask_for(TrajectorySetpoint(position=[None, None, -2.0], velocity=[1.0, 0.0, None])) == 3520
 
 
 # ------------------------------------------------------------------------ unit: fc endpoint

@@ -71,6 +71,7 @@ class MpcCompanion:
         self.emulation = (Emulation() if compute.modelled
                           else apply_emulation(profile.nodes.companion.emulation, emulation_name))
         self.budget_s = profile.nodes.companion.mpc.solve_time_frac * profile.nodes.companion.ts_s
+        self.alt_z = -profile.scenario.hover_alt_m
 
     def update(self, odom: VehicleOdometry, r_mps: float, t_s: float) -> CompanionOutput:
         w0 = time.perf_counter()
@@ -79,7 +80,9 @@ class MpcCompanion:
         wall = time.perf_counter() - w0  # the whole controller update, emulation included
         if self.compute.modelled:
             wall = cpu = self.compute.update_time_s(out.iterations, wall, solve_s=out.solve_wall_s)
-        sp = TrajectorySetpoint(acceleration=[out.u, None, None])
+        # PX4 needs x and y in pairs and every axis: North acceleration, East acceleration 0,
+        # altitude by position (as the thesis's MAVROS node would send)
+        sp = TrajectorySetpoint(position=[None, None, self.alt_z], acceleration=[out.u, 0.0, None])
         obj = out.objective if math.isfinite(out.objective) else 0.0
         return CompanionOutput(setpoint=sp, u=[out.u], status=out.status, iterations=out.iterations,
                                solve_wall_s=wall, solve_cpu_s=cpu, deadline_met=wall <= self.budget_s,

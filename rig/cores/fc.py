@@ -49,7 +49,8 @@ def fc_params(p: Profile) -> FcParams:
     payload = Payload(**dataclasses.asdict(p.payload))  # PayloadCfg's fields are Payload's
     return FcParams.for_vehicle(hover_thrust(v, payload), v.inertia_kgm2, v.arm_length_m,
                                 v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
-                                of_loss_t_s=p.nodes.fc.offboard_timeout_s)
+                                of_loss_t_s=p.nodes.fc.offboard_timeout_s,
+                                rate_loop_hz=p.nodes.sim.publish_hz)
 
 
 def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
@@ -57,7 +58,7 @@ def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
     def vec(v: list[float | None]) -> tuple[float, float, float]:
         return tuple(NAN if x is None else float(x) for x in v)  # type: ignore[return-value]
     return Setpoint(velocity=vec(msg.velocity), acceleration=vec(msg.acceleration),
-                    yaw=NAN if msg.yaw is None else float(msg.yaw))
+                    yaw=NAN if msg.yaw is None else float(msg.yaw), position=vec(msg.position))
 
 
 def to_plant_state(s: SimState, pl: PayloadState | None) -> PlantState:

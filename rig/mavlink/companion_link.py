@@ -40,9 +40,12 @@ def rotate_body_to_world(q: list[float], v: list[float]) -> list[float]:
 
 
 def type_mask_for(sp: TrajectorySetpoint) -> int:
-    """PX4 type_mask of a setpoint: a group is used if any of its fields is set; yaw rate is
-    never sent. Velocity only -> 3527, acceleration only -> 3135, both -> 3079."""
-    tm = px4.TM_POS | px4.TM_YAW_RATE
+    """PX4 type_mask of a setpoint: a group is used if any of its fields is set (its unset
+    fields go as NaN); yaw rate is never sent. Velocity only -> 3527, acceleration only ->
+    3135, both -> 3079; with a position (e.g. the altitude) the position bits are clear too."""
+    tm = px4.TM_YAW_RATE
+    if all(x is None for x in sp.position):
+        tm |= px4.TM_POS
     if all(v is None for v in sp.velocity):
         tm |= px4.TM_VEL
     if all(a is None for a in sp.acceleration):
@@ -180,10 +183,10 @@ class CompanionLink:
     def setpoint_message(self, sp: TrajectorySetpoint, time_boot_ms: int) -> Any:
         """SET_POSITION_TARGET_LOCAL_NED for a wire setpoint (null fields -> NaN / ignored)."""
         self.setpoints_sent += 1
-        v, a = sp.velocity, sp.acceleration
+        x, v, a = sp.position, sp.velocity, sp.acceleration
         return mavlink.MAVLink_set_position_target_local_ned_message(
             int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component,
-            mavlink.MAV_FRAME_LOCAL_NED, type_mask_for(sp), 0.0, 0.0, 0.0,
+            mavlink.MAV_FRAME_LOCAL_NED, type_mask_for(sp), _num(x[0]), _num(x[1]), _num(x[2]),
             _num(v[0]), _num(v[1]), _num(v[2]), _num(a[0]), _num(a[1]), _num(a[2]),
             _num(sp.yaw), 0.0)
 

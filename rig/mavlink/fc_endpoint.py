@@ -65,13 +65,14 @@ def _f(x: float) -> float:
 def decode_setpoint(msg: Any) -> DecodedSetpoint:
     """PX4's reading of a SET_POSITION_TARGET_LOCAL_NED (type_mask bit = ignore the field).
 
-    Accepted: frame LOCAL_NED; the position group ignored; velocity and/or acceleration
-    groups used as a whole (acceleration only 3135, velocity only 3527, both 3079), with the
-    yaw / yaw-rate bits in any combination (yaw used when its bit is clear; a yaw rate is
-    accepted only as 0 = hold yaw, since this fc has no yaw-rate setpoint). A NaN inside a
-    used group leaves that axis to the fc (position hold), as PX4's trajectory_setpoint.
-    Refused, with the reason: another frame, the FORCE bit (512), a group ignored only in part,
-    position setpoints, nothing to fly, a non-zero yaw rate.
+    Accepted: frame LOCAL_NED; position, velocity and acceleration groups each used or
+    ignored as a whole (acceleration only 3135, velocity only 3527, both 3079; with the
+    position bits clear as well when a position, e.g. the altitude, is sent), with the yaw /
+    yaw-rate bits in any combination (yaw used when its bit is clear; a yaw rate is accepted
+    only as 0 = hold yaw, since this fc has no yaw-rate setpoint). A NaN inside a used group
+    leaves that field unset, as in PX4's trajectory_setpoint; the fc then applies PX4's
+    validity rules (x/y pairs, every axis set). Refused, with the reason: another frame, the
+    FORCE bit (512), a group ignored only in part, nothing to fly, a non-zero yaw rate.
     """
     tm = int(msg.type_mask)
     frame = int(msg.coordinate_frame)
@@ -86,12 +87,11 @@ def decode_setpoint(msg: Any) -> DecodedSetpoint:
     for bits, what in ((px4.TM_POS, "position"), (px4.TM_VEL, "velocity"), (px4.TM_ACC, "acceleration")):
         if tm & bits not in (0, bits):
             return refuse(f"type_mask {tm}: {what} ignored on some axes only")
-    if tm & px4.TM_POS == 0:
-        return refuse(f"type_mask {tm}: position setpoints not supported (velocity/acceleration only)")
+    use_pos = tm & px4.TM_POS == 0
     use_vel = tm & px4.TM_VEL == 0
     use_acc = tm & px4.TM_ACC == 0
-    if not (use_vel or use_acc):
-        return refuse(f"type_mask {tm}: velocity and acceleration both ignored")
+    if not (use_pos or use_vel or use_acc):
+        return refuse(f"type_mask {tm}: position, velocity and acceleration all ignored")
     yaw = _f(msg.yaw) if tm & px4.TM_YAW == 0 else NAN
     if tm & px4.TM_YAW_RATE == 0:
         rate = _f(msg.yaw_rate)
@@ -101,7 +101,8 @@ def decode_setpoint(msg: Any) -> DecodedSetpoint:
             yaw = NAN  # yaw rate 0 and no yaw: keep the current yaw setpoint
     vel = (_f(msg.vx), _f(msg.vy), _f(msg.vz)) if use_vel else (NAN, NAN, NAN)
     acc = (_f(msg.afx), _f(msg.afy), _f(msg.afz)) if use_acc else (NAN, NAN, NAN)
-    return DecodedSetpoint(Setpoint(velocity=vel, acceleration=acc, yaw=yaw), "", tm, frame)
+    pos = (_f(msg.x), _f(msg.y), _f(msg.z)) if use_pos else (NAN, NAN, NAN)
+    return DecodedSetpoint(Setpoint(velocity=vel, acceleration=acc, yaw=yaw, position=pos), "", tm, frame)
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """The fc core: offboard -> position control -> attitude control -> rate control -> mixer.
 
     fc = FlightController(params, initial_pos_ned=(0, 0, -2))
-    fc.submit_setpoint(t_ns, Setpoint(acceleration=(1.0, 0.0, nan), velocity=(nan, nan, 0.0)))
+    fc.submit_setpoint(t_ns, Setpoint.accel(1.0, 0.0, z=-2.0))   # North acc, East 0, altitude
     motors = fc.update(t_ns, Estimate(pos, vel, quat, omega))   # at every state sample
     fc.velocity_loop_ran                                          # True if this update ran it
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from rig.control.px4.attitude_control import AttitudeP
 from rig.control.px4.mixer import mix_quad_x_detail
-from rig.control.px4.offboard import FcEvent, Mode, Offboard, Setpoint, _vec3
+from rig.control.px4.offboard import _OFFBOARD, FcEvent, Mode, Offboard, Setpoint, _vec3
 from rig.control.px4.params import NAN, FcParams
 from rig.control.px4.position_control import PositionControl
 from rig.control.px4.rate_control import RatePid
@@ -56,13 +56,15 @@ class FcSnapshot:
     torque: np.ndarray  # (3,) normalized, PX4 units (before torque_scale)
     motors: np.ndarray  # (4,)
     offboard_stream_ok: bool
+    setpoint_invalid: bool = False  # offboard, flying PX4's failsafe setpoint (stop in place)
 
 
 class FlightController:
     """The whole fc core: modes, offboard rules, failsafe, cascade, mixer.
 
     * Starts armed, in HOLD at ``initial_pos_ned`` (yaw held at the first estimate's yaw).
-    * ``submit_setpoint`` / ``request_mode``: offboard.py's rules (``Offboard``).
+    * ``submit_setpoint`` / ``request_mode``: offboard.py's rules (``Offboard``): PX4's
+      setpoint validity, an invalid setpoint flown as PX4's failsafe setpoint (stop).
     * ``update``: attitude, rate and mixer on every call; position/velocity loop when
       ``velocity_dt_s`` has elapsed since its last run (the attitude setpoint is held between);
       ``velocity_loop_ran`` says whether it ran in the last call.
@@ -144,7 +146,8 @@ class FlightController:
                           yaw_sp=NAN if pc.yaw_sp is None else pc.yaw_sp,
                           q_sp=np.array(pc.q_sp), rate_sp=np.array(self._rate_sp),
                           torque=np.array(self._torque), motors=self._motors.copy(),
-                          offboard_stream_ok=t is not None and ob.stream_ok(t))
+                          offboard_stream_ok=t is not None and ob.stream_ok(t),
+                          setpoint_invalid=ob.mode in _OFFBOARD and not ob.active_valid)
 
     # ---------------------------------------------------------------- the loops
 

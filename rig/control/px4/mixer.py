@@ -22,53 +22,85 @@ MIX_PITCH = (1.0, -1.0, 1.0, -1.0)  # pitch + (nose up) from the front motors 1,
 MIX_YAW = (1.0, 1.0, -1.0, -1.0)  # yaw + (nose right) from the CCW motors 1, 2
 
 
+_MR = tuple(m * _INV_SQRT2 for m in MIX_ROLL)  # normalized mix columns (PX4 normalize_rpy)
+_MP = tuple(m * _INV_SQRT2 for m in MIX_PITCH)
+_MY = MIX_YAW
+_MT = (-1.0, -1.0, -1.0, -1.0)  # THRUST_Z column (the control is -thrust, NED)
+_UNALLOCATED_EPS = 1.2e-7  # FLT_EPSILON: PX4 flags an axis saturated above this
+
+
 @dataclass(slots=True)
 class MixResult:
-    """Mixer output: motors (4,) in [0, 1]; per-axis saturation flags (roll, pitch, yaw)
-    in the positive / negative direction; the roll-pitch and yaw scale factors applied."""
+    """Mixer output: motors (4,) in [0, 1]; per-axis saturation flags (roll, pitch, yaw) in the
+    positive / negative direction (PX4: the sign of the unallocated torque, fed back to the
+    rate integrators); the collective thrust and the torque the motors actually produce
+    (normalized, as the allocator's getAllocatedControl)."""
 
     motors: np.ndarray
     sat_pos: tuple[bool, bool, bool]
     sat_neg: tuple[bool, bool, bool]
-    rp_scale: float
-    yaw_scale: float
+    thrust: float
+    achieved: tuple[float, float, float]
+
+
+def _gain(d: Sequence[float], a: list[float], hi: float) -> float:
+    """PX4 computeDesaturationGain: k_min + k_max over the motors outside [0, hi]."""
+    k_min = k_max = 0.0
+    for i in range(4):
+        if abs(d[i]) < 0.2:  # weak effectiveness: not used to desaturate
+            continue
+        if a[i] < 0.0:
+            k = -a[i] / d[i]
+            k_min, k_max = min(k_min, k), max(k_max, k)
+        if a[i] > hi:
+            k = (hi - a[i]) / d[i]
+            k_min, k_max = min(k_min, k), max(k_max, k)
+    return k_min + k_max
+
+
+def _desaturate(a: list[float], d: Sequence[float], increase_only: bool = False, hi: float = 1.0) -> None:
+    """PX4 desaturateActuators: shift along d to bring the motors into range, then half again."""
+    g = _gain(d, a, hi)
+    if increase_only and g < 0.0:
+        return
+    for i in range(4):
+        a[i] += g * d[i]
+    g = 0.5 * _gain(d, a, hi)
+    for i in range(4):
+        a[i] += g * d[i]
 
 
 def mix_quad_x_detail(thrust: float, torque: Sequence[float]) -> MixResult:
-    """Quad-X mixer with PX4's normalization and thrust > roll/pitch > yaw priority.
+    """Quad-X allocation as PX4's ControlAllocationSequentialDesaturation with MC_AIRMODE 0.
 
-    motor_i = T + (r_i u_roll + p_i u_pitch)/sqrt(2) + y_i u_yaw (PX4 normalize_rpy for a
-    quad X). Desaturation: the collective T is kept (clipped to [0, 1]); if roll/pitch alone
-    would leave [0, 1] they are scaled down together (direction kept); then yaw is reduced
-    to what is left; finally the outputs are clipped to [0, 1].
+    motor_i = T + (r_i u_roll + p_i u_pitch)/sqrt(2) + y_i u_yaw (PX4 normalize_rpy for a quad
+    X). Desaturation, in PX4's order: (1) lower the collective thrust if a motor is above 1 -
+    never raise it (airmode off: a motor below 0 is not lifted by adding thrust); (2) reduce
+    roll, then (3) pitch, until the motors fit; (4) add yaw and reduce it to fit (a motor may
+    go 15 % above 1 at this step, to keep some yaw at full thrust); (5) lower the thrust again
+    if a motor is still above 1. Finally the outputs are clipped to [0, 1].
     """
     t = min(max(float(thrust), 0.0), 1.0)
     ur, up, uy = float(torque[0]), float(torque[1]), float(torque[2])
-    # roll/pitch part per motor (MIX_ROLL, MIX_PITCH): (d1, -d1, d2, -d2)
-    d1 = (up - ur) * _INV_SQRT2
-    d2 = (up + ur) * _INV_SQRT2
-    dmax = max(abs(d1), abs(d2))
-    head = min(t, 1.0 - t)  # room for a symmetric +-d around t
-    k_rp = 1.0 if dmax <= head else head / dmax
-    b1, b2, b3, b4 = t + k_rp * d1, t - k_rp * d1, t + k_rp * d2, t - k_rp * d2
-    # yaw part (MIX_YAW): (+uy, +uy, -uy, -uy); largest k_y in [0, 1] that fits
-    if uy > 0.0:
-        room = min(1.0 - b1, 1.0 - b2, b3, b4)
-    elif uy < 0.0:
-        room = min(b1, b2, 1.0 - b3, 1.0 - b4)
-    else:
-        room = 1.0
-    ay = abs(uy)
-    k_y = 1.0 if ay <= room else max(0.0, room) / ay
-    yk = k_y * uy
-    m = np.array((b1 + yk, b2 + yk, b3 - yk, b4 - yk))
+    a = [t + _MR[i] * ur + _MP[i] * up for i in range(4)]
+    _desaturate(a, _MT, increase_only=True)
+    _desaturate(a, _MR)
+    _desaturate(a, _MP)
+    for i in range(4):
+        a[i] += _MY[i] * uy
+    _desaturate(a, _MY, hi=1.15)
+    _desaturate(a, _MT, increase_only=True)
+    m = np.array(a)
     np.clip(m, 0.0, 1.0, out=m)
-    rp_sat = k_rp < 1.0 - 1e-9
-    y_sat = k_y < 1.0 - 1e-9
+    mr = (_MR[0] * m[0] + _MR[1] * m[1] + _MR[2] * m[2] + _MR[3] * m[3]) * 0.5
+    mp = (_MP[0] * m[0] + _MP[1] * m[1] + _MP[2] * m[2] + _MP[3] * m[3]) * 0.5
+    my = (_MY[0] * m[0] + _MY[1] * m[1] + _MY[2] * m[2] + _MY[3] * m[3]) * 0.25
+    un = (ur - mr, up - mp, uy - my)
+    eps = _UNALLOCATED_EPS
     return MixResult(motors=m,
-                     sat_pos=(rp_sat and ur > 0.0, rp_sat and up > 0.0, y_sat and uy > 0.0),
-                     sat_neg=(rp_sat and ur < 0.0, rp_sat and up < 0.0, y_sat and uy < 0.0),
-                     rp_scale=k_rp, yaw_scale=k_y)
+                     sat_pos=(bool(un[0] > eps), bool(un[1] > eps), bool(un[2] > eps)),
+                     sat_neg=(bool(un[0] < -eps), bool(un[1] < -eps), bool(un[2] < -eps)),
+                     thrust=float(m.mean()), achieved=(float(mr), float(mp), float(my)))
 
 
 def mix_quad_x(thrust: float, torque: Sequence[float]) -> np.ndarray:

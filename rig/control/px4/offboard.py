@@ -43,30 +43,59 @@ def _vec3(x: object) -> tuple[float, float, float]:
 
 @dataclass
 class Setpoint:
-    """A TrajectorySetpoint-like offboard setpoint (NED). NaN = field unused.
+    """A TrajectorySetpoint-like offboard setpoint (NED). NaN = field unused, as in PX4.
 
-    Semantics here: an axis with a finite acceleration is flown on that acceleration (the
-    velocity PID is bypassed); if the same axis also has a finite velocity, the velocity PID
-    runs and the acceleration is its feedforward (PX4's behaviour). An axis with only a
-    velocity runs the velocity PID. An axis with neither is held by the fc's own loops at the
-    position latched when it became uncontrolled (e.g. the thesis companion sends only North
-    acceleration: East and Down stay in position hold). yaw NaN keeps the current yaw setpoint.
+    Per axis (PX4 PositionControl): a finite position gives a velocity setpoint through the
+    position P, a finite velocity is added to it as feed-forward (or used alone) and runs the
+    velocity PID, a finite acceleration is added to the PID's output as feed-forward (or flown
+    alone, the PID bypassed). yaw NaN keeps the current yaw setpoint.
+
+    Valid (``validity``) only as PX4 has it: x and y of each of position, velocity and
+    acceleration come as a pair (both finite or both NaN), every axis has at least one finite
+    field, and nothing is infinite. So a "North acceleration only" setpoint is invalid; the
+    thesis's companion sends North acceleration, East acceleration 0 and the altitude by
+    position (``Setpoint.accel(a, 0.0, z=-2.0)``).
     """
 
     velocity: tuple[float, float, float] | np.ndarray = (NAN, NAN, NAN)
     acceleration: tuple[float, float, float] | np.ndarray = (NAN, NAN, NAN)
     yaw: float = NAN
+    position: tuple[float, float, float] | np.ndarray = (NAN, NAN, NAN)
 
     @classmethod
-    def accel(cls, north: float, east: float = NAN, down: float = NAN, yaw: float = NAN) -> "Setpoint":
-        """Acceleration-only setpoint (MAVLink type_mask 3135 when yaw is NaN)."""
-        return cls(acceleration=(north, east, down), yaw=yaw)
+    def accel(cls, north: float, east: float = NAN, down: float = NAN, yaw: float = NAN,
+              z: float = NAN) -> "Setpoint":
+        """Acceleration setpoint, optionally with an altitude (position z, NED)."""
+        return cls(acceleration=(north, east, down), yaw=yaw, position=(NAN, NAN, z))
 
     @classmethod
-    def vel(cls, north: float, east: float = NAN, down: float = NAN, yaw: float = NAN) -> "Setpoint":
-        """Velocity-only setpoint (MAVLink type_mask 3527 when yaw is NaN)."""
-        return cls(velocity=(north, east, down), yaw=yaw)
+    def vel(cls, north: float, east: float = NAN, down: float = NAN, yaw: float = NAN,
+            z: float = NAN) -> "Setpoint":
+        """Velocity setpoint, optionally with an altitude (position z, NED)."""
+        return cls(velocity=(north, east, down), yaw=yaw, position=(NAN, NAN, z))
 
+
+ActiveSetpoint = tuple[Vec3, Vec3, Vec3, float]  # position, velocity, acceleration, yaw
+# PX4's failsafe setpoint with a valid velocity estimate (MulticopterPositionControl::
+# generateFailsafeSetpoint): stop in place, vx = vy = vz = 0, nothing else controlled.
+FAILSAFE_SETPOINT: ActiveSetpoint = ((NAN, NAN, NAN), (0.0, 0.0, 0.0), (NAN, NAN, NAN), NAN)
+
+
+def validity(pos: Vec3, vel: Vec3, acc: Vec3, yaw: float = NAN) -> str:
+    """"" if PX4 would fly the setpoint, else why not: "non_finite" (an infinite value),
+    "xy_unpaired" (x and y of position, velocity or acceleration not both finite or both NaN;
+    PositionControl::update), "axis_uncontrolled" (an axis with no finite position, velocity
+    or acceleration: PX4 finds no finite acceleration for it). Finite values of any size are
+    valid: the loops apply PX4's velocity, tilt and thrust limits."""
+    if any(math.isinf(v) for v in pos + vel + acc + (yaw,)):
+        return "non_finite"
+    for g in (pos, vel, acc):
+        if (g[0] == g[0]) != (g[1] == g[1]):
+            return "xy_unpaired"
+    for i in range(3):
+        if pos[i] != pos[i] and vel[i] != vel[i] and acc[i] != acc[i]:
+            return "axis_uncontrolled"
+    return ""
 
 
 @dataclass
@@ -84,15 +113,15 @@ class Offboard:
     """Modes, offboard rules and failsafe.
 
     * Starts in HOLD.
-    * ``submit``: validates and stores an offboard setpoint; invalid ones are counted in
-      ``rejected`` by reason and never reach the loops.
+    * ``submit``: stores an offboard setpoint; invalid ones are counted in ``rejected`` by
+      reason and their values never reach the loops.
     * Offboard needs a stream: >= ``stream_min_count`` valid setpoints within
       ``stream_window_s``. With ``auto_offboard`` the fc switches to offboard as soon as such a
       stream exists (also after a failsafe, once a new stream arrives); ``request_mode(HOLD)``
       suspends that until offboard is requested again.
-    * Offboard loss: no valid setpoint for COM_OF_LOSS_T -> FAILSAFE_HOLD at the current
-      position. An invalid setpoint: the last valid one keeps being used; if no valid one
-      arrives within ``invalid_sp_hold_s`` (0.2 s) of the first invalid one -> FAILSAFE_HOLD.
+    * Offboard loss: no setpoint for COM_OF_LOSS_T -> FAILSAFE_HOLD at the current
+      position. An invalid setpoint (``validity``) keeps offboard alive but is flown as PX4's
+      failsafe setpoint: stop in place (velocity 0 on every axis) until a valid one arrives.
     """
 
     def __init__(self, params: FcParams, auto_offboard: bool = True) -> None:
@@ -103,11 +132,11 @@ class Offboard:
         self.failsafe_reason = ""
         self.rejected: dict[str, int] = {}
         self._events: list[FcEvent] = []
-        self._active_sp: tuple[Vec3, Vec3, float] | None = None
+        self._active_sp: ActiveSetpoint | None = None
+        self.active_valid = False  # the active setpoint passes PX4's validity rules
         self._sp_has_acc = False
-        self._valid_ns: list[int] = []  # times of the most recent valid setpoints
-        self._last_valid_ns: int | None = None
-        self._invalid_since_ns: int | None = None
+        self._sp_ns: list[int] = []  # times of the most recent setpoints
+        self._last_sp_ns: int | None = None
         self._failsafe_ns: int | None = None
         self._auto_suspended = False
         self._latch_hold_all = False
@@ -126,9 +155,12 @@ class Offboard:
 
     # ---------------------------------------------------------------- what the loops fly
 
-    def active_setpoint(self) -> tuple[Vec3, Vec3, float] | None:
-        """(velocity, acceleration, yaw) to fly in offboard, None when holding position."""
-        return self._active_sp if self.mode in _OFFBOARD else None
+    def active_setpoint(self) -> ActiveSetpoint | None:
+        """(position, velocity, acceleration, yaw) to fly in offboard (the latest setpoint;
+        PX4's failsafe setpoint if that one is invalid), None when holding position."""
+        if self.mode not in _OFFBOARD or self._active_sp is None:
+            return None
+        return self._active_sp if self.active_valid else FAILSAFE_SETPOINT
 
     def take_hold_latch(self) -> bool:
         """True once after a change that must re-latch the hold position on every axis."""
@@ -137,8 +169,6 @@ class Offboard:
 
     def _reject(self, t_ns: int, reason: str) -> bool:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
-        if self._invalid_since_ns is None:
-            self._invalid_since_ns = t_ns
         last = self._rej_last_event_ns
         if last is None or t_ns - last >= int(self.params.reject_report_s * 1e9):
             extra = f" ({self._rej_suppressed} more rejected since the last report)" if self._rej_suppressed else ""
@@ -150,52 +180,48 @@ class Offboard:
         return False
 
     def submit(self, t_ns: int, sp: Setpoint) -> bool:
-        """Validate and store an offboard setpoint. False (and counted in ``rejected``) for:
-        "malformed" (not 3 numbers), "inf", "empty" (no finite velocity or acceleration),
-        "vel_range" (|v_xy| > MPC_XY_VEL_MAX or |v_z| > MPC_XY_VEL_MAX), "acc_range"
-        (a component beyond 2 MPC_ACC_HOR_MAX). In-range velocities are further limited
-        to the PX4 velocity limits by the loop."""
+        """Store an offboard setpoint; True if it is valid (``validity``).
+
+        As on PX4 every decodable setpoint becomes the latest one and keeps the offboard
+        stream alive (PX4's offboard_control_mode comes with it); an invalid one is flown as
+        PX4's failsafe setpoint (stop in place) until a valid one arrives, and is counted in
+        ``rejected`` by reason. "malformed" (not 3 numbers per field) is dropped outright.
+        """
         t_ns = int(t_ns)
         p = self.params
         try:
+            pos = _vec3(getattr(sp, "position", (NAN, NAN, NAN)))
             vel = _vec3(sp.velocity)
             acc = _vec3(sp.acceleration)
             yaw = float(sp.yaw)
         except (ValueError, TypeError, AttributeError):
             return self._reject(t_ns, "malformed")
-        vals = vel + acc + (yaw,)
-        if any(math.isinf(v) for v in vals):
-            return self._reject(t_ns, "inf")
-        if all(v != v for v in vel + acc):
-            return self._reject(t_ns, "empty")
-        vx, vy, vz = (v if v == v else 0.0 for v in vel)
-        if math.hypot(vx, vy) > p.xy_vel_max or abs(vz) > p.xy_vel_max:
-            return self._reject(t_ns, "vel_range")
-        if any(a == a and abs(a) > p.acc_reject_max for a in acc):
-            return self._reject(t_ns, "acc_range")
-        self._active_sp = (vel, acc, yaw)
+        why = validity(pos, vel, acc, yaw)
+        self._active_sp = (pos, vel, acc, yaw)
+        self.active_valid = not why
         self._sp_has_acc = any(a == a for a in acc)
-        self._last_valid_ns = t_ns
-        self._valid_ns.append(t_ns)
-        if len(self._valid_ns) > max(2, p.stream_min_count):
-            del self._valid_ns[0]
-        self._invalid_since_ns = None
+        self._last_sp_ns = t_ns
+        self._sp_ns.append(t_ns)
+        if len(self._sp_ns) > max(2, p.stream_min_count):
+            del self._sp_ns[0]
         if self.mode in _OFFBOARD:
             self.mode = Mode.OFFBOARD_ACCEL if self._sp_has_acc else Mode.OFFBOARD_VELOCITY
+        if why:
+            return self._reject(t_ns, why)
         return True
 
     def stream_ok(self, t_ns: int) -> bool:
         """A fresh valid stream at t_ns: enough recent setpoints, new since any failsafe."""
         p = self.params
         n = p.stream_min_count
-        if len(self._valid_ns) < n:
+        if len(self._sp_ns) < n:
             return False
-        oldest = self._valid_ns[-n]
+        oldest = self._sp_ns[-n]
         if t_ns - oldest > int(p.stream_window_s * 1e9):
             return False
         if self._failsafe_ns is not None and oldest <= self._failsafe_ns:
             return False  # the stream must be new since the failsafe
-        return self._invalid_since_ns is None
+        return True
 
     def _engage_offboard(self, t_ns: int) -> None:
         self.mode = Mode.OFFBOARD_ACCEL if self._sp_has_acc else Mode.OFFBOARD_VELOCITY
@@ -246,14 +272,10 @@ class Offboard:
         """Once per fc step: detect offboard loss (-> failsafe) or engage offboard."""
         p = self.params
         if self.mode in _OFFBOARD:
-            if self._last_valid_ns is None or t_ns - self._last_valid_ns > int(p.of_loss_t_s * 1e9):
-                self._enter_failsafe(t_ns, "offboard_lost", f"no valid setpoint for {p.of_loss_t_s:g} s")
-            elif (self._invalid_since_ns is not None
-                  and t_ns - self._invalid_since_ns > int(p.invalid_sp_hold_s * 1e9)):
-                self._enter_failsafe(t_ns, "offboard_lost",
-                                     f"invalid setpoints for {p.invalid_sp_hold_s:g} s")
+            if self._last_sp_ns is None or t_ns - self._last_sp_ns > int(p.of_loss_t_s * 1e9):
+                self._enter_failsafe(t_ns, "offboard_lost", f"no setpoint for {p.of_loss_t_s:g} s")
         elif self.auto_offboard and not self._auto_suspended and self.stream_ok(t_ns):
             self._engage_offboard(t_ns)
 
 
-__all__ = ["FcEvent", "Mode", "Offboard", "Setpoint"]
+__all__ = ["FAILSAFE_SETPOINT", "ActiveSetpoint", "FcEvent", "Mode", "Offboard", "Setpoint", "validity"]

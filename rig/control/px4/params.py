@@ -43,6 +43,10 @@ import numpy as np
 G = 9.81  # m/s^2, the rig's gravity (same value as rig.physics.vehicles.GRAVITY_MPS2)
 NAN = float("nan")
 
+# Changes whenever the fc's closed-loop behaviour changes: models identified from flights of an
+# older fc are not reused (rig/control/mpc_companion.py keys its model cache on it).
+FC_BEHAVIOUR = "px4-main-2026-validity-allocator-filters"
+
 # Reference angular acceleration per unit normalized torque (see module docstring).
 ALPHA_REF_RP = 200.0  # rad/s^2, roll and pitch (PX4 x500 ~194)
 ALPHA_REF_YAW = 100.0  # rad/s^2, yaw
@@ -68,12 +72,13 @@ class FcParams:
     tilt_max_rad: float = math.radians(45.0)  # MPC_TILTMAX_AIR
     thr_min: float = 0.12  # MPC_THR_MIN
     thr_max: float = 1.0  # MPC_THR_MAX
+    thr_xy_marg: float = 0.3  # MPC_THR_XY_MARG, horizontal thrust kept when vertical saturates
     hover_thrust: float = 0.5  # MPC_THR_HOVER (set from the vehicle: for_vehicle)
     # limits
     xy_vel_max: float = 12.0  # MPC_XY_VEL_MAX, m/s
     z_vel_max_up: float = 3.0  # MPC_Z_VEL_MAX_UP, m/s
     z_vel_max_dn: float = 1.5  # MPC_Z_VEL_MAX_DN, m/s
-    acc_hor_max: float = 5.0  # MPC_ACC_HOR_MAX, m/s^2 (offboard: only used for rejection)
+    acc_hor_max: float = 5.0  # MPC_ACC_HOR_MAX, m/s^2 (not applied to offboard setpoints, as PX4)
     # attitude P
     roll_p: float = 4.0  # MC_ROLL_P, 1/s
     pitch_p: float = 4.0  # MC_PITCH_P
@@ -87,22 +92,18 @@ class FcParams:
     rate_i: tuple[float, float, float] = (0.2, 0.2, 0.1)  # MC_*RATE_I
     rate_d: tuple[float, float, float] = (0.003, 0.003, 0.0)  # MC_*RATE_D
     rate_int_lim: tuple[float, float, float] = (0.3, 0.3, 0.3)  # MC_RR_INT_LIM, MC_PR_INT_LIM, MC_YR_INT_LIM
-    dgyro_lp_hz: float = 30.0  # IMU_DGYRO_CUTOFF, low-pass on the angular acceleration (D term)
+    gyro_lp_hz: float = 40.0  # IMU_GYRO_CUTOFF, 2nd-order low-pass on the rates the loop sees
+    dgyro_lp_hz: float = 20.0  # IMU_DGYRO_CUTOFF, 2nd-order low-pass on the angular acceleration (D term)
+    rate_loop_hz: float = 250.0  # the rate loop's sample rate (each state sample), for the filters
     # normalized torque -> this vehicle (see module docstring); 1.0 = PX4 reference airframe
     torque_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     # offboard
     of_loss_t_s: float = 1.0  # COM_OF_LOSS_T
-    invalid_sp_hold_s: float = 0.2  # last valid setpoint replaces an invalid one this long
-    stream_window_s: float = 0.5  # offboard needs >= stream_min_count valid setpoints in this window
+    stream_window_s: float = 0.5  # offboard needs >= stream_min_count setpoints in this window
     stream_min_count: int = 2
     reject_report_s: float = 1.0  # at most one "setpoint_rejected" event per this period
     # loop timing
     velocity_dt_s: float = 0.02  # position/velocity loop period (50 Hz, as in the thesis seed)
-
-    @property
-    def acc_reject_max(self) -> float:
-        """A setpoint component |a_i| above this (m/s^2) is garbage and rejected: 2*MPC_ACC_HOR_MAX."""
-        return 2.0 * self.acc_hor_max
 
     @classmethod
     def for_vehicle(
@@ -135,4 +136,4 @@ class FcParams:
                    **overrides)  # type: ignore[arg-type]
 
 
-__all__ = ["ALPHA_REF_RP", "ALPHA_REF_YAW", "G", "NAN", "FcParams"]
+__all__ = ["ALPHA_REF_RP", "ALPHA_REF_YAW", "FC_BEHAVIOUR", "G", "NAN", "FcParams"]

@@ -7,15 +7,16 @@ from typing import Sequence
 
 import numpy as np
 
-from rig.control.px4.filters import lp_alpha
+from rig.control.px4.filters import AngularVelocityFilter
 from rig.control.px4.params import FcParams
 
 
 class RatePid:
     """PX4 RateControl: torque = P e + I - D d(omega)/dt, normalized (PX4 units).
 
-    D acts on the measured angular acceleration (finite difference, low-passed at
-    IMU_DGYRO_CUTOFF). Integrator: I += f Ki e dt with PX4's i_factor
+    The rates pass PX4's sensor filters first (``AngularVelocityFilter``: 2nd-order low-pass
+    at IMU_GYRO_CUTOFF 40 Hz; D on the angular acceleration, 2nd-order low-pass at
+    IMU_DGYRO_CUTOFF 20 Hz), at the rate loop's sample rate ``rate_loop_hz``. Integrator: I += f Ki e dt with PX4's i_factor
     f = max(0, 1 - (e/400 deg/s)^2), limited to +-MC_*_INT_LIM (0.3), and not pushed further
     into a saturation the mixer reported (``set_saturation``).
     """
@@ -31,10 +32,12 @@ class RatePid:
         self.reset()
 
     def reset(self) -> None:
-        """Integrator and angular-acceleration filter to zero."""
+        """Integrator to zero, filters restarted at the next sample."""
         self.integ = [0.0, 0.0, 0.0]
-        self.ang_acc = [0.0, 0.0, 0.0]
-        self._prev: tuple[float, float, float] | None = None
+        self.ang_acc = (0.0, 0.0, 0.0)
+        self.rate_f = (0.0, 0.0, 0.0)
+        p = self.p
+        self.gyro = AngularVelocityFilter(p.rate_loop_hz, p.gyro_lp_hz, p.dgyro_lp_hz)
 
     def set_saturation(self, sat_pos: Sequence[bool], sat_neg: Sequence[bool]) -> None:
         """Mixer saturation per axis (positive / negative direction) for the next integration."""
@@ -51,13 +54,8 @@ class RatePid:
     def update_f(self, dt: float, sp: tuple[float, float, float],
                  w: tuple[float, float, float]) -> tuple[float, float, float]:
         """Float-tuple version of ``update`` (the hot path)."""
-        prev = self._prev
-        acc = self.ang_acc
-        if prev is not None and dt > 0.0:
-            a = lp_alpha(dt, self.p.dgyro_lp_hz)
-            for i in range(3):
-                acc[i] += a * ((w[i] - prev[i]) / dt - acc[i])
-        self._prev = w
+        w, acc = self.gyro.apply(w, dt)
+        self.rate_f, self.ang_acc = w, acc
         out = [0.0, 0.0, 0.0]
         integ = self.integ
         i400 = 1.0 / math.radians(400.0)
