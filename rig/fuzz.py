@@ -92,7 +92,7 @@ def _template(key: str) -> dict[str, Any]:
     elif key == "fc/actuators":
         body = {"control": [0.4, 0.4, 0.4, 0.4], "state_seq": 0}
     elif key == "fc/setpoint":
-        body = {"position": [None, None, None], "velocity": [0.0, None, None],
+        body = {"position": [None, None, -2.0], "velocity": [0.0, 0.0, None],  # valid on PX4
                 "acceleration": [None, None, None], "yaw": None}
     elif key == "fc/odometry":
         body = {"position": v3, "q": [1.0, 0.0, 0.0, 0.0], "velocity": [0.0, 0.0, 0.0],

@@ -463,7 +463,7 @@ def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: Pr
 @pytest.mark.integration
 def test_pid_step_over_mavlink_udp_and_uart_921600_matches_zenoh(tmp_path: Path,
                                                                  proc_reaper: ProcReaper) -> None:
-    """The PID step (velocity setpoints, 3527) over Zenoh, MAVLink/UDP and the emulated UART at
+    """The PID step (velocity setpoints with the altitude by position, 3520) over Zenoh, MAVLink/UDP and the emulated UART at
     921600 baud: same verdict and metrics within the tolerances in the module docstring."""
     links = {"zenoh": [], "udp": ["--set", "link.mode=mavlink"],
              "uart": ["--set", "link.mode=mavlink", "--set", "link.transport=uart", "--set", "link.baud=921600"]}
@@ -480,7 +480,7 @@ def test_pid_step_over_mavlink_udp_and_uart_921600_matches_zenoh(tmp_path: Path,
         assert not _close(m["zenoh"], m[k]), (k, _close(m["zenoh"], m[k]))
         ls = link_summary(load_recording(runs[k] / "run.mcap"))
         assert ls["mode"] == "mavlink" and not ls["saturated"], ls["reasons"]
-        assert ls["setpoints"]["type_masks"] == {"3527": ls["setpoints"]["received"]}
+        assert ls["setpoints"]["type_masks"] == {"3520": ls["setpoints"]["received"]}
         assert ls["ends"]["companion"]["rx_msgs_per_s_mean"] > 250  # streams incl. ODOMETRY 100 Hz
     uart = link_summary(load_recording(runs["uart"] / "run.mcap"))["ends"]["uart fc->companion"]
     assert uart["baud"] == 921600 and uart["utilization_max"] < 0.6 and uart["dropped_bytes"] == 0
@@ -502,7 +502,7 @@ def test_uart_9600_baud_is_reported_saturated(tmp_path: Path, proc_reaper: ProcR
 
 @pytest.mark.integration
 def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_reaper: ProcReaper) -> None:
-    """The MPC step (Ts = 30 ms, acceleration setpoints 3135) over Zenoh, MAVLink/UDP and
+    """The MPC step (Ts = 30 ms, acceleration setpoints with the altitude by position, 3128) over Zenoh, MAVLink/UDP and
     the 921600-baud UART: stable everywhere, metrics within the module's tolerances.
 
     One re-flight per link, only for a run that came out unstable *and* in which the companion
@@ -554,4 +554,4 @@ def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_r
         assert not differences(m["zenoh"], m[k]), (k, differences(m["zenoh"], m[k]))
         assert m[k]["rise"] is not None and abs(m[k]["rise"] / m["zenoh"]["rise"] - 1) < 0.4, (k, m)
         ls = link_summary(load_recording(runs[k] / "run.mcap"))
-        assert ls["setpoints"]["type_masks"].get("3135", 0) > 0 and not ls["saturated"]
+        assert ls["setpoints"]["type_masks"].get("3128", 0) > 0 and not ls["saturated"]
