@@ -13,6 +13,7 @@ User mistakes print one line (`error: ...`), never a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -29,9 +30,11 @@ from rig.analysis.extract import recorded_profile
 from rig.analysis.sweep import markdown_table, run_sweep
 from rig.bus import Bus, check_endpoints, free_port, make_config, open_router
 from rig.control.compute import fit_work_model
+from rig.control.px4.airframe import airframe_text, vehicle_params
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
 from rig.launch import ALL_NODES, LaunchOptions
+from rig.physics import VEHICLES, Payload
 from rig.profile import Profile, load_profile, profile_schema, to_dict
 from rig.record import load_recording, payload_hash, recover
 from rig.results import SECTIONS, write_results
@@ -411,11 +414,6 @@ def cmd_profile(args: argparse.Namespace) -> int:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    import dataclasses  # noqa: PLC0415 - only this command
-
-    from rig.control.px4.airframe import airframe_text, vehicle_params  # noqa: PLC0415 - loads MuJoCo
-    from rig.physics import VEHICLES, Payload  # noqa: PLC0415
-
     if args.vehicle not in VEHICLES:
         raise RigError(f"params: unknown vehicle {args.vehicle!r} (vehicles: {', '.join(VEHICLES)})")
     if args.set and not args.profile:

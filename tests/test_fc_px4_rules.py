@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from nodes.fc import fc_params
-from nodes.sim import build_plant
 from rig.control.px4 import (FAILSAFE_SETPOINT, G, Estimate, FcParams, FlightController, LowPassFilter2p,
                              Mode, Setpoint, mix_quad_x_detail, validity)
+from rig.cores.fc import fc_params
+from rig.cores.sim import build_plant
 from rig.profile import load_profile
 from test_fc_cascade import hb_params, hover_est
 
