@@ -1,6 +1,7 @@
 # The thesis's HITL result (seed, Figures 7.22 and 7.23): the same North velocity step as
 # step_pid, flown by the swing-damping MPC on a DMDc model (q = 50, Ts = 30 ms) that sends
-# North acceleration setpoints in offboard mode. East and altitude stay on the fc's PID.
+# North acceleration setpoints in offboard mode, with East acceleration 0 and the altitude by
+# position (PX4 needs x and y in pairs and every axis set: docs/px4_differences.md).
 # If the model is absent it is built first: a PID training flight (profiles/train_pid.yaml)
 # and DMDc identification.
 name: step_mpc
