@@ -2,9 +2,9 @@
 FlightTaskOffboard's rules as a companion sees them).
 
     ob = Offboard(params, auto_offboard=True)
-    ob.submit(t_ns, Setpoint.accel(1.0))   # validate and store; False if rejected
+    ob.submit(t_ns, Setpoint.accel(1.0, 0.0, z=-2.0))   # store; False if invalid (PX4's rules)
     ob.check(t_ns)                          # every fc step: engage offboard / detect loss
-    ob.mode, ob.active_setpoint()           # what the position loop flies
+    ob.mode, ob.active_setpoint()           # what the position loop flies (None: hold)
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ class Offboard:
     * Starts in HOLD.
     * ``submit``: stores an offboard setpoint; invalid ones are counted in ``rejected`` by
       reason and their values never reach the loops.
-    * Offboard needs a stream: >= ``stream_min_count`` valid setpoints within
+    * Offboard needs a stream: >= ``stream_min_count`` setpoints (valid or not, as PX4's
+      offboard_control_mode) within
       ``stream_window_s``. With ``auto_offboard`` the fc switches to offboard as soon as such a
       stream exists (also after a failsafe, once a new stream arrives); ``request_mode(HOLD)``
       suspends that until offboard is requested again.
