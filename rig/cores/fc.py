@@ -24,8 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.control.px4 import Estimate, FcParams, FlightController, Mode, Setpoint
-from rig.control.px4 import Event as FcEvent
+from rig.control.px4 import Estimate, FcEvent, FcParams, FlightController, Mode, Setpoint
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -50,7 +49,8 @@ def fc_params(p: Profile) -> FcParams:
     payload = Payload(**dataclasses.asdict(p.payload))  # PayloadCfg's fields are Payload's
     return FcParams.for_vehicle(hover_thrust(v, payload), v.inertia_kgm2, v.arm_length_m,
                                 v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
-                                of_loss_t_s=p.nodes.fc.offboard_timeout_s)
+                                of_loss_t_s=p.nodes.fc.offboard_timeout_s,
+                                rate_loop_hz=p.nodes.sim.publish_hz)
 
 
 def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
@@ -58,7 +58,7 @@ def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
     def vec(v: list[float | None]) -> tuple[float, float, float]:
         return tuple(NAN if x is None else float(x) for x in v)  # type: ignore[return-value]
     return Setpoint(velocity=vec(msg.velocity), acceleration=vec(msg.acceleration),
-                    yaw=NAN if msg.yaw is None else float(msg.yaw))
+                    yaw=NAN if msg.yaw is None else float(msg.yaw), position=vec(msg.position))
 
 
 def to_plant_state(s: SimState, pl: PayloadState | None) -> PlantState:
@@ -159,9 +159,8 @@ class FcCore:
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
         est = self._noise.apply(to_plant_state(state, inputs.payload))
-        last_vel = fc._last_vel_ns  # noqa: SLF001 - the core owns its controller
         motors = fc.update(t_ns, Estimate(est.pos_ned, est.vel_ned, est.quat, est.omega_frd))
-        velocity_ran = fc._last_vel_ns != last_vel  # noqa: SLF001
+        velocity_ran = fc.velocity_loop_ran
         odom = odometry_msg(t_ns, est) if self._k % self._odom_every == 0 else None
         self._k += 1
         status = None
