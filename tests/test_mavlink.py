@@ -5,19 +5,15 @@ relay. Integration tests run `rig up` (real processes, real Zenoh, real sockets/
 127.0.0.1, real pymavlink) and, as the independent client, MAVSDK (`pip install mavsdk`,
 the native binding: its wheel ships libmavsdk, no separate server). Timeouts fail.
 
-Tolerances for "same behaviour as over Zenoh" (PID velocity step, 1 m/s North at t = 3 s):
-rise time +-0.15 s, overshoot +-6 percentage points, payload swing peak +-2 deg (plus the
-residual swing both runs had before the step, which the step's swing adds to in whatever phase
-it happens to be: it shifted the peak by up to its size in ten clean runs), RMS error
-after settling +-0.02 m/s (when both settled within the run); the verdict must be the same, except
-that the PID's all-but-undamped swing may be "marginal" in one run and "unstable" in another if
-the swing damping ratios agree within 0.02 (see `_same_undamped_swing`). They cover run-to-run
-scatter of the real-time rig (sensor noise is seeded, but scheduling is not).
+"Same flight as over Zenoh" is judged in lockstep, where it is deterministic: the MAVLink
+path runs its real endpoint cores and pymavlink's codec over a virtual wire (the link's
+latency, a UART's byte budget: rig/mavlink/virtual.py), so a difference is the link's own
+effect and not this machine's timing. Real-time runs over UDP and the emulated UART assert
+what only they show: the streams, the type masks on the wire, the line's use and its loss.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import socket
@@ -36,6 +32,8 @@ from rig.mavlink.px4 import mavlink, mavutil
 from rig.mavlink.summary import link_summary
 from rig.mavlink.uart import UartRelay
 from rig.messages import TrajectorySetpoint
+from rig.fly import fly
+from rig.profile import load_profile
 from rig.record import load_recording
 
 from conftest import REPO_ROOT, ProcReaper
@@ -262,58 +260,6 @@ def _run_dir(out: Path) -> Path:
     return dirs[0]
 
 
-def _metrics(run_dir: Path) -> dict:
-    s = json.loads((run_dir / "summary.json").read_text())
-    return {"verdict": s["verdict"], "rise": s["step"]["rise_time_s"], "overshoot": s["step"]["overshoot_pct"],
-            "rms": s["step"]["rms_error_after_settling"], "swing_peak": s["swing"]["peak_deg"],
-            "damping": s["swing"]["damping_ratio"], "residual": s["swing"]["residual_deg"] or 0.0}
-
-
-def _close(a: dict, b: dict) -> list[str]:
-    bad = []
-    for key, tol in (("rise", 0.15), ("overshoot", 6.0), ("swing_peak", 2.0), ("rms", 0.02)):
-        if key == "rms" and (a[key] is None or b[key] is None):
-            continue  # not settled within the run in one of them: nothing to compare
-        if key == "swing_peak":
-            tol += a["residual"] + b["residual"]
-        if key == "rise" and a[key] is not None:
-            # 0.15 s or 10 % of the rise time: the MPC rises in ~2 s, and the UART's frame
-            # times and extra hop add a few ms per tick to its loop delay
-            tol = max(tol, 0.1 * a[key])
-        if a[key] is None or b[key] is None or abs(a[key] - b[key]) > tol:
-            bad.append(f"{key}: {a[key]} vs {b[key]} (tolerance {tol})")
-    if a["verdict"] != b["verdict"] and not _same_undamped_swing(a, b):
-        bad.append(f"verdict {a['verdict']} vs {b['verdict']}")
-    return bad
-
-
-def _same_undamped_swing(a: dict, b: dict) -> bool:
-    """The PID leaves the swing all but undamped (damping ratio ~0): its verdict sits on the
-    growth limit (0.05 1/s, a damping ratio of -0.01 at 0.8 Hz) and sensor noise tips a 14 s
-    run to "marginal" or "unstable". Neither is "stable", and if the damping ratios agree within
-    0.02 (the scatter of a fit over ~8 noisy swing peaks) the two runs behave the same."""
-    if "stable" in (a["verdict"], b["verdict"]) or a["damping"] is None or b["damping"] is None:
-        return False
-    return abs(a["damping"] - b["damping"]) <= 0.02
-
-
-def _agree_or_fly_again(runs: dict[str, Path], fly, check) -> dict[str, dict]:  # type: ignore[no-untyped-def]
-    """The metrics of every run, after at most one re-flight per link: a link whose run does
-    not agree with the Zenoh run (`check(zenoh, link)` lists the differences) is flown again
-    together with a fresh Zenoh run, and the second pair is what the test judges. One shared-VM
-    stall during the step is enough to move a 14 s real-time run outside the tolerances (seen
-    once in five runs of the PID comparison); a link that is really different differs twice.
-    Every re-flight is printed with the differences that caused it."""
-    m = {k: _metrics(d) for k, d in runs.items()}
-    for k in [k for k in runs if k != "zenoh"]:
-        bad = check(m["zenoh"], m[k])
-        if bad:
-            print(f"{k} vs zenoh: {bad}; both flown once more")
-            runs["zenoh"], runs[k] = fly("zenoh", f"zenoh_for_{k}"), fly(k, f"{k}_again")
-            m["zenoh"], m[k] = _metrics(runs["zenoh"]), _metrics(runs[k])
-    return m
-
-
 # ------------------------------------------------------------------------ integration: clients
 @pytest.mark.integration
 def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: ProcReaper) -> None:
@@ -461,29 +407,56 @@ def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: Pr
 
 # ------------------------------------------------------------------------ integration: companion
 @pytest.mark.integration
-def test_pid_step_over_mavlink_udp_and_uart_921600_matches_zenoh(tmp_path: Path,
-                                                                 proc_reaper: ProcReaper) -> None:
-    """The PID step (velocity setpoints with the altitude by position, 3520) over Zenoh, MAVLink/UDP and the emulated UART at
-    921600 baud: same verdict and metrics within the tolerances in the module docstring."""
-    links = {"zenoh": [], "udp": ["--set", "link.mode=mavlink"],
-             "uart": ["--set", "link.mode=mavlink", "--set", "link.transport=uart", "--set", "link.baud=921600"]}
-
-    def fly(name: str, folder: str) -> Path:
-        out = tmp_path / folder
-        _rig_up(proc_reaper, out, ["--set", "duration_s=14", *STEP, *links[name]], timeout=90)
-        return _run_dir(out)
-
-    runs = {name: fly(name, name) for name in links}
-    m = _agree_or_fly_again(runs, fly, _close)
-    print(json.dumps(m, indent=1))
-    for k in ("udp", "uart"):
-        assert not _close(m["zenoh"], m[k]), (k, _close(m["zenoh"], m[k]))
-        ls = link_summary(load_recording(runs[k] / "run.mcap"))
-        assert ls["mode"] == "mavlink" and not ls["saturated"], ls["reasons"]
-        assert ls["setpoints"]["type_masks"] == {"3520": ls["setpoints"]["received"]}
-        assert ls["ends"]["companion"]["rx_msgs_per_s_mean"] > 250  # streams incl. ODOMETRY 100 Hz
-    uart = link_summary(load_recording(runs["uart"] / "run.mcap"))["ends"]["uart fc->companion"]
+def test_pid_step_over_mavlink_uart_921600_transport(tmp_path: Path, proc_reaper: ProcReaper) -> None:
+    """The PID step over the emulated 921600-baud UART, in real time: PX4's velocity type mask
+    on the wire, ODOMETRY and the other streams at their rates, the line far from full and
+    nothing dropped. Its flight is compared with Zenoh's in lockstep (below)."""
+    out = tmp_path / "uart"
+    _rig_up(proc_reaper, out, ["--set", "duration_s=8", *STEP, "--set", "link.mode=mavlink",
+                               "--set", "link.transport=uart", "--set", "link.baud=921600"], timeout=60)
+    ls = link_summary(load_recording(_run_dir(out) / "run.mcap"))
+    assert ls["mode"] == "mavlink" and not ls["saturated"], ls["reasons"]
+    assert ls["setpoints"]["type_masks"] == {"3520": ls["setpoints"]["received"]}
+    assert ls["ends"]["companion"]["rx_msgs_per_s_mean"] > 250  # streams incl. ODOMETRY 100 Hz
+    uart = ls["ends"]["uart fc->companion"]
     assert uart["baud"] == 921600 and uart["utilization_max"] < 0.6 and uart["dropped_bytes"] == 0
+
+
+def _lockstep_metrics(tmp_path: Path, profile: str, link: list[str]) -> dict:
+    prof = load_profile(REPO_ROOT / "profiles" / f"{profile}.yaml",
+                        ["duration_s=14", "scenario.step_time_s=3", *link])
+    s = fly(prof, tmp_path / f"{profile}_{'_'.join(link) or 'zenoh'}", "lockstep").summary
+    assert s is not None
+    return {"verdict": s["verdict"], "rise": s["step"]["rise_time_s"], "overshoot": s["step"]["overshoot_pct"],
+            "swing_peak": s["swing"]["peak_deg"], "rms": s["step"]["rms_error_after_settling"]}
+
+
+LINKS = {"udp": ["link.mode=mavlink", "link.transport=udp"],
+         "uart": ["link.mode=mavlink", "link.transport=uart", "link.baud=921600"]}
+
+
+@pytest.mark.parametrize("profile", ["step_pid", "step_mpc"])
+def test_step_over_mavlink_udp_and_uart_is_the_zenoh_flight(profile: str, tmp_path: Path) -> None:
+    """The step over MAVLink/UDP and the 921600-baud UART against Zenoh, in lockstep: the same
+    verdict and the same step within the link's own effect. It is small and measured: the
+    companion reads ODOMETRY at 100 Hz (Zenoh: fc/odometry at 125 Hz), 0.3 ms later, through
+    pymavlink's float32 fields. Measured: PID rise 0.000 s, overshoot 0.01 points, swing peak
+    0.01 deg apart; MPC 0.002 s, 0.47 points, 0.06 deg. The bars are a few times that."""
+    zenoh = _lockstep_metrics(tmp_path, profile, [])
+    for name, link in LINKS.items():
+        m = _lockstep_metrics(tmp_path, profile, link)
+        assert m["verdict"] == zenoh["verdict"], (name, m, zenoh)
+        assert abs(m["rise"] - zenoh["rise"]) < 0.02, (name, m, zenoh)
+        assert abs(m["overshoot"] - zenoh["overshoot"]) < 1.5, (name, m, zenoh)
+        assert abs(m["swing_peak"] - zenoh["swing_peak"]) < 0.3, (name, m, zenoh)
+        assert abs(m["rms"] - zenoh["rms"]) < 0.005, (name, m, zenoh)
+
+
+def test_uart_9600_baud_loses_the_flight_in_lockstep(tmp_path: Path) -> None:
+    """At 9600 baud the fc's streams do not fit the line (rig/mavlink/virtual.py drops whole
+    frames, as the relay does): the companion sees odometry too rarely and the step is lost."""
+    m = _lockstep_metrics(tmp_path, "step_mpc", ["link.mode=mavlink", "link.transport=uart", "link.baud=9600"])
+    assert m["verdict"] == "unstable" and m["rise"] is None, m
 
 
 @pytest.mark.integration
@@ -498,60 +471,3 @@ def test_uart_9600_baud_is_reported_saturated(tmp_path: Path, proc_reaper: ProcR
     assert up["dropped_bytes"] > 0 and up["seq_gaps"] > 0
     assert up["tx_bytes_per_s_mean"] <= 1.1 * 960  # never more than the line carries
     assert any("uart fc->companion saturated" in r and "9600 baud" in r for r in ls["reasons"]), ls["reasons"]
-
-
-@pytest.mark.integration
-def test_mpc_step_over_mavlink_udp_and_uart_matches_zenoh(tmp_path: Path, proc_reaper: ProcReaper) -> None:
-    """The MPC step (Ts = 30 ms, acceleration setpoints with the altitude by position, 3128) over Zenoh, MAVLink/UDP and
-    the 921600-baud UART: stable everywhere, metrics within the module's tolerances.
-
-    One re-flight per link, only for a run that came out unstable *and* in which the companion
-    itself reported a stall of its odometry (`odometry_stale`: more than 3 Ts without fc
-    odometry). The default payload's swing is self-excited (README, "The payload's damping"),
-    so a few 100-200 ms stalls of this shared VM can tip a real-time run over (seen once in
-    four suite runs: sim late ticks 3x the usual, odometry gone for 206 ms); the link is not
-    what is tested then. A run that is unstable without a recorded stall fails at once."""
-
-    links = {"zenoh": [], "udp": ["--set", "link.mode=mavlink"],
-             "uart": ["--set", "link.mode=mavlink", "--set", "link.transport=uart"]}
-
-    def fly(name: str, folder: str) -> Path:
-        out = tmp_path / folder
-        cmd_out = ["--set", "duration_s=14", *STEP, *links[name]]
-        tree = proc_reaper.popen([sys.executable, "-m", "rig.cli", "up", "profiles/step_mpc.yaml", "--out",
-                                  str(out), "--quiet", "--no-plots", *cmd_out], cwd=REPO_ROOT,
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        try:
-            tree.root.wait(timeout=120)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f"MPC run over {name} did not finish within 120 s")
-        return _run_dir(out)
-
-    runs = {}
-    for name in links:
-        runs[name] = fly(name, name)
-        s = json.loads((runs[name] / "summary.json").read_text())
-        stalls = [e["detail"] for e in s["events"] if e["kind"] == "odometry_stale"]
-        if s["verdict"] == "unstable" and stalls:
-            print(f"{name}: unstable after odometry stalls {stalls}; flown once more")
-            runs[name] = fly(name, f"{name}_after_stall")
-
-    def differences(a: dict, b: dict) -> list[str]:
-        return [d for d in _close(a, b) if not d.startswith(("verdict", "rise"))]
-
-    m = _agree_or_fly_again(runs, fly, differences)
-    print(json.dumps(m, indent=1))
-    # Stable in the measured runs; on this 2-core machine a real-time MPC run can come out
-    # marginal on timing (README, "CI stability test"), so the bar here is "not unstable" and
-    # the metrics agreeing across the three links, not the label.
-    for k in ("zenoh", "udp", "uart"):
-        assert m[k]["verdict"] != "unstable", m
-    for k in ("udp", "uart"):
-        # Rise time is compared relatively (within 40 %): odometry arrives as ODOMETRY at 100 Hz
-        # through one more hop, a delay the MPC's model has no term for. With the thesis's
-        # weights the MPC rose ~25 % slower over MAVLink (2.6 s vs 2.1 s); with the default
-        # tuning it rises alike (measured 1.44 s UDP, 1.47 s UART, 1.53 s Zenoh).
-        assert not differences(m["zenoh"], m[k]), (k, differences(m["zenoh"], m[k]))
-        assert m[k]["rise"] is not None and abs(m[k]["rise"] / m["zenoh"]["rise"] - 1) < 0.4, (k, m)
-        ls = link_summary(load_recording(runs[k] / "run.mcap"))
-        assert ls["setpoints"]["type_masks"].get("3128", 0) > 0 and not ls["saturated"]
