@@ -85,7 +85,8 @@ def test_mjcf_has_no_collisions_and_right_masses() -> None:
         model = mujoco.MjModel.from_xml_string(build_mjcf(HONEYBEE, Payload(kind), 0.001))
         assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
         assert model.opt.timestep == 0.001
-        assert model.nu == 4
+        assert model.nu == 7  # four motors, three body-axis drag actuators
+        assert model.na == 4  # the motors' lag filters: the actual thrusts
         total = HONEYBEE.mass_kg + Payload(kind).total_mass_kg
         assert float(model.body_mass.sum()) == pytest.approx(total, rel=1e-12)
 
@@ -181,9 +182,14 @@ def test_motor_effect_on_body_rates(motor: int, signs: tuple[int, int, int]) -> 
     u = np.full(4, plant.hover_cmd)
     u[motor - 1] += 0.05
     impulse = 0.0  # integral of the extra thrust of `motor` (N s), from the lagged thrust
+    hover_n = plant.hover_cmd * veh.thrust_max_n
+    before = hover_n
     for _ in range(20):
         plant.step(u)
-        impulse += (plant.state().motor_thrust_n[motor - 1] - plant.hover_cmd * veh.thrust_max_n) * plant.physics_dt_s
+        after = plant.state().motor_thrust_n[motor - 1]
+        # trapezoid: the lag is continuous in time (MuJoCo integrates it with the body)
+        impulse += (0.5 * (before + after) - hover_n) * plant.physics_dt_s
+        before = after
     omega = plant.state().omega_frd
     assert tuple(int(np.sign(w)) for w in omega) == signs
     # Magnitudes: roll -y T, pitch x T, yaw k T (2 % tolerance: gyroscopic coupling and the
@@ -194,13 +200,38 @@ def test_motor_effect_on_body_rates(motor: int, signs: tuple[int, int, int]) -> 
 
 
 def test_motor_lag_is_exact_first_order() -> None:
+    # The lag is MuJoCo's actuator filter, T' = (T_cmd - T) / tau, integrated by RK4 with the
+    # body: its step response is 1 - exp(-t / tau) up to RK4's truncation of exp(-dt / tau),
+    # (dt / tau)^5 / 120 = 6.6e-9 per step at tau 15 ms, i.e. 1e-7 after 15 steps (measured
+    # 1.01e-7 of the response); tolerance 2e-7 of the response.
     veh = HONEYBEE
-    plant = Plant(veh, Payload("none"))
-    t0 = plant.hover_cmd * veh.thrust_max_n
-    plant.step([1.0, 0.0, 2.0, -1.0], n=15)  # clipped to [0, 1]
-    f = 1.0 - math.exp(-15 * plant.physics_dt_s / veh.motor_tau_s)
-    expected = t0 + f * (np.array([1.0, 0.0, 1.0, 0.0]) * veh.thrust_max_n - t0)
-    assert np.allclose(plant.state().motor_thrust_n, expected, rtol=1e-12)
+    for n_calls, n in ((1, 15), (15, 1), (5, 3)):  # one nstep call or many: the same physics
+        plant = Plant(veh, Payload("none"))
+        t0 = plant.hover_cmd * veh.thrust_max_n
+        for _ in range(n_calls):
+            plant.step([1.0, 0.0, 2.0, -1.0], n=n)  # clipped to [0, 1]
+        f = 1.0 - math.exp(-15 * plant.physics_dt_s / veh.motor_tau_s)
+        target = np.array([1.0, 0.0, 1.0, 0.0]) * veh.thrust_max_n
+        response = (plant.state().motor_thrust_n - t0) / (target - t0)
+        assert np.allclose(response, f, rtol=2e-7, atol=0)
+
+
+def test_nstep_equals_single_steps() -> None:
+    # step(cmd, n) runs mj_step(nstep=n) in C; n calls of step(cmd, 1) must give the same
+    # trajectory bit for bit (no wind: the held body-axis wind is zero either way).
+    a = Plant(HONEYBEE, Payload("single"))
+    b = Plant(HONEYBEE, Payload("single"))
+    a.reset(swing_n_rad=0.1)
+    b.reset(swing_n_rad=0.1)
+    u = np.full(4, a.hover_cmd) + [0.02, -0.01, 0.0, 0.01]
+    for _ in range(50):
+        a.step(u, n=4)
+        for _ in range(4):
+            b.step(u)
+    sa, sb = a.state(), b.state()
+    assert sa.t_ns == sb.t_ns == 200_000_000
+    for name in ("pos_ned", "vel_ned", "quat", "omega_frd", "acc_ned", "motor_thrust_n"):
+        assert np.array_equal(getattr(sa, name), getattr(sb, name)), name
 
 
 def test_free_fall_acceleration_is_kinematic() -> None:
@@ -348,7 +379,7 @@ def test_state_arrays_do_not_alias() -> None:
     plant.reset(swing_n_rad=0.1)
     s = plant.state()
     buffers = [plant.data.qpos, plant.data.qvel, plant.data.qacc, plant.data.xpos, plant.data.xquat,
-               plant.data.xipos, plant.data.ctrl]
+               plant.data.xipos, plant.data.ctrl, plant.data.act]
     arrays = [s.pos_ned, s.vel_ned, s.quat, s.omega_frd, s.acc_ned, s.payload_pos_ned, s.motor_thrust_n,
               s.payload2_pos_ned]
     for arr in arrays:
@@ -383,8 +414,10 @@ def test_wind_drag_force_sign() -> None:
     plant = Plant(HONEYBEE, Payload("none"))
     plant.data.qvel[0:3] = [1.0, 0.0, 0.0]  # 1 m/s East (MuJoCo ENU)
     plant.step([plant.hover_cmd] * 4)
-    f = plant.aero_force_ned
-    assert f[1] == pytest.approx(-HONEYBEE.drag_coeff[1], rel=1e-9) and abs(f[0]) < 1e-12
+    f = plant.aero_force_ned  # at the current state: the velocity after the step
+    v_e = plant.state().vel_ned[1]
+    assert 0.999 < v_e < 1.0  # the drag slowed it a little
+    assert f[1] == pytest.approx(-HONEYBEE.drag_coeff[1] * v_e, rel=1e-9) and abs(f[0]) < 1e-12
 
 
 def test_payload_drag_damps_a_fixed_pivot_swing() -> None:

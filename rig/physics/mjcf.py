@@ -13,9 +13,13 @@ Model contents
   `frame_joint` = "free" (a freejoint; normal use), "slide" (three world-aligned slides:
   translation only, attitude locked; for tests of the free-floating pendulum) or "fixed"
   (welded to the world at `initial_pos_ned`; for fixed-pivot tests).
-- sites "rotor1".."rotor4" at the PX4 quad-X positions and `motor` actuators "motor1".."motor4"
-  whose control is the rotor thrust in N (0..thrust_max). The gear "0 0 1 0 0 +-k_yaw" adds the
-  yaw reaction torque: FRD yaw + (nose right) for CCW motors 1, 2, which is -z in FLU.
+- sites "rotor1".."rotor4" at the PX4 quad-X positions and actuators "motor1".."motor4"
+  whose control is the commanded rotor thrust in N (0..thrust_max) and whose activation is the
+  actual thrust, lagged by a first-order filter (time constant motor_tau_s) that MuJoCo
+  integrates with the body. The gear "0 0 1 0 0 +-k_yaw" adds the yaw reaction torque: FRD yaw
+  + (nose right) for CCW motors 1, 2, which is -z in FLU.
+- site "com" at the frame CoM and actuators "drag_x/y/z": linear drag along the body axes,
+  force c_i (ctrl_i - v_i) with ctrl = the wind in body axes (see DRAG_AXES).
 - payload: the cable pivot is the frame origin (its CoM). Each link is a body at the pivot
   with two hinges (a universal joint: no twist dof, so a tiny point-mass inertia never makes
   the system stiff) and an inertial point `length` below. Hinge "cableK_f" (axis -y FLU) moves
@@ -44,6 +48,8 @@ _POINT_INERTIA_RATIO = 1e-5
 # and the sign of the yaw reaction torque about FRD z (+ for CCW motors 1, 2).
 ROTOR_XY_FRD: tuple[tuple[float, float], ...] = ((1, 1), (-1, -1), (1, -1), (-1, 1))
 ROTOR_YAW_SIGN_FRD: tuple[int, ...] = (1, 1, -1, -1)
+# Drag actuators after the four motors: ctrl[4:7] is the wind along body FLU x, y, z (m/s).
+DRAG_AXES: tuple[str, ...] = ("drag_x", "drag_y", "drag_z")
 
 
 def _f(x: float) -> str:
@@ -120,9 +126,23 @@ def build_mjcf(
         )
         # FRD z is -FLU z, hence the minus on the yaw gear.
         yaw_gear_flu = -yaw_sign * vehicle.k_yaw_m
+        # The motor lag lives in MuJoCo: act is the rotor thrust, act' = (ctrl - act) / tau.
+        # dyntype "filter", not "filterexact": under RK4, MuJoCo 4.1 advances a filterexact act
+        # with the exact formula on the RK4-averaged slope (3 % short after 3 steps at tau 15 ms,
+        # measured), while RK4 on the plain filter is exact to ~1e-8 per step.
         actuators.append(
-            f'    <motor name="motor{k}" site="rotor{k}" gear="{_vec(0, 0, 1, 0, 0, yaw_gear_flu)}" '
+            f'    <general name="motor{k}" site="rotor{k}" gear="{_vec(0, 0, 1, 0, 0, yaw_gear_flu)}" '
+            f'dyntype="filter" dynprm="{_f(vehicle.motor_tau_s)}" gainprm="1" '
             f'ctrllimited="true" ctrlrange="0 {_f(vehicle.thrust_max_n)}"/>\n'
+        )
+    # Linear body-axis drag in C: a site at the frame CoM and one actuator per FLU axis,
+    # force = c (ctrl - v_axis), ctrl = the wind along that axis (m/s). FRD and FLU diagonals agree.
+    for axis, (name, c) in enumerate(zip(DRAG_AXES, vehicle.drag_coeff)):
+        gear = [0.0] * 6
+        gear[axis] = 1.0
+        actuators.append(
+            f'    <general name="{name}" site="com" gear="{_vec(*gear)}" gainprm="{_f(c)}" '
+            f'biastype="affine" biasprm="0 0 {_f(-c)}"/>\n'
         )
 
     payload_xml = ""
@@ -156,6 +176,7 @@ def build_mjcf(
         f"{arm_geoms}"
         f'      <geom name="hub" type="box" size="{_vec(0.3 * a, 0.2 * a, 0.02)}" rgba="0.8 0.1 0.1 1"/>\n'
         f"{''.join(rotors)}"
+        '      <site name="com" pos="0 0 0" size="0.002"/>\n'
         f"{payload_xml}"
         "    </body>\n"
         "  </worldbody>\n"

@@ -12,14 +12,18 @@ No Zenoh, no clocks, no sleeping: time advances only by `step`. Everything retur
 rig's frames (NED world, FRD body, quaternion w-first, see docs/conventions.md); MuJoCo's
 ENU/FLU never leaves rig/physics/.
 
-Per physics step (dt = physics_dt_s):
-1. motor command clipped to [0, 1], commanded thrust u * thrust_max;
-2. motor lag: first-order filter discretized exactly, T += (1 - exp(-dt / tau)) (T_cmd - T);
-3. wind advanced by dt; linear drag on the frame, F_body = -drag_coeff * (v_body - wind_body),
-   plus any external force (`set_external_force`), applied at the frame CoM (xfrc_applied);
-   with `payload.drag_ns_m` > 0, linear drag on every payload mass, F = -drag (v - wind), at
-   the mass (its velocity from the last step's kinematics: one physics step, 1 ms, late);
-4. mj_step (RK4).
+Physics (dt = physics_dt_s, RK4), all inside MuJoCo (rig/physics/mjcf.py):
+1. motor command clipped to [0, 1], commanded thrust u * thrust_max (the motors' ctrl);
+2. motor lag: the actuators' first-order filter, T' = (T_cmd - T) / tau, integrated by RK4 with
+   the body (continuous time; the thrust in `PlantState` is the filter state);
+3. linear drag on the frame, F_body = -drag_coeff * (v_body - wind_body), by three body-axis
+   actuators evaluated at every RK4 stage; plus any external force (`set_external_force`) at
+   the frame CoM (xfrc_applied).
+`step(cmd, n)` runs the n steps as one `mj_step(nstep=n)` in C, with the wind in body axes set
+once per call (exact without wind, and for n = 1). Two things still need Python on every
+physics step, and then step() loops: gusts (the wind is advanced by dt every step), and
+`payload.drag_ns_m` > 0 (linear drag on every payload mass, F = -drag (v - wind), at the mass,
+its velocity from the last step's kinematics: one physics step, 1 ms, late).
 A MuJoCo warning (NaN/inf/huge qpos, qvel, qacc, bad ctrl, ...) or a non-finite / absurd
 state raises `rig.errors.PhysicsError`. MuJoCo resets its data on such a warning, so the plant
 must be `reset()` before further use.
@@ -38,7 +42,7 @@ import numpy as np
 
 from rig.errors import PhysicsError
 from rig.physics.frames import enu_to_ned, ned_to_enu, quat_mujoco_to_ned
-from rig.physics.mjcf import build_mjcf
+from rig.physics.mjcf import DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
 from rig.physics.wind import Wind
 
@@ -116,13 +120,17 @@ class Plant:
         self._translates = self._frame_joint in ("free", "slide")  # qvel[0:3], qacc[0:3] = world ENU
         self._rotates = self._frame_joint == "free"  # qpos[3:7] quat, qvel[3:6] body FLU rates
 
-        self._alpha = 1.0 - math.exp(-self.physics_dt_s / vehicle.motor_tau_s)
         self._tmax = float(vehicle.thrust_max_n)
         self._drag = np.asarray(vehicle.drag_coeff, dtype=float)  # FRD diagonal == FLU diagonal
         self.hover_cmd = hover_thrust(vehicle, payload)
 
-        # Views into MuJoCo buffers and preallocated scratch (keeps step() allocation-light).
-        self._ctrl = d.ctrl
+        # Views into MuJoCo buffers and preallocated scratch (step() allocates nothing).
+        motors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{k}") for k in range(1, 5)]
+        drags = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in DRAG_AXES]
+        assert motors == [0, 1, 2, 3] and drags == [4, 5, 6], "actuator order (see mjcf.py)"
+        self._ctrl = d.ctrl[0:4]  # commanded thrust, N
+        self._thrust = d.act[0:4]  # actual (lagged) thrust, N: the motors' filter state
+        self._wind_body = d.ctrl[4:7]  # the wind along body FLU x, y, z (the drag actuators)
         self._qpos = d.qpos
         self._qvel = d.qvel
         self._xfrc = d.xfrc_applied[self._frame_id]
@@ -132,16 +140,16 @@ class Plant:
         self._warn = d.warning.number
         self._lin_vel = d.qvel[0:3]  # frame linear velocity (free / slide joint), world ENU
         self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
+        self._xmat = d.xmat[self._frame_id].reshape(3, 3)  # body FLU -> world ENU (after kinematics)
         self._gusty = False  # set by reset(): whether the wind must be advanced every step
-        self._tcmd = np.zeros(4)
-        self._tmp4 = np.zeros(4)
+        self._per_step = False  # set by reset(): gusts or payload drag need Python every step
+        self._cmd = np.zeros(4)
         self._rot9 = np.zeros(9)
         self._rot = self._rot9.reshape(3, 3)
         self._v3 = np.zeros(3)
         self._f3 = np.zeros(3)
         self._wind_enu = np.zeros(3)
         self._ext_enu = np.zeros(3)
-        self._aero_enu = np.zeros(3)
         self._vel6 = np.zeros(6)
         self._k = 0
         self.reset()
@@ -175,11 +183,12 @@ class Plant:
         mujoco.mj_resetData(m, d)  # qpos0 = XML pose (initial position, level, nose North)
         self._k = 0
         self._ctrl[:] = self.hover_cmd * self._tmax
-        self._tcmd[:] = self._ctrl
+        self._thrust[:] = self._ctrl
         self._ext_enu[:] = 0.0
-        self._aero_enu[:] = 0.0
+        self._xfrc[:] = 0.0
         self._wind_enu[:] = 0.0
         self._gusty = self.wind is not None and self.wind.has_gusts
+        self._per_step = self._gusty or bool(self._drag_links)
         if self.wind is not None:
             self.wind.reset()
             w = self.wind.current()
@@ -194,6 +203,7 @@ class Plant:
                 )
         elif swing_n_rad or swing_e_rad:
             raise ValueError("plant: initial swing given but the payload kind is 'none'")
+        self._set_wind_body()
         mujoco.mj_forward(m, d)
 
     def _set_link_angles(self, link: int, swing_n: float, swing_e: float) -> None:
@@ -218,77 +228,87 @@ class Plant:
         if not np.all(np.isfinite(f)):
             raise PhysicsError(f"physics: non-finite external force {f.tolist()} at t={self.t_s:.3f} s")
         self._ext_enu[:] = ned_to_enu(f)
+        self._xfrc[0:3] = self._ext_enu
 
     @property
     def aero_force_ned(self) -> np.ndarray:
-        """Drag/wind force (N, NED) on the frame at the last step() or state(); fresh array."""
-        return enu_to_ned(self._aero_enu)
+        """Drag/wind force (N, NED) on the frame at the current state; fresh array.
+
+        The drag actuators' force, c_i (wind_i - v_i) along the body axes, rotated to the world.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        f_body = d.actuator_force[4:7]
+        return enu_to_ned(self._xmat @ f_body)
 
     # ------------------------------------------------------------------ stepping
     def step(self, motor_cmd: np.ndarray | list[float] | tuple[float, ...], n: int = 1) -> None:
-        """Advance `n` physics steps holding `motor_cmd` (4 values in [0, 1], PX4 order)."""
-        cmd = np.asarray(motor_cmd, dtype=float)
-        if cmd.shape != (4,):
-            raise PhysicsError(f"physics: motor command must have 4 values, got shape {cmd.shape}")
+        """Advance `n` physics steps holding `motor_cmd` (4 values in [0, 1], PX4 order).
+
+        One `mj_step(nstep=n)` in C unless gusts or payload drag need Python every step."""
+        cmd = self._cmd
+        try:
+            cmd[:] = motor_cmd
+        except ValueError:
+            shape = np.shape(motor_cmd)
+            raise PhysicsError(f"physics: motor command must have 4 values, got shape {shape}") from None
         if not math.isfinite(cmd.sum()):  # NaN and inf propagate into the sum (cheaper than isfinite)
             raise PhysicsError(f"physics: non-finite motor command {cmd.tolist()} at t={self.t_s:.3f} s")
-        np.minimum(cmd, 1.0, out=self._tcmd)  # clip to [0, 1] (np.clip is slow on tiny arrays)
-        np.maximum(self._tcmd, 0.0, out=self._tcmd)
-        self._tcmd *= self._tmax
+        ctrl = self._ctrl
+        np.minimum(cmd, 1.0, out=ctrl)  # clip to [0, 1] (np.clip is slow on tiny arrays)
+        np.maximum(ctrl, 0.0, out=ctrl)
+        ctrl *= self._tmax
         m, d = self.model, self.data
-        ctrl, tmp, tcmd, alpha = self._ctrl, self._tmp4, self._tcmd, self._alpha
-        warn = self._warn
-        for _ in range(n):
-            np.subtract(tcmd, ctrl, out=tmp)
-            tmp *= alpha
-            ctrl += tmp
-            self._apply_forces(True)
-            mujoco.mj_step(m, d)
-            self._k += 1
-            if warn.any():
-                self._raise_warning()
+        k0 = self._k
+        if self._per_step:
+            for _ in range(n):
+                self._per_step_forces(advance_wind=True)
+                mujoco.mj_step(m, d)
+                self._k += 1
+                if self._warn.any():
+                    self._raise_warning(self._k - 1, 1)
+        else:
+            if self._rotates and self.wind is not None:
+                self._set_wind_body()  # the attitude moved since the last call
+            mujoco.mj_step(m, d, n)
+            self._k += n
+            if self._warn.any():
+                self._raise_warning(k0, n)
         self._check_state()
 
-    def _apply_forces(self, advance_wind: bool) -> None:
-        """Drag against the air (wind) plus the external force, at the frame CoM, world ENU."""
-        aero = self._aero_enu
-        if advance_wind and self._gusty:  # a steady wind is set once, in reset()
-            w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
-            self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
-        if self._translates:
-            np.subtract(self._lin_vel, self._wind_enu, out=self._v3)
-        else:
-            np.negative(self._wind_enu, out=self._v3)
+    def _set_wind_body(self) -> None:
+        """The drag actuators' ctrl: the wind along the body FLU axes at the current attitude."""
         if self._rotates:
-            # F_world = -R diag(c) R^T (v - w): drag is diagonal in the body frame.
             mujoco.mju_quat2Mat(self._rot9, self._quat_enu)
-            np.dot(self._v3, self._rot, out=self._f3)  # R^T v
-            self._f3 *= self._drag
-            np.dot(self._rot, self._f3, out=aero)
-            np.negative(aero, out=aero)
+            np.dot(self._wind_enu, self._rot, out=self._wind_body)  # R^T w
         else:
             # Frame level, nose North: body FLU x = North (ENU y), y = West (-ENU x), z = Up.
-            v = self._v3
-            c = self._drag
-            aero[0] = -c[1] * v[0]
-            aero[1] = -c[0] * v[1]
-            aero[2] = -c[2] * v[2]
-        np.add(aero, self._ext_enu, out=self._xfrc[0:3])
+            w = self._wind_enu
+            self._wind_body[0], self._wind_body[1], self._wind_body[2] = w[1], -w[0], w[2]
+
+    def _per_step_forces(self, advance_wind: bool) -> None:
+        """Gusts: advance the wind by dt. Payload drag: F = -drag (v - wind) on every mass."""
+        if advance_wind and self._gusty:
+            w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
+            self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
+        self._set_wind_body()
         for body_id, xfrc in self._drag_links:
             # Linear velocity of the link's CoM (the point mass), world ENU.
             mujoco.mj_objectVelocity(self.model, self.data, _BODY, body_id, self._vel6, 0)
             np.subtract(self._vel6[3:6], self._wind_enu, out=self._v3)
             np.multiply(self._v3, -self._pl_drag, out=xfrc[0:3])
 
-    def _raise_warning(self) -> None:
+    def _raise_warning(self, k0: int, n: int) -> None:
         names = []
         for i, count in enumerate(self._warn):
             if count:
                 info = self.data.warning[i].lastinfo
                 names.append(f"{mujoco.mjtWarning(i).name} (index {info})")
-        t = (self._k - 1) * self._dt_ns * 1e-9
+        t = k0 * self._dt_ns * 1e-9
+        within = f" (within the {n} steps from there)" if n > 1 else ""
         raise PhysicsError(
-            f"physics: MuJoCo warning {', '.join(names)} at t={t:.3f} s; the state was reset, call reset()"
+            f"physics: MuJoCo warning {', '.join(names)} at t={t:.3f} s{within}; the state was reset, "
+            f"call reset()"
         )
 
     def _check_state(self) -> None:
@@ -302,27 +322,34 @@ class Plant:
     def state(self) -> PlantState:
         """Ground-truth state now (fresh arrays, NED/FRD).
 
-        Recomputes the drag for the current velocity (same wind sample as the last step) and
-        runs mj_forward, so positions, velocities and the acceleration are consistent with the
-        current qpos/qvel and motor thrust. This does not change the trajectory: step()
-        rewrites the applied force before every mj_step.
+        Runs mj_forward (with the payload drag, if any, for the current velocity and the wind
+        of the last step), so positions, velocities, the acceleration and the drag are
+        consistent with the current qpos/qvel and motor thrust. This does not change the
+        trajectory: step() rewrites every Python-applied force before it steps.
         """
         m, d = self.model, self.data
-        self._apply_forces(False)
+        if self._per_step:
+            self._per_step_forces(advance_wind=False)
+        elif self._rotates and self.wind is not None:
+            self._set_wind_body()
         mujoco.mj_forward(m, d)
+        # Scalars through a few tolist() calls: cheaper than many tiny numpy operations.
         fid = self._frame_id
-        pivot_enu = d.xpos[fid]
-        pos = enu_to_ned(pivot_enu)
+        pe, pn, pu = d.xpos[fid].tolist()
+        pos = np.array((pn, pe, -pu))
         quat = quat_mujoco_to_ned(d.xquat[fid])
+        ve = vn = vu = 0.0
         if self._translates:
-            vel = enu_to_ned(d.qvel[0:3])
-            acc = enu_to_ned(d.qacc[0:3])
+            ve, vn, vu = self._lin_vel.tolist()
+            ae, an, au = d.qacc[0:3].tolist()
+            vel = np.array((vn, ve, -vu))
+            acc = np.array((an, ae, -au))
         else:
             vel = np.zeros(3)
             acc = np.zeros(3)
         if self._rotates:
-            w = d.qvel[3:6]
-            omega = np.array((w[0], -w[1], -w[2]))  # FLU -> FRD
+            wx, wy, wz = d.qvel[3:6].tolist()
+            omega = np.array((wx, -wy, -wz))  # FLU -> FRD
         else:
             omega = np.zeros(3)
 
@@ -330,15 +357,17 @@ class Plant:
         payload2 = None
         if self._link_ids:
             p1 = self._link_ids[0]
-            payload_pos = enu_to_ned(d.xipos[p1])
-            dn, de, dd = payload_pos - pos
+            le, ln, lu = d.xipos[p1].tolist()
+            payload_pos = np.array((ln, le, -lu))
+            dn, de, dd = ln - pn, le - pe, pu - lu
             # Velocity of the mass (body CoM) in world orientation: [ang(3), lin(3)].
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, p1, self._vel6, 0)
-            vn, ve, vd = enu_to_ned(self._vel6[3:6]) - vel
+            mujoco.mj_objectVelocity(m, d, _BODY, p1, self._vel6, 0)
+            _, _, _, me, mn, mu = self._vel6.tolist()
+            rn, re, rd = mn - vn, me - ve, vu - mu  # the mass's velocity relative to the pivot, NED
             swing_n = math.atan2(dn, dd)
             swing_e = math.atan2(de, dd)
-            rate_n = (dd * vn - dn * vd) / (dn * dn + dd * dd)
-            rate_e = (dd * ve - de * vd) / (de * de + dd * dd)
+            rate_n = (dd * rn - dn * rd) / (dn * dn + dd * dd)
+            rate_e = (dd * re - de * rd) / (de * de + dd * dd)
             if len(self._link_ids) == 2:
                 payload2 = enu_to_ned(d.xipos[self._link_ids[1]])
         else:
@@ -356,6 +385,6 @@ class Plant:
             swing_rate_n=rate_n,
             swing_rate_e=rate_e,
             payload_pos_ned=payload_pos,
-            motor_thrust_n=np.array(self._ctrl, dtype=float),
+            motor_thrust_n=self._thrust.copy(),
             payload2_pos_ned=payload2,
         )
