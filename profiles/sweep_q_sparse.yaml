@@ -5,7 +5,7 @@
 name: sweep_q_sparse
 base: step_mpc.yaml
 mode: realtime
-set: [duration_s=20, nodes.companion.mpc.formulation=sparse, nodes.companion.mpc.solve_time_frac=0.9]
+set: [duration_s=20, nodes.companion.mpc.formulation=sparse, nodes.companion.mpc.solver=osqp, nodes.companion.mpc.solve_time_frac=0.9]
 grid:
   nodes.companion.mpc.q: [10, 20, 30, 40, 50, 60, 70]
 figures: [cpu_vs_q, ram_vs_q, solve_vs_q, stability_map]

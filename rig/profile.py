@@ -114,6 +114,9 @@ class MpcCfg:
     q: int = _f(50, "delay-embedding depth of the model (when the model is built here)", ge=1, le=200)
     method: Literal["dmdc", "havokc"] = _f("dmdc", "identification method (when built here)")
     formulation: Literal["condensed", "sparse"] = _f("condensed", "QP formulation")
+    solver: Literal["daqp", "osqp"] = _f(
+        "daqp", "QP solver: daqp (exact dual active set; the condensed formulation only) or osqp "
+        "(ADMM; either formulation, the sparse one needs it)")
     horizon_s: float = _f(8.0, "prediction horizon, s", gt=0, le=60)
     control_horizon_s: float = _f(4.0, "control horizon, s", gt=0, le=60)
     w_velocity: float = _f(3.75, "velocity error weight (the thesis: 1.5; see profiles/step_mpc.yaml)",
@@ -411,6 +414,9 @@ def _check_cross_fields(p: Profile) -> None:
     mpc = p.nodes.companion.mpc
     if mpc.control_horizon_s > mpc.horizon_s:
         raise ProfileError("nodes.companion.mpc.control_horizon_s: must not exceed horizon_s")
+    if mpc.solver == "daqp" and mpc.formulation != "condensed":
+        raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
+                           "set solver: osqp for formulation: sparse")
     emu = p.nodes.companion.emulation
     if emu.isolate and not emu.cpu_affinity:
         raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")

@@ -140,7 +140,7 @@ def test_condensed_and_sparse_give_the_same_first_input(r: float, seed: int) -> 
     kw = dict(eps_abs=1e-5, eps_rel=1e-5, solve_time_limit_frac=0.0, max_iter=200_000,
               horizon_s=0.99, control_horizon_s=0.51)
     cc = MpcController(m, MpcConfig(formulation="condensed", **kw))
-    cs = MpcController(m, MpcConfig(formulation="sparse", **kw))
+    cs = MpcController(m, MpcConfig(formulation="sparse", solver="osqp", **kw))
     assert cs.qp.n_var == 33 * 6 + 17  # states x_1..x_Np and inputs u_0..u_{Nc-1}
     x0, d, u_prev = random_problem(cc, seed=seed)
     u_ss = cc.steady_input(d, r)
@@ -304,8 +304,9 @@ def test_velocity_only_disturbance_leaves_offset_that_outputs_model_removes(fitt
 
 # ---------------------------------------------------------------------------------- robustness
 
-def test_fallback_applies_shifted_plan_and_counts(fitted: DelayModelT) -> None:
-    c = MpcController(fitted, MpcConfig())
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_fallback_applies_shifted_plan_and_counts(fitted: DelayModelT, solver: str) -> None:
+    c = MpcController(fitted, MpcConfig(solver=solver))  # type: ignore[arg-type]
     p = Plant()
     for k in range(20):  # a few good ticks build a plan
         out = c.update(k, p.y(), 3.0)
@@ -313,7 +314,7 @@ def test_fallback_applies_shifted_plan_and_counts(fitted: DelayModelT) -> None:
     assert c.stats.fallbacks == 0
     plan = c.plan
     assert plan is not None
-    c.update_solver_settings(max_iter=1)  # OSQP cannot finish any more
+    c.update_solver_settings(max_iter=1)  # the solver cannot finish any more
     outs = []
     for k in range(20, 25):
         outs.append(c.update(k, p.y(), 3.0))
@@ -324,9 +325,12 @@ def test_fallback_applies_shifted_plan_and_counts(fitted: DelayModelT) -> None:
         assert abs(o.u) <= c.config.u_max
     assert c.stats.fallbacks == 5
     assert c.stats.status_counts["max_iter"] == 5
-    # a time limit OSQP cannot meet: time_limit status, fallback, never a stall
+    # A time limit the solver cannot meet: time_limit status, fallback, never a stall. The
+    # reference jumps from +3 to -100 m/s so that every bound flips: DAQP needs > 100
+    # active-set iterations (it checks its clock every few dozen; a 1-iteration warm solve
+    # would end before the first check), OSQP checks between iterations.
     c.update_solver_settings(max_iter=4000, time_limit=1e-9)
-    o = c.update(25, p.y(), 3.0)
+    o = c.update(25, p.y(), -100.0)
     assert o.used_fallback and o.status == "time_limit" and not o.deadline_met
     assert o.u == pytest.approx(float(plan[6, 0]), abs=1e-12)
     assert c.stats.fallbacks == 6 and c.stats.deadline_misses >= 1

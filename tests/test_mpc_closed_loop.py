@@ -30,9 +30,12 @@ import pytest
 
 from rig.analysis.extract import trace_from_recording
 from rig.analysis.verdict import Verdict, verdict
+from rig.control.mpc import MpcController
+from rig.control.mpc_companion import mpc_config
 from rig.fly import fly
 from rig.profile import load_profile
 from rig.record import load_recording
+from rig.sysid.model import LinearModel
 from rig.sysid.workflow import identify
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,9 +44,16 @@ SEEDS = (1, 2)
 
 
 @pytest.fixture(scope="session")
-def model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def training_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("mpc_training")
+    return fly(load_profile(PROFILES / "train_pid.yaml"), d / "train", "lockstep", analyze=False,
+               compute_delay=False).mcap
+
+
+@pytest.fixture(scope="session")
+def model_file(training_recording: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("mpc_closed_loop")
-    rec = fly(load_profile(PROFILES / "train_pid.yaml"), d / "train", "lockstep", analyze=False, compute_delay=False).mcap
+    rec = training_recording
     out = d / "model.npz"
     identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=out, plot=False)
     return out
@@ -108,3 +118,52 @@ def test_thesis_weights_damp_the_swing_but_rise_slower(flights: dict, model_file
     assert thesis.swing.rms_deg <= 0.40 * pid.swing.rms_deg
     assert thesis.step.rise_time_s > 1.2 * tuned.step.rise_time_s, (thesis.step.rise_time_s,
                                                                     tuned.step.rise_time_s)
+
+
+def test_daqp_and_osqp_give_the_same_first_input_on_recorded_qps(training_recording: Path,
+                                                                  model_file: Path) -> None:
+    """The condensed QPs of the rig's MPC (step_mpc's config, the identified q = 50 model) on
+    the recorded training flight's measurements, solved by DAQP and by OSQP: the same first
+    input. Both controllers are fed the recorded applied acceleration, so their estimator
+    states, hence their QPs, are identical tick by tick. References: measured v + 0.5 m/s (no
+    bound active) for 150 ticks, then v -+ 30 m/s alternating every 25 ticks (the +-5 m/s^2
+    bound active on ~120 of the 133 inputs).
+    Tolerance 1e-5 m/s^2 on u_0: DAQP is exact (active set), OSQP stops on residuals, so the
+    differences are OSQP's and scale with its eps: measured max 7e-7 / 3.9e-5 (without / with
+    active bounds) at eps 1e-6, 8e-9 / 3.7e-6 at eps 1e-7 (used here, no time limit so the
+    machine's load cannot cut a solve short), 5e-4 at the rig's eps 1e-4."""
+    rec = load_recording(training_recording, topics=["fc/odometry", "fc/acc_setpoint"])
+    odo, acc = rec.topics["fc/odometry"], rec.topics["fc/acc_setpoint"]
+    t_odo = np.array([m.stamp_ns for m in odo])
+    t_acc = np.array([m.stamp_ns for m in acc])
+    model = LinearModel.load(model_file)
+    prof = load_profile(PROFILES / "step_mpc.yaml")
+    ctrl = {}
+    for solver in ("daqp", "osqp"):
+        cfg = dataclasses.replace(mpc_config(prof), solver=solver, solve_time_limit_frac=0.0,
+                                  eps_abs=1e-7, eps_rel=1e-7, max_iter=100_000)
+        ctrl[solver] = MpcController(model, cfg)
+    u_max = ctrl["daqp"].config.u_max
+    n_free, n_sat = 150, 150
+    du = np.empty(n_free + n_sat)
+    active = np.empty(n_free + n_sat, dtype=int)
+    for k in range(n_free + n_sat):
+        t = 10_000_000_000 + k * 30_000_000  # from 10 s into the flight, every Ts
+        o = odo[np.searchsorted(t_odo, t, side="right") - 1]
+        u_applied = acc[np.searchsorted(t_acc, t, side="right") - 1].acceleration[0]
+        v = o.velocity[0]
+        r = v + 0.5 if k < n_free else v + (30.0 if (k // 25) % 2 else -30.0)
+        out = {s: c.update(t, [v, o.swing_n], r, u_applied=u_applied) for s, c in ctrl.items()}
+        for s, res in out.items():
+            assert res.status == "solved" and not res.used_fallback, (s, k, res.status)
+        du[k] = abs(out["daqp"].u - out["osqp"].u)
+        plan = ctrl["daqp"].plan
+        assert plan is not None
+        active[k] = int(np.sum(np.abs(np.abs(plan) - u_max) < 1e-9))
+    assert active[:n_free].max() == 0  # unconstrained optimum inside the box
+    assert active[n_free:].min() >= 10  # bounds active on every saturated tick
+    assert du[:n_free].max() < 1e-5, du[:n_free].max()
+    assert du[n_free:].max() < 1e-5, du[n_free:].max()
+    # the same work reported the same way: iterations and status in the stats of both
+    for c in ctrl.values():
+        assert c.stats.solves == n_free + n_sat and c.stats.iterations_total > 0

@@ -57,9 +57,15 @@ Kalman estimator (``estimator="kalman"``, rig/control/observer.py): instead of t
     offset-free. ``dist_std`` sets the bias estimator's speed: 0.003 m/s^2 per step
     (~0.02 m/s^2 per s) is stable on the rig; 0.03 made the loop oscillate at ~1.4 Hz.
 
-Deadline discipline: OSQP ``time_limit = solve_time_limit_frac * Ts``. If a solve does not end
-"solved" / "solved inaccurate", the previous plan shifted by one step is applied (fallback,
-counted in ``stats.fallbacks``); the returned input is always clipped to ``[-u_max, u_max]``.
+Solver (``MpcConfig.solver``): "daqp" (default; the condensed QP only) or "osqp" (either
+formulation; the sparse one needs it). Both sit behind rig/control/qp_solvers.py, keep one
+workspace for the whole run and report status, iterations and times the same way.
+
+Deadline discipline: the solver's ``time_limit = solve_time_limit_frac * Ts``. If a solve does
+not end "solved" / "solved inaccurate" (time limit, iteration limit, ...), the previous plan
+shifted by one step is applied (fallback, counted in ``stats.fallbacks``); the returned input
+is always clipped to ``[-u_max, u_max]``. DAQP checks its time limit every few dozen
+iterations, so a short solve is never cut off; it is exact when it ends (no eps).
 OSQP 1.x quirks handled or to know: it counts the setup time against the *first* solve's
 ``time_limit`` (so a throw-away solve without a limit runs right after ``setup``); it checks
 the limit between iterations, so one long step (an adaptive-rho refactorisation: tens of ms in
@@ -77,6 +83,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from rig.control.mpc_qp import CondensedQp, QpProblem, QpResult, SparseQp
+from rig.control.qp_solvers import SOLVERS
 from rig.control.observer import DelayKalman, ObserverError
 from rig.errors import RigError
 
@@ -121,7 +128,8 @@ class MpcConfig:
     w_input_rate: float = 10.0
     u_max: float = 5.0  # MPC_ACC_HOR_MAX, m/s^2, on the absolute input u + u_mean
     formulation: Literal["condensed", "sparse"] = "condensed"
-    solve_time_limit_frac: float = 0.5  # OSQP time_limit = frac * Ts (<= 0: no limit)
+    solver: Literal["daqp", "osqp"] = "daqp"  # daqp: condensed only
+    solve_time_limit_frac: float = 0.5  # solver time_limit = frac * Ts (<= 0: no limit)
     warm_start: bool = True
     offset_free: bool = True
     disturbance_gain: float = 0.1  # L in d_k = d_{k-1} + L e_k
@@ -130,9 +138,9 @@ class MpcConfig:
     meas_std: tuple[float, ...] = (0.01, 0.002)  # kalman: sensor noise std per output (y units)
     proc_std: tuple[float, ...] = (0.002, 0.001)  # kalman: model one-step error std per output
     dist_std: float = 0.01  # kalman: per-step random-walk std of d (input units for "input")
-    eps_abs: float = 1e-4
-    eps_rel: float = 1e-4
-    max_iter: int = 4000
+    eps_abs: float = 1e-4  # OSQP
+    eps_rel: float = 1e-4  # OSQP
+    max_iter: int = 4000  # OSQP max_iter, DAQP iter_limit
     polishing: bool = False
     check_termination: int = 10  # OSQP: check convergence every this many iterations
     adaptive_rho: bool = True  # OSQP: re-tune rho (and refactorise) during a solve
@@ -151,6 +159,15 @@ class MpcConfig:
             "check_termination": int(self.check_termination),
             "adaptive_rho": bool(self.adaptive_rho),
         }
+        if self.solve_time_limit_frac > 0:
+            s["time_limit"] = float(self.solve_time_limit_frac * self.ts_s)
+        return s
+
+    def solver_settings(self) -> dict:
+        """The settings for ``self.solver`` (DAQP: time limit, iteration limit, warm start)."""
+        if self.solver == "osqp":
+            return self.osqp_settings()
+        s: dict = {"max_iter": int(self.max_iter), "warm_starting": bool(self.warm_start)}
         if self.solve_time_limit_frac > 0:
             s["time_limit"] = float(self.solve_time_limit_frac * self.ts_s)
         return s
@@ -321,13 +338,13 @@ class MpcController:
             n_pred=self.n_pred, n_ctrl=self.n_ctrl, u_lo=self.u_lo, u_hi=self.u_hi,
         )
         t0 = time.perf_counter()
-        settings = cfg.osqp_settings()
+        settings = cfg.solver_settings()
         limit = settings.get("time_limit", math.inf)
         if solve_time is not None:
             settings.pop("time_limit", None)  # deterministic: the model applies the limit
         self.qp: CondensedQp | SparseQp
         if cfg.formulation == "condensed":
-            self.qp = CondensedQp(self.problem, settings)
+            self.qp = CondensedQp(self.problem, settings, solver=cfg.solver)
         else:
             self.qp = SparseQp(self.problem, settings)
         self.setup_s = time.perf_counter() - t0
@@ -342,6 +359,12 @@ class MpcController:
         if cfg.formulation not in ("condensed", "sparse"):
             raise MpcConfigError(
                 f"MpcConfig.formulation: {cfg.formulation!r} is not 'condensed' or 'sparse'")
+        if cfg.solver not in SOLVERS:
+            raise MpcConfigError(f"MpcConfig.solver: {cfg.solver!r} is not 'daqp' or 'osqp'")
+        if cfg.solver == "daqp" and cfg.formulation != "condensed":
+            raise MpcConfigError(
+                "MpcConfig.solver: 'daqp' solves the condensed formulation only; the sparse one "
+                "needs solver='osqp'")
         for name in ("w_velocity", "w_swing_rate", "w_swing", "w_input", "w_input_rate"):
             w = getattr(cfg, name)
             if not (math.isfinite(w) and w >= 0):
@@ -389,12 +412,12 @@ class MpcController:
             raise MpcConfigError("MpcConfig.velocity_index/swing_index: must differ")
 
     def update_solver_settings(self, **settings: Any) -> None:
-        """Change OSQP settings in place (e.g. ``time_limit`` in s, ``max_iter``), without a
-        new setup; ``time_limit`` also moves the deadline used for ``deadline_met``."""
+        """Change solver settings in place (``time_limit`` in s, <= 0: none; ``max_iter``;
+        OSQP: any of its settings), without a new setup; ``time_limit`` also moves the
+        deadline used for ``deadline_met``."""
         if "time_limit" in settings:
             tl = float(settings["time_limit"])
             self.time_limit_s = tl if tl > 0 else math.inf
-            settings["time_limit"] = tl if tl > 0 else 1e10  # OSQP's "no limit"
         self.qp.solver.update_settings(**settings)
 
     # ------------------------------------------------------------------ state

@@ -10,20 +10,26 @@ moves (move blocking: ``u_i = u_{Nc-1}`` for ``i >= Nc``):
 
 ``Cz`` holds the weighted cost outputs (rows already multiplied by their weight), ``z_ref`` the
 weighted reference (``z_ref = zv * r + zc``: velocity reference ``r`` plus a constant part).
-OSQP minimises ``1/2 U' P U + q' U``; with ``P`` and ``q`` as built here ``J = 2 * obj + c0``.
+The solvers minimise ``1/2 U' P U + q' U``; with ``P`` and ``q`` as built here
+``J = 2 * obj + c0``.
 
-Per tick only vectors change: ``q`` (through ``x0, d, r, u_ss, u_prev``) and, for the sparse
-form, the equality bounds carrying ``x0`` and ``d``. Nothing here imports zenoh or sleeps.
+Solvers (rig/control/qp_solvers.py): the condensed QP is solved by DAQP (default; exact, dual
+active set) or OSQP; the sparse QP by OSQP only (DAQP is a dense solver: it would factor the
+whole (Np*n + Nc*nu)-square Hessian). Per tick only vectors change: ``q`` (through ``x0, d,
+r, u_ss, u_prev``) and, for the sparse form, the equality bounds carrying ``x0`` and ``d``.
+Nothing here imports zenoh or sleeps.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
-import osqp
 import scipy.sparse as sp
+
+from rig.control.qp_solvers import DaqpSolver, OsqpSolver, SolverRun
 
 __all__ = [
     "QpProblem",
@@ -59,13 +65,14 @@ class QpResult:
     """One QP solve. ``U`` is the (Nc, nu) input plan in model coordinates (None if no x)."""
 
     U: np.ndarray | None
-    status: str  # OSQP's status string, e.g. "solved", "solved inaccurate", "run time limit reached"
-    status_val: int
+    status: str  # OSQP's status string ("solved", "run time limit reached", ...) or DAQP's
+    status_val: int  # the solver's own status code (DAQP: its exit flag)
     iterations: int
     objective: float  # the cost J (weights squared), including the constant part
     solve_wall_s: float
     solve_cpu_s: float
-    osqp_solve_time_s: float
+    solver_time_s: float  # the solver's own solve time
+    solver: str = "osqp"  # "daqp" or "osqp"
 
 
 def blocking_matrix(n_pred: int, n_ctrl: int) -> np.ndarray:
@@ -112,77 +119,23 @@ def prediction_matrices(
     return Psi, Gamma, Gd
 
 
-def _osqp_status(res: object) -> tuple[str, int]:
-    info = res.info  # type: ignore[attr-defined]
-    return str(info.status), int(info.status_val)
+def _result(run: SolverRun, solver: str, c0: float) -> QpResult:
+    obj = run.obj
+    return QpResult(U=None, status=run.status, status_val=run.status_val, iterations=run.iterations,
+                    objective=2.0 * obj + c0 if math.isfinite(obj) else float("nan"),
+                    solve_wall_s=run.wall_s, solve_cpu_s=run.cpu_s,
+                    solver_time_s=run.solver_time_s, solver=solver)
 
 
-class _OsqpQp:
-    """Shared OSQP plumbing: setup once, per tick update vectors, warm start and solve."""
-
-    n_var: int
-
-    def _setup(
-        self, P: sp.csc_matrix, q: np.ndarray, Acon: sp.csc_matrix, l: np.ndarray, u: np.ndarray,
-        settings: dict,
-    ) -> None:
-        self.settings = dict(settings)
-        self.time_limit_s = float(self.settings.get("time_limit", 0.0))
-        self.solver = osqp.OSQP()
-        t0 = time.perf_counter()
-        # OSQP counts the setup time against time_limit on the first solve; set up without a
-        # limit, run one throw-away solve, then install the limit (see _warm_up).
-        s = dict(self.settings)
-        s["time_limit"] = 1e10
-        self.solver.setup(P, q, Acon, l, u, **s)
-        self.setup_s = time.perf_counter() - t0
-        self._warm_up()
-
-    def _warm_up(self) -> None:
-        t0 = time.perf_counter()
-        self.solver.solve(raise_error=False)
-        self.warmup_s = time.perf_counter() - t0
-        if self.time_limit_s > 0:
-            self.solver.update_settings(time_limit=self.time_limit_s)
-
-    def _solve(self, q: np.ndarray, l: np.ndarray | None, u: np.ndarray | None,
-               x_warm: np.ndarray | None, c0: float) -> tuple[np.ndarray | None, QpResult]:
-        kw: dict = {"q": q}
-        if l is not None:
-            kw["l"] = l
-            kw["u"] = u
-        self.solver.update(**kw)
-        if x_warm is not None:
-            self.solver.warm_start(x=x_warm)
-        w0 = time.perf_counter()
-        c0t = time.thread_time()
-        res = self.solver.solve(raise_error=False)
-        cpu = time.thread_time() - c0t
-        wall = time.perf_counter() - w0
-        status, status_val = _osqp_status(res)
-        x = res.x
-        ok = x is not None and np.all(np.isfinite(x)) and x.size == self.n_var
-        obj = float(res.info.obj_val)
-        return (np.asarray(x, dtype=float).copy() if ok else None), QpResult(
-            U=None,
-            status=status,
-            status_val=status_val,
-            iterations=int(res.info.iter),
-            objective=2.0 * obj + c0 if np.isfinite(obj) else float("nan"),
-            solve_wall_s=wall,
-            solve_cpu_s=cpu,
-            osqp_solve_time_s=float(res.info.solve_time),
-        )
-
-
-class CondensedQp(_OsqpQp):
+class CondensedQp:
     """Inputs-only QP: ``Nc*nu`` variables, dense ``P``, box constraints (``A = I``).
 
     ``q = F x0 + Fd d + fr r + fc + Fus u_ss + Fup u_prev`` with every matrix precomputed, so a
     tick costs one (Nc*nu, n) matrix-vector product plus a few vector operations.
+    ``solver``: "daqp" (a persistent DAQP model) or "osqp".
     """
 
-    def __init__(self, prob: QpProblem, settings: dict) -> None:
+    def __init__(self, prob: QpProblem, settings: dict, solver: str = "daqp") -> None:
         t0 = time.perf_counter()
         Np, Nc = prob.n_pred, prob.n_ctrl
         nu = prob.B.shape[1]
@@ -219,9 +172,17 @@ class CondensedQp(_OsqpQp):
         self.lo = np.tile(prob.u_lo, Nc)
         self.hi = np.tile(prob.u_hi, Nc)
         self.build_s = time.perf_counter() - t0
-        P = sp.csc_matrix(np.triu(self.H))
         q0 = self.fc.copy()
-        self._setup(P, q0, sp.identity(self.n_var, format="csc"), self.lo, self.hi, settings)
+        self.solver_name = solver
+        self.solver: DaqpSolver | OsqpSolver
+        if solver == "daqp":
+            self.solver = DaqpSolver(self.H, q0, self.lo, self.hi, settings)
+        elif solver == "osqp":
+            P = sp.csc_matrix(np.triu(self.H))
+            self.solver = OsqpSolver(P, q0, sp.identity(self.n_var, format="csc"), self.lo,
+                                     self.hi, settings)
+        else:
+            raise ValueError(f"CondensedQp: solver {solver!r} is not 'daqp' or 'osqp'")
 
     def linear_term(self, x0: np.ndarray, d: np.ndarray, r: float, u_ss: np.ndarray,
                     u_prev: np.ndarray) -> np.ndarray:
@@ -238,9 +199,10 @@ class CondensedQp(_OsqpQp):
         q = self.linear_term(x0, d, r, u_ss, u_prev)
         c0 = self.constant_term(x0, d, r, u_ss, u_prev)
         xw = None if U_warm is None else np.asarray(U_warm, dtype=float).reshape(-1)
-        x, res = self._solve(q, None, None, xw, c0)
-        if x is not None:
-            res.U = x.reshape(-1, self.nu)
+        run = self.solver.solve(q, x_warm=xw)
+        res = _result(run, self.solver_name, c0)
+        if run.x is not None:
+            res.U = run.x.reshape(-1, self.nu)
         return res
 
     def unconstrained(self, x0: np.ndarray, d: np.ndarray, r: float, u_ss: np.ndarray,
@@ -250,11 +212,13 @@ class CondensedQp(_OsqpQp):
         return np.linalg.solve(self.H, -q).reshape(-1, self.nu)
 
 
-class SparseQp(_OsqpQp):
+class SparseQp:
     """States + inputs QP: variables ``[x_1..x_Np, U]`` (``Np*n + Nc*nu``), dynamics as equality
     constraints ``x_{i+1} - A x_i - B u_i = E d`` (the first row block carries ``A x0 + E d``).
-    This is where the model size ``q`` enters the problem size.
+    This is where the model size ``q`` enters the problem size. Solved by OSQP.
     """
+
+    solver_name = "osqp"
 
     def __init__(self, prob: QpProblem, settings: dict) -> None:
         t0 = time.perf_counter()
@@ -299,7 +263,7 @@ class SparseQp(_OsqpQp):
         self.build_s = time.perf_counter() - t0
         l0, u0 = self._bounds(np.zeros(n), np.zeros(self.E.shape[1]))
         q0 = np.concatenate([self.qx_c, np.zeros(Nc * nu)])
-        self._setup(P, q0, Acon, l0, u0, settings)
+        self.solver = OsqpSolver(P, q0, Acon, l0, u0, settings)
 
     def _bounds(self, x0: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         beq = np.tile(self.E @ d, self.Np)
@@ -322,9 +286,10 @@ class SparseQp(_OsqpQp):
             if X_warm is None:
                 X_warm = self.simulate(x0, d, Uw)
             xw = np.concatenate([np.asarray(X_warm).reshape(-1), Uw.reshape(-1)])
-        x, res = self._solve(q, lo, hi, xw, c0)
-        if x is not None:
-            res.U = x[self.nx :].reshape(-1, self.nu)
+        run = self.solver.solve(q, lo, hi, x_warm=xw)
+        res = _result(run, "osqp", c0)
+        if run.x is not None:
+            res.U = run.x[self.nx :].reshape(-1, self.nu)
         return res
 
     def simulate(self, x0: np.ndarray, d: np.ndarray, U: np.ndarray) -> np.ndarray:
