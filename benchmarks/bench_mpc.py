@@ -1,6 +1,7 @@
 """Benchmark the swing-damping MPC core: solve time, iterations and %CPU versus model size q.
 
-For q in (10, 20, ..., 70) and both QP formulations, a delay-embedded model is fitted (DMDc:
+For q in (10, 20, ..., 70), the condensed QP with both solvers (DAQP, the default, and OSQP)
+and the sparse QP (OSQP), a delay-embedded model is fitted (DMDc:
 truncated-SVD least squares, as in the thesis) to noisy data from a linear cart-pendulum-like
 plant (Ts = 30 ms, swing at 0.805 Hz, damping ratio 0.02, actuator lag 50 ms), then the MPC
 (thesis horizons 8 s / 4 s -> 267 / 133 steps, weights 1.5 / 15 / 0.1 / 10) runs a closed loop
@@ -8,6 +9,10 @@ on the plant (not the model) for a 1 m/s North velocity step.
 
 %CPU is the process CPU time spent in ``MpcController.update`` divided by the paced wall time
 the ticks would take (ticks * Ts): the load an MPC node would show at Ts pacing. No sleeping.
+Solve times are the solver call's wall time (as ``companion/stats`` reports it). A last table
+puts DAQP beside OSQP on the condensed QP: p50 and p99 and their ratio DAQP/OSQP, and the CPU
+per iteration and per solve (the compute emulation's calibration, rig/control/emulation.py).
+The solvers alternate per q, so both see the same machine load.
 
     python benchmarks/bench_mpc.py            # ~2-3 min
     python benchmarks/bench_mpc.py --quick    # fewer q and ticks, < 1 min
@@ -104,6 +109,7 @@ def fit_dmdc(q: int, n: int = 6000, seed: int = 0, rank: int | None = None) -> S
 class Row:
     q: int
     formulation: str
+    solver: str
     n_var: int
     setup_s: float
     p50_ms: float
@@ -115,17 +121,20 @@ class Row:
     cpu_pct: float
     v_err_end: float
     swing_rms: float
+    cpu_per_iter_us: float  # median over solves with iterations > 0
+    cpu_per_solve_us: float  # median
 
 
-def run(q: int, formulation: str, ticks: int) -> Row:
+def run(q: int, formulation: str, ticks: int, solver: str = "daqp") -> Row:
     model = fit_dmdc(q, rank=min(2 * q + 1, 40))
     t0 = time.perf_counter()
-    ctrl = MpcController(model, MpcConfig(formulation=formulation))  # type: ignore[arg-type]
+    ctrl = MpcController(model, MpcConfig(formulation=formulation, solver=solver))  # type: ignore[arg-type]
     setup_s = time.perf_counter() - t0
     plant = Plant()
     walls = np.empty(ticks)
     iters = np.empty(ticks)
     ys = np.empty((ticks, 2))
+    solve_cpu = np.empty(ticks)
     cpu = 0.0
     for k in range(ticks):
         y = plant.y()
@@ -134,15 +143,18 @@ def run(q: int, formulation: str, ticks: int) -> Row:
         cpu += time.process_time() - c0
         walls[k] = out.solve_wall_s
         iters[k] = out.iterations
+        solve_cpu[k] = out.solve_cpu_s
         ys[k] = y
         plant.step(out.u)
     return Row(
-        q=q, formulation=formulation, n_var=ctrl.qp.n_var, setup_s=setup_s,
+        q=q, formulation=formulation, solver=solver, n_var=ctrl.qp.n_var, setup_s=setup_s,
         p50_ms=1e3 * float(np.percentile(walls, 50)), p99_ms=1e3 * float(np.percentile(walls, 99)),
         max_ms=1e3 * float(walls.max()), iters_median=float(np.median(iters)),
         fallbacks=ctrl.stats.fallbacks, deadline_misses=ctrl.stats.deadline_misses,
         cpu_pct=100.0 * cpu / (ticks * TS), v_err_end=float(abs(ys[-1, 0] - 1.0)),
         swing_rms=float(np.sqrt(np.mean(ys[:, 1] ** 2))),
+        cpu_per_iter_us=1e6 * float(np.median(solve_cpu[iters > 0] / iters[iters > 0])),
+        cpu_per_solve_us=1e6 * float(np.median(solve_cpu)),
     )
 
 
@@ -151,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="q in (10, 50, 70), 100 ticks")
     ap.add_argument("--ticks", type=int, default=None)
     ap.add_argument("--formulations", default="condensed,sparse")
+    ap.add_argument("--solvers", default="daqp,osqp", help="for the condensed QP (sparse: osqp)")
     args = ap.parse_args(argv)
     qs = (10, 50, 70) if args.quick else (10, 20, 30, 40, 50, 60, 70)
     ticks = args.ticks or (100 if args.quick else 300)
@@ -159,19 +172,37 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# MPC benchmark: Ts {1e3 * cfg.ts_s:.0f} ms, horizons {cfg.horizon_s} s / "
           f"{cfg.control_horizon_s} s -> Np {np_steps} / Nc {nc_steps} steps "
           f"(thesis: 266 / 133), time limit {1e3 * cfg.solve_time_limit_frac * cfg.ts_s:.0f} ms, "
-          f"{ticks} ticks, eps {cfg.eps_abs:g}, python {sys.version.split()[0]}")
+          f"{ticks} ticks, OSQP eps {cfg.eps_abs:g}, python {sys.version.split()[0]}")
     print()
-    print("| q | form | vars | setup s | p50 ms | p99 ms | max ms | iters med | fallbacks | "
-          "deadline misses | %CPU | |v-r| end | swing rms rad |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| q | form | solver | vars | setup s | p50 ms | p99 ms | max ms | iters med | fallbacks | "
+          "deadline misses | %CPU | |v-r| end | swing rms rad | CPU/iter us | CPU/solve us |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     t_all = time.perf_counter()
+    rows: dict[tuple[str, str, int], Row] = {}
     for form in args.formulations.split(","):
+        solvers = args.solvers.split(",") if form == "condensed" else ["osqp"]
         for q in qs:
-            r = run(q, form, ticks)
-            print(f"| {r.q} | {r.formulation} | {r.n_var} | {r.setup_s:.3f} | {r.p50_ms:.3f} | "
-                  f"{r.p99_ms:.3f} | {r.max_ms:.2f} | {r.iters_median:.0f} | {r.fallbacks} | "
-                  f"{r.deadline_misses} | {r.cpu_pct:.1f} | {r.v_err_end:.3f} | "
-                  f"{r.swing_rms:.4f} |", flush=True)
+            for solver in solvers:
+                r = run(q, form, ticks, solver)
+                rows[(form, solver, q)] = r
+                print(f"| {r.q} | {r.formulation} | {r.solver} | {r.n_var} | {r.setup_s:.3f} | "
+                      f"{r.p50_ms:.3f} | {r.p99_ms:.3f} | {r.max_ms:.2f} | {r.iters_median:.0f} | "
+                      f"{r.fallbacks} | {r.deadline_misses} | {r.cpu_pct:.1f} | {r.v_err_end:.3f} | "
+                      f"{r.swing_rms:.4f} | {r.cpu_per_iter_us:.2f} | {r.cpu_per_solve_us:.1f} |",
+                      flush=True)
+    pairs = [q for q in qs if ("condensed", "daqp", q) in rows and ("condensed", "osqp", q) in rows]
+    if pairs:
+        print()
+        print("condensed QP, DAQP beside OSQP (same ticks, same plant, alternating per q):")
+        print()
+        print("| q | DAQP p50 ms | OSQP p50 ms | p50 DAQP/OSQP | DAQP p99 ms | OSQP p99 ms | "
+              "p99 DAQP/OSQP | DAQP %CPU | OSQP %CPU |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for q in pairs:
+            d, o = rows[("condensed", "daqp", q)], rows[("condensed", "osqp", q)]
+            print(f"| {q} | {d.p50_ms:.3f} | {o.p50_ms:.3f} | {d.p50_ms / o.p50_ms:.3f} | "
+                  f"{d.p99_ms:.3f} | {o.p99_ms:.3f} | {d.p99_ms / o.p99_ms:.3f} | "
+                  f"{d.cpu_pct:.1f} | {o.cpu_pct:.1f} |")
     print()
     print(f"total {time.perf_counter() - t_all:.0f} s")
     return 0

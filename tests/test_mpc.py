@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from rig.control.emulation import FIXED_WORK_ITERS, Emulation
 from rig.control.mpc import MpcConfig, MpcConfigError, MpcController, horizon_steps
 from rig.errors import RigError
 
@@ -385,3 +386,22 @@ def test_history_is_newest_first_and_reset(fitted: DelayModelT) -> None:
     assert c.state is None and c.plan is None and c.stats.ticks == 0
     with pytest.raises(MpcConfigError, match="y_meas"):
         c.update(2, np.zeros(3), 0.0)
+
+
+def test_emulated_cost_follows_the_solver() -> None:
+    # basis "work": slowdown x calibrated CPU per unit of work x the solve's work, the work
+    # being iterations plus the solver's fixed part (OSQP 5 iterations' worth, DAQP none); the
+    # calibration is the low percentile of CPU per unit of work seen so far.
+    assert FIXED_WORK_ITERS == {"osqp": 5.0, "daqp": 0.0}
+    osqp = Emulation(slowdown=10.0, solver="osqp")
+    daqp = Emulation(slowdown=10.0, solver="daqp")
+    # the same measured solve (150 us, 10 iterations) costs a slow OSQP companion 10 x 150 us
+    # (its cost per unit is 10 us) and a slow DAQP one 10 x 150 us (15 us per iteration)
+    assert osqp.emulated_cpu_s(150e-6, 10) == pytest.approx(1.5e-3, rel=1e-12)
+    assert daqp.emulated_cpu_s(150e-6, 10) == pytest.approx(1.5e-3, rel=1e-12)
+    # a later 1-iteration solve: DAQP's work is one iteration, OSQP's still has the fixed part
+    assert daqp.emulated_cpu_s(15e-6, 1) == pytest.approx(10 * 15e-6, rel=1e-12)
+    assert osqp.emulated_cpu_s(60e-6, 1) == pytest.approx(10 * 6 * 10e-6, rel=1e-12)
+    # a noisy solve (3x slower here) is emulated from the calibrated cost, not its own
+    assert daqp.emulated_cpu_s(45e-6, 1) == pytest.approx(10 * 15e-6, rel=1e-12)
+    assert Emulation(slowdown=3.0, basis="cpu").emulated_cpu_s(1e-4, 7) == pytest.approx(3e-4)

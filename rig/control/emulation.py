@@ -7,7 +7,11 @@ Three knobs (profile `nodes.companion.emulation`), applied by the companion node
 - `slowdown`: after each solve, spin so that the solve costs `slowdown` times what it costs
   here: by default times the *work* (iterations x calibrated CPU per iteration, `basis:
   work`), or times the measured CPU time (`basis: cpu`, the literal design, which also
-  scales this machine's jitter). The solver's time limit is divided by the same
+  scales this machine's jitter). The work model is per solver (FIXED_WORK_ITERS): an OSQP
+  solve costs a fixed part (the ADMM set-up of the solve, ~5 iterations' worth) plus its
+  iterations; a DAQP iteration (one active-set change) is ~2-7 us against OSQP's ~12 us and a
+  warm DAQP solve needs ~1 of them against OSQP's 10-30, so the calibration must not carry
+  one solver's cost per iteration over to the other. The solver's time limit is divided by the same
   factor, so the solver gives up when a slow CPU would have. Reported %CPU (the monitor's)
   and the solve times in `companion/stats` are then the emulated ones.
 """
@@ -44,6 +48,12 @@ WORK_WINDOW = 200
 WORK_PERCENTILE = 20.0
 """The calibration takes this low percentile of CPU per iteration: what the work costs when
 this shared VM does not steal time or evict caches, i.e. the work itself."""
+FIXED_WORK_ITERS = {"osqp": 5.0, "daqp": 0.0}
+"""A solve's work in iterations is `iterations + FIXED_WORK_ITERS[solver]`. Calibrated on the
+condensed q = 50 QP (Np 267, Nc 133) by forcing 1..200 iterations with the iteration limit and
+fitting CPU = a + b * iterations to the 20th percentile of 30 solves each: OSQP a = 60 us,
+b = 12.1 us (a / b = 5.0); DAQP has no fixed part (1 iteration 2.1 us; 119 iterations 800 us:
+its iterations grow dearer with the active set), so its work is its iterations."""
 
 
 @dataclass
@@ -51,6 +61,7 @@ class Emulation:
     slowdown: float = 1.0
     basis: str = "work"
     cgroup: Path | None = None
+    solver: str = "daqp"  # whose iterations are counted (see FIXED_WORK_ITERS)
     _per_iter: deque[float] = field(default_factory=lambda: deque(maxlen=WORK_WINDOW))
 
     def emulated_cpu_s(self, solve_cpu_s: float, iterations: int) -> float:
@@ -63,9 +74,10 @@ class Emulation:
         this VM's noise."""
         if self.basis == "cpu" or iterations <= 0:
             return self.slowdown * solve_cpu_s
-        self._per_iter.append(solve_cpu_s / iterations)
+        work = iterations + FIXED_WORK_ITERS.get(self.solver, 0.0)
+        self._per_iter.append(solve_cpu_s / work)
         c_ref = float(np.percentile(self._per_iter, WORK_PERCENTILE))
-        return self.slowdown * c_ref * iterations
+        return self.slowdown * c_ref * work
 
     def after_solve(self, solve_cpu_s: float, iterations: int = 0) -> float:
         """Spin for the extra CPU a slower companion would need; return the emulated CPU (s)."""
@@ -110,8 +122,8 @@ def _quota_cgroup(name: str, percent: float) -> Path:
     return group
 
 
-def apply_emulation(cfg: EmulationCfg, name: str) -> Emulation:
-    """Apply affinity and quota to this process; return the per-solve slowdown."""
+def apply_emulation(cfg: EmulationCfg, name: str, solver: str = "daqp") -> Emulation:
+    """Apply affinity and quota to this process; return the per-solve slowdown for `solver`."""
     if cfg.cpu_affinity:
         cpus = set(cfg.cpu_affinity)
         avail = os.sched_getaffinity(0)
@@ -120,4 +132,4 @@ def apply_emulation(cfg: EmulationCfg, name: str) -> Emulation:
                            f"exist here (available: {sorted(avail)})")
         os.sched_setaffinity(0, cpus)
     group = _quota_cgroup(name, cfg.cpu_quota_percent) if cfg.cpu_quota_percent > 0 else None
-    return Emulation(slowdown=cfg.slowdown, basis=cfg.basis, cgroup=group)
+    return Emulation(slowdown=cfg.slowdown, basis=cfg.basis, cgroup=group, solver=solver)

@@ -70,7 +70,8 @@ class MpcCompanion:
         self.mpc = MpcController(self.model, self.config,
                                  solve_time=compute.solve_time_s if compute.modelled else None)
         self.emulation = (Emulation() if compute.modelled
-                          else apply_emulation(profile.nodes.companion.emulation, emulation_name))
+                          else apply_emulation(profile.nodes.companion.emulation, emulation_name,
+                                               solver=self.config.solver))
         self.budget_s = profile.nodes.companion.mpc.solve_time_frac * profile.nodes.companion.ts_s
         self.alt_z = -profile.scenario.hover_alt_m
 
