@@ -121,7 +121,6 @@ class Plant:
         self._rotates = self._frame_joint == "free"  # qpos[3:7] quat, qvel[3:6] body FLU rates
 
         self._tmax = float(vehicle.thrust_max_n)
-        self._drag = np.asarray(vehicle.drag_coeff, dtype=float)  # FRD diagonal == FLU diagonal
         self.hover_cmd = hover_thrust(vehicle, payload)
 
         # Views into MuJoCo buffers and preallocated scratch (step() allocates nothing).
@@ -143,11 +142,11 @@ class Plant:
         self._xmat = d.xmat[self._frame_id].reshape(3, 3)  # body FLU -> world ENU (after kinematics)
         self._gusty = False  # set by reset(): whether the wind must be advanced every step
         self._per_step = False  # set by reset(): gusts or payload drag need Python every step
+        self._windy = False  # set by reset(): a wind that the drag actuators must see
         self._cmd = np.zeros(4)
         self._rot9 = np.zeros(9)
         self._rot = self._rot9.reshape(3, 3)
         self._v3 = np.zeros(3)
-        self._f3 = np.zeros(3)
         self._wind_enu = np.zeros(3)
         self._ext_enu = np.zeros(3)
         self._vel6 = np.zeros(6)
@@ -193,6 +192,7 @@ class Plant:
             self.wind.reset()
             w = self.wind.current()
             self._wind_enu[:] = (w[1], w[0], -w[2])
+        self._windy = self._gusty or bool(np.any(self._wind_enu))
         if self._link_ids:
             self._set_link_angles(0, swing_n_rad, swing_e_rad)
             if len(self._link_ids) == 2:
@@ -268,7 +268,7 @@ class Plant:
                 if self._warn.any():
                     self._raise_warning(self._k - 1, 1)
         else:
-            if self._rotates and self.wind is not None:
+            if self._rotates and self._windy:
                 self._set_wind_body()  # the attitude moved since the last call
             mujoco.mj_step(m, d, n)
             self._k += n
@@ -330,7 +330,7 @@ class Plant:
         m, d = self.model, self.data
         if self._per_step:
             self._per_step_forces(advance_wind=False)
-        elif self._rotates and self.wind is not None:
+        elif self._rotates and self._windy:
             self._set_wind_body()
         mujoco.mj_forward(m, d)
         # Scalars through a few tolist() calls: cheaper than many tiny numpy operations.
