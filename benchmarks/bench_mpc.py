@@ -16,11 +16,19 @@ The solvers alternate per q, so both see the same machine load.
 
     python benchmarks/bench_mpc.py            # ~2-3 min
     python benchmarks/bench_mpc.py --quick    # fewer q and ticks, < 1 min
+    python benchmarks/bench_mpc.py --recorded RUN_DIR   # + the QPs of a recorded MPC flight
+
+``--recorded``: a recorded MPC flight (e.g. ``rig up profiles/step_mpc.yaml --lockstep``; its
+run directory holds model.npz and run.mcap) is replayed tick by tick into two controllers
+with the flight's profile config, one per solver, each fed the recorded measurement,
+reference and applied input: the same QPs the flight solved, so the solve times compare the
+solvers on the rig's real problems (the synthetic loop above rarely hits a bound).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -158,12 +166,60 @@ def run(q: int, formulation: str, ticks: int, solver: str = "daqp") -> Row:
     )
 
 
+def recorded(run_dir: str) -> None:
+    """Solve a recorded flight's QPs with both solvers; print p50/p99 and their ratio."""
+    from pathlib import Path  # noqa: PLC0415 - only for this optional mode
+
+    from rig.analysis.extract import recorded_profile  # noqa: PLC0415
+    from rig.control.mpc_companion import mpc_config  # noqa: PLC0415
+    from rig.record import load_recording  # noqa: PLC0415
+    from rig.sysid.model import LinearModel  # noqa: PLC0415
+
+    d = Path(run_dir)
+    mcap = d / "run.mcap" if d.is_dir() else d
+    rec = load_recording(mcap)
+    prof = recorded_profile(rec)
+    model = LinearModel.load(mcap.parent / "model.npz")
+    odo, stats = rec.topics["fc/odometry"], rec.topics["companion/stats"]
+    t_odo = np.array([m.stamp_ns for m in odo])
+    res: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    ctrls = {s: MpcController(model, dataclasses.replace(mpc_config(prof), solver=s))
+             for s in ("daqp", "osqp")}
+    walls = {s: np.empty(len(stats)) for s in ctrls}
+    iters = {s: np.empty(len(stats)) for s in ctrls}
+    du = np.empty(len(stats))
+    for k, st in enumerate(stats):
+        o = odo[np.searchsorted(t_odo, st.stamp_ns, side="right") - 1]
+        outs = {}
+        for s, c in ctrls.items():  # alternate per tick: both see the same machine load
+            out = c.update(st.stamp_ns, [o.velocity[0], o.swing_n], st.reference_velocity,
+                           u_applied=st.u[0])
+            walls[s][k], iters[s][k], outs[s] = out.solve_wall_s, out.iterations, out
+        both = not (outs["daqp"].used_fallback or outs["osqp"].used_fallback)
+        du[k] = abs(outs["daqp"].u - outs["osqp"].u) if both else 0.0
+    for s in ctrls:
+        res[s] = (np.percentile(walls[s], [50, 99]) * 1e3, iters[s])
+    (dp50, dp99), (op50, op99) = res["daqp"][0], res["osqp"][0]
+    print()
+    print(f"recorded QPs of {mcap} ({len(stats)} ticks, q = {model.q}, Np {ctrls['daqp'].n_pred}, "
+          f"Nc {ctrls['daqp'].n_ctrl}); fallbacks daqp {ctrls['daqp'].stats.fallbacks}, "
+          f"osqp {ctrls['osqp'].stats.fallbacks}; max |u0 daqp - u0 osqp| "
+          f"{du.max():.2e} m/s^2 (ticks where neither fell back; OSQP eps {ctrls['osqp'].config.eps_abs:g})")
+    print()
+    print("| solver | p50 ms | p99 ms | iters median | iters max |")
+    print("|---|---|---|---|---|")
+    for s, ((p50, p99), it) in res.items():
+        print(f"| {s} | {p50:.4f} | {p99:.4f} | {np.median(it):.0f} | {it.max():.0f} |")
+    print(f"| DAQP/OSQP | {dp50 / op50:.3f} | {dp99 / op99:.3f} | | |")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="q in (10, 50, 70), 100 ticks")
     ap.add_argument("--ticks", type=int, default=None)
     ap.add_argument("--formulations", default="condensed,sparse")
     ap.add_argument("--solvers", default="daqp,osqp", help="for the condensed QP (sparse: osqp)")
+    ap.add_argument("--recorded", default=None, help="also: a recorded MPC flight's run dir")
     args = ap.parse_args(argv)
     qs = (10, 50, 70) if args.quick else (10, 20, 30, 40, 50, 60, 70)
     ticks = args.ticks or (100 if args.quick else 300)
@@ -203,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {q} | {d.p50_ms:.3f} | {o.p50_ms:.3f} | {d.p50_ms / o.p50_ms:.3f} | "
                   f"{d.p99_ms:.3f} | {o.p99_ms:.3f} | {d.p99_ms / o.p99_ms:.3f} | "
                   f"{d.cpu_pct:.1f} | {o.cpu_pct:.1f} |")
+    if args.recorded:
+        recorded(args.recorded)
     print()
     print(f"total {time.perf_counter() - t_all:.0f} s")
     return 0
