@@ -15,7 +15,10 @@ nodes:
   companion:
     controller: mpc
     ts_s: 0.03
-    mpc: {q: 50, method: dmdc, formulation: condensed, solve_time_frac: 1.0}
+    # OSQP, not the default DAQP: the slowdown and the compute calibration below were measured
+    # with OSQP's ~10-20 ADMM iterations per solve (a warm DAQP solve is ~1 active-set
+    # iteration, ~1/20 of the CPU: the same slowdown would leave the deadline far away)
+    mpc: {q: 50, method: dmdc, formulation: condensed, solver: osqp, solve_time_frac: 1.0}
     emulation: {slowdown: 40, basis: work, cpu_affinity: [1], isolate: true}
     # lockstep's compute model, per unit slowdown (x 40 here): `rig calibrate` of a real-time
     # run of this profile (see the README's results file for the run and its date)
