@@ -160,10 +160,11 @@ class ComputeCfg:
         "auto", "the companion's compute time (rig/control/compute.py): measured = each update's "
         "wall time; work = slowdown x (base_s + iterations x per_iter_s) + a seeded residual; "
         "fixed = slowdown x fixed_s; auto = work in lockstep, measured in real time")
-    base_s: float = _f(0.00043, "work: one controller update without the solver's iterations, s "
-                       "(rig calibrate; default: step_mpc in real time on the development machine)",
-                       ge=0, le=1)
-    per_iter_s: float = _f(1.6e-5, "work: one solver iteration, s (rig calibrate)", ge=0, le=0.1)
+    base_s: float = _f(0.000374, "work: one controller update without the solver's iterations, s "
+                       "(rig calibrate; default: step_mpc with DAQP in real time on the "
+                       "development machine)", ge=0, le=1)
+    per_iter_s: float = _f(3.5e-6, "work: one solver iteration, s (rig calibrate; default: DAQP's "
+                           "on the q = 50 QP, rig bench mpc)", ge=0, le=0.1)
     residual_quantiles_s: list[float] = _f(
         [], "work: quantiles 0..1 (evenly spaced) of the residual time per update, s; drawn "
         "seeded by inverse CDF (rig calibrate); empty: none")
