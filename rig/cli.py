@@ -27,7 +27,8 @@ import yaml
 from rig import bench, fuzz
 from rig.analysis.compare import compare
 from rig.analysis.extract import recorded_profile
-from rig.analysis.sweep import markdown_table, run_sweep
+from rig.analysis.sweep import markdown_table
+from rig.analysis.sweep_run import run_sweep
 from rig.bus import Bus, check_endpoints, free_port, make_config, open_router
 from rig.control.compute import fit_work_model
 from rig.control.px4.airframe import airframe_text, vehicle_params
@@ -116,6 +117,14 @@ def _parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="run a grid of profiles; results.csv, figures, report")
     sw.add_argument("sweep", type=Path)
     sw.add_argument("--out", type=Path, default=None, help="sweeps folder (default recordings/sweeps)")
+    sw.add_argument("--workers", type=int, default=None,
+                    help="lockstep points in parallel on this many local worker processes (default: every core; "
+                         "1: one after another in this process)")
+    sw.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                    help="run the points on this Dask cluster's workers instead (README, \"Sweeps on a cluster\")")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=[V,...]",
+                    help="replace one grid axis's values (e.g. fly a subset of a study)")
+    sw.add_argument("--quiet", action="store_true", help="no progress, only the outcome")
 
     cp = sub.add_parser("compare", help="overlay runs and tabulate their metrics")
     cp.add_argument("runs", type=Path, nargs="+")
@@ -318,9 +327,20 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True))
+    if args.workers is not None and args.workers < 1:
+        raise RigError(f"--workers: expected 1 or more, got {args.workers}")
+    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
+        raise RigError(f"--scheduler {args.scheduler}: expected tcp://HOST:PORT or tls://HOST:PORT")
+    res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True), workers=args.workers,
+                    scheduler=args.scheduler, grid=args.grid, live=sys.stdout.isatty(), quiet=args.quiet)
     bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]
     print(f"{len(res.rows)} points; unstable: {', '.join(bad) if bad else 'none'}")
+    if res.execution.get("reflown"):
+        print("flown again on another worker (a worker was lost mid-point): "
+              + "; ".join(f"{p} (started on {', '.join(w)})" for p, w in res.execution["reflown"].items()))
+    failed = res.execution.get("failed") or {}
+    if failed:
+        print("failed: " + "; ".join(f"{p} ({e})" for p, e in failed.items()))
     missed = [f"{r['point']} ({r['verdict']}, expected {r['expected']}"
               + (f"; {r['attempts']} attempts: {r['verdicts']}" if r["attempts"] > 1 else "") + ")"
               for r in res.rows if r.get("as_expected") is False]
@@ -330,8 +350,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print("as expected only on a later attempt: " + "; ".join(again))
     if missed:
         print("not as expected: " + "; ".join(missed))
-        return 1
-    return 0
+    return 1 if missed or failed else 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:

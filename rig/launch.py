@@ -19,6 +19,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -148,8 +149,11 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
 
     old_nice = os.getpriority(os.PRIO_PROCESS, 0)
     old_affinity = os.sched_getaffinity(0)
-    old_int = signal.signal(signal.SIGINT, on_sigint)
-    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    # Ctrl-C/SIGTERM end the run cleanly; only the main thread may set handlers (a sweep's
+    # point on a Dask worker runs in a worker thread: the worker's own handling applies).
+    main = threading.current_thread() is threading.main_thread()
+    old_int = signal.signal(signal.SIGINT, on_sigint) if main else None
+    old_term = signal.signal(signal.SIGTERM, on_sigint) if main else None
     try:
         # Start the nodes before opening any Zenoh session here: never fork after opening one.
         if connect:
@@ -204,8 +208,9 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             link.close()
         if router is not None:
             router.close()
-        signal.signal(signal.SIGINT, old_int)
-        signal.signal(signal.SIGTERM, old_term)
+        if main:
+            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGTERM, old_term)
         try:
             os.setpriority(os.PRIO_PROCESS, 0, old_nice)
             os.sched_setaffinity(0, old_affinity)

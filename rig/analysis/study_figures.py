@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from rig.analysis.extract import trace_from_recording
@@ -89,6 +90,8 @@ def make_figures(cfg: Any, rows: list[dict[str, Any]], out: Path) -> list[Path]:
             figs += _overlay(rows, out)
         elif name == "stability_map":
             figs.append(_stability_map(cfg, rows, out / "stability_map.png"))
+        elif name == "study_map":
+            figs.append(study_map(cfg, rows, out / "study_map.png"))
     return figs
 
 
@@ -120,3 +123,73 @@ def _stability_map(cfg: Any, rows: list[dict[str, Any]], path: Path) -> Path:
     ax.set_title("Stability map (S stable, M marginal, U unstable)")
     ax.grid(True, alpha=0.3)
     return _save(fig, path)
+
+
+SEVERITY = {"stable": 0, "marginal": 1, "unstable": 2}  # a cell shows its worst verdict; else "failed" (3)
+
+
+def _study_axes(cfg: Any) -> tuple[str, str | None, str | None]:
+    """x (Ts if swept), y (slowdown if swept) and the panel axis (q, say) of a study's grid;
+    the other axes (seed) are folded into each cell."""
+    keys = [k for k in cfg.grid if k not in ("seed", "base")] or list(cfg.grid)
+    x = next((k for k in keys if k.endswith("ts_s")), keys[0])
+    rest = [k for k in keys if k != x]
+    y = next((k for k in rest if k.endswith("slowdown")), rest[0] if rest else None)
+    rest = [k for k in rest if k != y]
+    return x, y, (rest[0] if rest else None)
+
+
+def study_map(cfg: Any, rows: list[dict[str, Any]], path: Path) -> Path:
+    """Per panel value (q): the verdict (worst over the seeds; "k/n" stable) and the mean
+    deadline-miss fraction over x (Ts) and y (slowdown)."""
+    kx, ky, kp = _study_axes(cfg)
+    xs = list(cfg.grid[kx])
+    ys = list(cfg.grid[ky]) if ky else [None]
+    ps = list(cfg.grid[kp]) if kp else [None]
+    fig = Figure(figsize=(max(7.0, 2.6 * len(ps) + 1.5), 2 * (0.4 * len(ys) + 1.4)), layout="constrained")
+    cmap = ListedColormap([VERDICT_COLOR["stable"], VERDICT_COLOR["marginal"], VERDICT_COLOR["unstable"], "gray"])
+    miss_im, miss_axes = None, []
+    for j, pv in enumerate(ps):
+        cells: dict[tuple[int, int], list[dict[str, Any]]] = {}
+        for r in rows:
+            if kp and r.get(kp) != pv:
+                continue
+            cells.setdefault((ys.index(r[ky]) if ky else 0, xs.index(r[kx])), []).append(r)
+        sev = np.full((len(ys), len(xs)), np.nan)
+        miss = np.full((len(ys), len(xs)), np.nan)
+        for (iy, ix), rs in cells.items():
+            sev[iy, ix] = max(SEVERITY.get(r["verdict"], 3) for r in rs)
+            fr = [float(r["deadline_miss_frac"]) for r in rs if r.get("deadline_miss_frac") not in (None, "")]
+            miss[iy, ix] = np.mean(fr) if fr else np.nan
+        for row, (data, kind) in enumerate(((sev, "verdict"), (miss, "miss"))):
+            ax = fig.add_subplot(2, len(ps), row * len(ps) + j + 1)
+            if kind == "verdict":
+                ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=-0.5, vmax=3.5, origin="lower", aspect="auto")
+            else:
+                miss_axes.append(ax)
+                miss_im = ax.imshow(np.ma.masked_invalid(data), cmap="viridis", vmin=0.0, vmax=1.0, origin="lower",
+                                    aspect="auto")
+            for (iy, ix), rs in cells.items():
+                text = (f"{sum(r['verdict'] == 'stable' for r in rs)}/{len(rs)}" if kind == "verdict"
+                        else ("-" if np.isnan(miss[iy, ix]) else f"{miss[iy, ix]:.2f}"))
+                ax.text(ix, iy, text, ha="center", va="center", fontsize=7,
+                        color="white" if kind == "verdict" or miss[iy, ix] < 0.6 else "black")
+            ax.set_xticks(range(len(xs)), [f"{float(v) * 1e3:g}" if kx.endswith("ts_s") else str(v) for v in xs],
+                          fontsize=7)
+            ax.set_yticks(range(len(ys)), [str(v) for v in ys], fontsize=7)
+            if row == 1:
+                ax.set_xlabel("Ts [ms]" if kx.endswith("ts_s") else kx.rsplit(".", 1)[-1], fontsize=8)
+            if j == 0:
+                ax.set_ylabel(f"{ky.rsplit('.', 1)[-1] if ky else ''}\n"
+                              + ("verdict" if kind == "verdict" else "deadline-miss fraction"), fontsize=8)
+            ax.set_title((f"{kp.rsplit('.', 1)[-1]}={pv}" if kp else "") + (" (verdict)" if kind == "verdict" else ""),
+                         fontsize=8)
+    n_seeds = len(cfg.grid.get("seed", [None]))
+    fig.suptitle(textwrap.fill(f"{cfg.name}: verdict (worst of {n_seeds} seed(s); text: seeds stable; green "
+                               f"stable, orange marginal, red unstable, gray failed) and mean deadline-miss "
+                               f"fraction", 100), fontsize=9)
+    if miss_im is not None:
+        fig.colorbar(miss_im, ax=miss_axes, shrink=0.9, label="deadline-miss fraction")
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=120)
+    return path

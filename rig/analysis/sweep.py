@@ -1,4 +1,4 @@
-"""Sweeps: a base profile and a grid of overrides, run one point at a time, resumable.
+"""Sweeps: a base profile and a grid of overrides; the file, its points and their rows.
 
 A sweep file::
 
@@ -23,19 +23,20 @@ its expectation on every attempt is not as expected.
 The grid may also vary the base profile itself: `base: [step_pid.yaml, step_mpc.yaml]`
 (paths relative to the sweep file), e.g. to overlay MPC and PID.
 
-`run_sweep(path)` writes `recordings/sweeps/<name>/`: one folder per point (skipped when
-its summary.json exists, so an interrupted sweep resumes), `results.csv`, the figures and
-`report.md`.
+`rig.analysis.sweep_run.run_sweep(path)` flies it (in parallel, rig/analysis/sweep_exec.py)
+into `recordings/sweeps/<name>/`: one folder per point (skipped when its summary.json exists,
+so an interrupted sweep resumes), `results.csv`, `execution.csv`, the figures and `report.md`.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
+import functools
 import itertools
 import json
 import secrets
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,15 +44,16 @@ from typing import Any
 
 import yaml
 
-from rig.analysis.study_figures import make_figures
 from rig.analysis.verdict import verdict_matches
-from rig.errors import ProfileError
+from rig.errors import PhysicsError, ProfileError, RigError
 from rig.fly import fly
-from rig.profile import load_profile
+from rig.models import ensure_model
+from rig.profile import apply_overrides, load_profile, profile_from_dict
+from rig.summary import analyze_recording
 from rig.sysinfo import cpu_model, git_commit
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-FIGURES = ("cpu_vs_q", "ram_vs_q", "cpu_vs_ts", "solve_vs_q", "step_overlay", "stability_map")
+FIGURES = ("cpu_vs_q", "ram_vs_q", "cpu_vs_ts", "solve_vs_q", "step_overlay", "stability_map", "study_map")
 
 
 @dataclass
@@ -67,7 +69,9 @@ class SweepCfg:
     path: Path = Path(".")
 
 
-def load_sweep(path: Path) -> SweepCfg:
+def load_sweep(path: Path, grid_override: list[str] | None = None) -> SweepCfg:
+    """The sweep file, validated; `grid_override` (`KEY=[v, ...]`, `rig sweep --grid`) replaces
+    one grid axis's values, e.g. to fly a subset of a large study."""
     if not path.is_file():
         raise ProfileError(f"{path}: no such sweep file")
     try:
@@ -94,6 +98,18 @@ def load_sweep(path: Path) -> SweepCfg:
     grid = data.get("grid") or {}
     if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
         raise ProfileError(f"{path}: grid: expected a mapping of key.path -> non-empty list")
+    for item in grid_override or []:
+        key, eq, text = item.partition("=")
+        if key not in grid:
+            raise ProfileError(f"--grid {item}: {key or '(empty)'}: not an axis of {path.name}'s grid "
+                               f"(axes: {', '.join(map(str, grid)) or 'none'})")
+        try:
+            values = yaml.safe_load(text) if eq else None
+        except yaml.YAMLError:
+            values = None
+        if not isinstance(values, list) or not values:
+            raise ProfileError(f"--grid {item}: expected KEY=[value, ...] (a non-empty YAML list)")
+        grid[key] = values
     figs = data.get("figures") or []
     for f in figs:
         if f not in FIGURES:
@@ -121,7 +137,7 @@ def load_sweep(path: Path) -> SweepCfg:
             raise ProfileError(f"{path}: expect.{k}: no such point (points: {', '.join(sorted(labels))})")
     for point in points(cfg):  # validate every point's profile before running any
         try:
-            load_profile(point_base(cfg, point), cfg.set + point_overrides(point))
+            point_profile(cfg, point)
         except ProfileError as exc:
             raise ProfileError(f"{path}: point {label(point)}: {exc}") from None
     return cfg
@@ -160,6 +176,7 @@ class SweepResult:
     csv: Path
     figures: list[Path]
     report: Path
+    execution: dict[str, Any] = field(default_factory=dict)  # see rig/analysis/sweep_run.py
 
 
 ROW_FIELDS = ("verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max", "companion_rss_mb",
@@ -187,72 +204,99 @@ def summary_row(s: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+@functools.lru_cache(maxsize=32)
+def _base_data(path: Path, _mtime_ns: int) -> dict[str, Any]:
+    load_profile(path)  # a bad base profile: load_profile's one-line error
+    return yaml.safe_load(path.read_text()) or {}
+
+
+def point_profile(cfg: SweepCfg, point: dict[str, Any]) -> Any:
+    """The point's resolved profile: `load_profile(base, set + point's overrides)`, with the
+    base file parsed once per sweep, not once per point (a study has thousands of points).
+    Resolved on the client, where the base profile's path is a path."""
+    base = point_base(cfg, point)
+    data = copy.deepcopy(_base_data(base, base.stat().st_mtime_ns))
+    data.setdefault("name", base.stem)
+    try:
+        data = apply_overrides(data, cfg.set + point_overrides(point))
+    except ProfileError as exc:
+        raise ProfileError(f"{base}: {exc}") from None
+    return profile_from_dict(data, source=str(base))
+
+
 def run_point(cfg: SweepCfg, point: dict[str, Any], run_dir: Path, say: Callable[[str], None]) -> dict[str, Any]:
-    """One point: fly it (realtime or lockstep) and return its summary."""
-    prof = load_profile(point_base(cfg, point), cfg.set + point_overrides(point))
-    res = fly(prof, run_dir, cfg.mode, ns=f"sw{secrets.token_hex(4)}", say=say)  # type: ignore[arg-type]
+    """One point: prepare the companion, run (realtime or lockstep), summarize."""
+    return fly_point(point_profile(cfg, point), cfg.mode, run_dir, say)
+
+
+def fly_point(prof: Any, mode: str, run_dir: Path, say: Callable[[str], None]) -> dict[str, Any]:
+    """Fly one resolved profile into run_dir (rig.fly) and return its summary."""
+    try:
+        res = fly(prof, run_dir, mode, ns=f"sw{secrets.token_hex(4)}", say=say)  # type: ignore[arg-type]
+    except PhysicsError as exc:  # a lockstep flight diverged: unstable, as a crashed sim in real time
+        try:
+            s = analyze_recording(run_dir, prof)
+        except RigError:
+            s = {}
+        s.update(verdict="unstable", verdict_as_expected=False, launch={"mode": mode, "reason": str(exc)})
+        s["verdict_reasons"] = [*s.get("verdict_reasons", []), f"run ended: {exc}"]
+        (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
+        return s
     assert res.summary is not None
     return res.summary
 
 
-def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], None] = print) -> SweepResult:
-    cfg = load_sweep(path)
-    out = (out_root or REPO_ROOT / "recordings" / "sweeps") / cfg.name
-    out.mkdir(parents=True, exist_ok=True)
-    pts = points(cfg)
-    rows: list[dict[str, Any]] = []
-    t0 = time.monotonic()
-    done_times: list[float] = []
-    for i, point in enumerate(pts):
-        eta = ""
-        if done_times:
-            per = sum(done_times) / len(done_times)
-            eta = f", ETA {per * (len(pts) - i) / 60:.1f} min"
-        bar = "#" * int(20 * i / len(pts))
-        want = cfg.expect.get(label(point))
-        verdicts: list[str] = []
-        for attempt in range(1, cfg.retries + 2):
-            run_dir = out / (_dirname(point) + (f"_try{attempt}" if attempt > 1 else ""))
-            summary_path = run_dir / "summary.json"
-            if summary_path.is_file():
-                if attempt == 1:
-                    say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: done before, skipped")
-                s = json.loads(summary_path.read_text())
-            else:
-                if attempt == 1:
-                    say(f"[{bar:<20}] {i + 1}/{len(pts)} {label(point)}: running{eta}")
-                t1 = time.monotonic()
-                s = run_point(cfg, point, run_dir, say)
-                if attempt == 1:
-                    done_times.append(time.monotonic() - t1)
-                say(f"    -> {s['verdict']}")
-            verdicts.append(s["verdict"])
-            if not want or verdict_matches(s["verdict"], want) or attempt > cfg.retries:
-                break
-            why = "; ".join(s.get("verdict_reasons") or []) or "no reason given"
-            say(f"    not as expected ({want}): {why}\n    flying it again (attempt {attempt + 1} "
-                f"of {cfg.retries + 1}, retries: {cfg.retries})")
-        row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name,
-               "attempts": len(verdicts), "verdicts": " ".join(verdicts),
-               "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
-        if want:
-            row["expected"] = want
-            row["as_expected"] = verdict_matches(s["verdict"], want)
-        rows.append(row)
-    csv_path = out / "results.csv"
-    with open(csv_path, "w", newline="") as f:
+def prepare_point(prof: Any, say: Callable[[str], None]) -> None:
+    """What a point needs before it flies (the MPC's model, built if absent), done by the
+    executor once per machine at a time: several workers of one machine share its models/."""
+    ensure_model(prof, fly, say)
+
+
+def attempt_dir(out: Path, point: dict[str, Any], attempt: int) -> Path:
+    return out / (_dirname(point) + (f"_try{attempt}" if attempt > 1 else ""))
+
+
+def advance(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] | int:
+    """A point's row if its flights are done (read from its folders), else the attempt to fly."""
+    want = cfg.expect.get(label(point))
+    verdicts: list[str] = []
+    for attempt in range(1, cfg.retries + 2):
+        run_dir = attempt_dir(out, point, attempt)
+        if not (run_dir / "summary.json").is_file():
+            return attempt
+        s = json.loads((run_dir / "summary.json").read_text())
+        verdicts.append(s["verdict"])
+        if not want or verdict_matches(s["verdict"], want) or attempt > cfg.retries:
+            break
+    row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name,
+           "attempts": len(verdicts), "verdicts": " ".join(verdicts),
+           "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
+    if want:
+        row["expected"] = want
+        row["as_expected"] = verdict_matches(s["verdict"], want)
+    return row
+
+
+def failed_row(cfg: SweepCfg, point: dict[str, Any], error: str) -> dict[str, Any]:
+    row = {"point": label(point), **point, "verdict": "failed", "attempts": 0, "verdicts": "",
+           "verdict_reasons": error}
+    if cfg.expect.get(label(point)):
+        row["expected"] = cfg.expect[label(point)]
+        row["as_expected"] = False
+    return row
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Rows in the order given (the points' order), written whole (tmp file, then rename)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
         names: list[str] = []
         for r in rows:
             names += [k for k in r if k not in names]
         w = csv.DictWriter(f, fieldnames=names, restval="")
         w.writeheader()
         w.writerows(rows)
-
-    figs = make_figures(cfg, rows, out)
-    report = write_sweep_report(cfg, rows, figs, out, time.monotonic() - t0)
-    say(f"results: {csv_path}\nreport: {report}")
-    return SweepResult(out, rows, csv_path, figs, report)
-
+    tmp.replace(path)
 
 
 def _fmt(v: Any) -> str:
@@ -271,8 +315,7 @@ def markdown_table(rows: list[dict[str, Any]], cols: list[str]) -> str:
 
 
 def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Path], out: Path,
-                       wall_s: float) -> Path:
-
+                       wall_s: float, execution: dict[str, Any] | None = None) -> Path:
     cols = ["point", "verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max",
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
     if any("expected" in r for r in rows):
@@ -287,6 +330,17 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
             f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} points, "
             f"{sum(r['attempts'] for r in rows)} runs in {wall_s / 60:.1f} min.", "",
             markdown_table(rows, cols), ""]
+    if execution:
+        ex = execution
+        text += ["## Execution", "",
+                 f"Flown on {ex['engine']}: {ex['flown']} flights this run, {ex['done_before']} points done "
+                 f"before (kept). Where each flight ran: `execution.csv`.", ""]
+        if ex["reflown"]:
+            text += ["Flown again on another worker (its worker was lost mid-point):", ""]
+            text += [f"- {p}: started on {', then '.join(w)}" for p, w in ex["reflown"].items()] + [""]
+        if ex["failed"]:
+            text += ["Failed (no result; a resumed sweep flies them again; tracebacks in `<point>.failed.txt`):", ""]
+            text += [f"- {p}: {e}" for p, e in ex["failed"].items()] + [""]
     for f in figs:
         text += [f"![{f.stem}]({f.name})", ""]
     path = out / "report.md"
