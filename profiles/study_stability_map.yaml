@@ -1,12 +1,14 @@
 # The stability map at scale (issue 16): the MPC step in lockstep over model size q, sample
 # time Ts and an emulated companion `slowdown` times slower than this machine, 3 seeds each:
-# 8 x 8 x 8 x 3 = 1536 flights of 20 s, and 64 models to identify (one per q and Ts). On
-# this 2-core machine that is most of a day; on a cluster it is `rig sweep FILE --scheduler
-# tcp://HOST:8786` (README, "Sweeps on a cluster"). Fly a subset with --grid, e.g.
+# 8 x 8 x 8 x 3 = 1536 flights of 20 s, and 64 models to identify (one per q and Ts): about
+# 5.5 CPU-s a flight on the 2-core development machine, 2.3 CPU-hours plus the models, and
+# 10 h of wall time there when it is shared (a 27-point subset took 10.6 min on 2 workers at
+# load 15). On a cluster: `rig sweep FILE --scheduler tcp://HOST:8786` (README, "Sweeps on a
+# cluster"). Fly a subset with --grid, e.g.
 #   rig sweep profiles/study_stability_map.yaml --grid nodes.companion.mpc.q=[20,50] --grid seed=[1]
-# The emulation spins in the flight's own process (no cpu_affinity, so the points can share
-# out the cores). Lockstep applies the measured solve time as actuation delay, so a slow
-# companion's verdict depends on measured (wall) time, as it would on the real companion.
+# Lockstep's compute model (`nodes.companion.compute`, `work` by default: slowdown x
+# (base_s + iterations x per_iter_s), calibrated with `rig calibrate`) turns the slowdown into
+# modelled solve times, so the map is the same on every machine and worker.
 name: study_stability_map
 base: step_mpc.yaml
 mode: lockstep
