@@ -45,6 +45,13 @@ LOCAL = "local"
 """The worker name recorded for points flown in this process (`--workers 1`)."""
 
 
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "5s"}
+"""The embedded cluster's housekeeping, thinned: Dask's statistical profiler samples every
+thread's stack every 10 ms and its event loop ticks every 20 ms, which cost a lockstep flight
+(pure Python, one thread) 20-30 % more CPU in a worker than in this process (measured)."""
+
+
 @dataclass
 class Task:
     index: int
@@ -157,7 +164,8 @@ class DaskExecutor:
 
     def __init__(self, fly: Callable[..., dict[str, Any]], prepare: Callable[..., None], *, workers: int,
                  scheduler: str | None, realtime: bool) -> None:
-        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 - heavy, only for Dask runs
+        import dask  # noqa: PLC0415 - heavy, only for Dask runs
+        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
 
         self.fly, self.prepare = fly, prepare
         self.realtime = realtime
@@ -176,10 +184,11 @@ class DaskExecutor:
             # Lockstep points only (a real-time sweep without a scheduler flies in this
             # process, one point at a time). Everything listens on loopback only; no dashboard.
             n = workers
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address=None, silence_logs=logging.CRITICAL,
-                                        # its HTTP server (health, metrics; no dashboard) on any free port
-                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+            with dask.config.set(QUIET_WORKERS):  # the worker processes take the config along
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            dashboard_address=None, silence_logs=logging.CRITICAL,
+                                            # its HTTP server (health, metrics; no dashboard) on any free port
+                                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             self.client = Client(self.cluster)
             self.description = f"an embedded Dask LocalCluster of {n} worker process{'es' if n > 1 else ''}"
         self._check_workers(scheduler)
