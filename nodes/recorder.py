@@ -34,7 +34,7 @@ batching changes no timestamp, and ~1300 wake-ups a second become 50 (a wake-up 
 tens of microseconds of CPU on a VM)."""
 
 
-def classify(topic: str, payload: bytes, gate: SeqGate) -> str:
+def classify(topic: str, payload: bytes, gate: SeqGate, source: str = "") -> str:
     """'' if the message belongs in its topic's channel, else the quarantine reason."""
     msg_type = type_for_topic(topic)
     if msg_type is None:
@@ -46,7 +46,7 @@ def classify(topic: str, payload: bytes, gate: SeqGate) -> str:
         msg.validate()
     except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError):
         return "malformed"
-    return gate.check(topic, msg.seq, msg.sent_ns)
+    return gate.check(topic, msg.seq, msg.sent_ns, source)
 
 
 def run(ctx: NodeContext) -> None:
@@ -74,7 +74,7 @@ def run(ctx: NodeContext) -> None:
         def write(sample) -> None:
             topic = sample.key.removeprefix(prefix)
             data = sample.payload
-            reason = classify(topic, data, gate)
+            reason = classify(topic, data, gate, sample.source)
             if reason:
                 r = rejected.setdefault(topic, {})
                 r[reason] = r.get(reason, 0) + 1

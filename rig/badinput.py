@@ -5,7 +5,7 @@
 
 `bad_input_report` merges the bus's per-topic drop reasons (malformed, stale_seq,
 seq_implausible: rig/bus.py) with a node's own checks; the summary reads the last report of
-each node. `SeqGate` is the same seq plausibility rule for callers outside the bus.
+each node. `SeqGate` (rig/seqgate.py) is the one seq gate, used by the bus and the recorder.
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ import json
 import time
 from collections.abc import Callable
 from typing import Any
+
+from rig.seqgate import SeqGate  # noqa: F401 - the one gate (rig/seqgate.py), re-exported
 
 
 def bad_input_report(bus: Any, node_rejects: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
@@ -64,38 +66,3 @@ def bad_input_from_events(events: list[Any]) -> dict[str, dict[str, dict[str, in
             except ValueError:
                 pass
     return out
-
-
-class SeqGate:
-    """Per-topic plausibility of `seq`: newer than the last accepted one and at most
-    `max_jump` ahead (the first one: at most `max_jump`). A restartable publisher
-    (`resettable(topic)`) may start again at seq 0 if its `sent_ns` is newer than the last
-    accepted message's. `check` returns '' (accepted) or the reason it was not."""
-
-    RESETTABLE_PREFIXES = ("companion/", "fc/setpoint", "monitor/", "rig/")
-
-    def __init__(self, max_jump: int = 1_000_000) -> None:
-        self.max_jump = max_jump
-        self.last: dict[str, tuple[int, int]] = {}  # topic -> (seq, sent_ns)
-
-    @classmethod
-    def resettable(cls, topic: str) -> bool:
-        return topic.startswith(cls.RESETTABLE_PREFIXES) or topic.endswith(("/heartbeat", "/event"))
-
-    def check(self, topic: str, seq: int, sent_ns: int) -> str:
-        prev = self.last.get(topic)
-        if prev is None:
-            reason = "" if 0 <= seq <= self.max_jump else "seq_implausible"
-        else:
-            last_seq, last_sent = prev
-            if last_seq < seq <= last_seq + self.max_jump:
-                reason = ""
-            elif seq == 0 and sent_ns > last_sent and self.resettable(topic):
-                reason = ""  # a restarted publisher
-            elif seq <= last_seq:
-                reason = "stale_seq"
-            else:
-                reason = "seq_implausible"
-        if not reason:
-            self.last[topic] = (seq, sent_ns)
-        return reason

@@ -251,7 +251,7 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
         def collect() -> None:
             while not done.is_set():
                 try:
-                    _raw, recv_ns, _key = sub._queue.get(timeout=0.1)
+                    _raw, recv_ns, *_ = sub._queue.get(timeout=0.1)
                 except Exception:  # noqa: BLE001 - queue.Empty
                     continue
                 got.append(recv_ns)

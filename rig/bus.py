@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import os
 from pathlib import Path
 import queue
 import socket
@@ -35,8 +36,10 @@ from typing import Any, Generic, TypeVar
 import msgspec
 import zenoh
 
+from rig.access import CREDENTIALS_ENV, load_client_config
 from rig.errors import RigError
 from rig.messages import Message, decoder_for, encode
+from rig.seqgate import MAX_FIRST_SEQ, MAX_SEQ_JUMP, SeqGate
 
 M = TypeVar("M", bound=Message)
 
@@ -46,11 +49,6 @@ BLOCK_CLOSE_US = 300_000
 router: zenoh's default is 5 s, which a hovering quadrotor does not survive."""
 LEASE_MS = 3000
 """A peer silent this long is gone (zenoh's default is 10 s)."""
-MAX_FIRST_SEQ = 100_000_000
-"""A first message may come from a publisher that has run for a while (a late or restarted
-subscriber), but not from one claiming more messages than a run can hold."""
-MAX_SEQ_JUMP = 1_000_000
-"""Beyond this forward jump a seq is forged or corrupt (250 Hz for 66 minutes)."""
 
 
 def free_port(host: str = LOOPBACK) -> int:
@@ -92,8 +90,15 @@ def make_config(
     connect: list[str] | None = None,
     config_file: str | None = None,
     allow_remote: bool = False,
+    credentials: str | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> zenoh.Config:
     """A Zenoh config with scouting off and only the endpoints given.
+
+    `credentials`: a role's credential file (rig/access.py; a client's user/password, the
+    recorder's fixed id); a client defaults to the file named by $RIG_ZENOH_CREDENTIALS,
+    which `rig up` sets for every node. `extra`: config fragments set last (the router's
+    dictionary, access control and QoS from rig.access.router_security).
 
     Any endpoint that is not loopback is refused unless `allow_remote` (the `--listen` /
     `--connect` flags of `rig up` set it), so no traffic leaves the host by accident.
@@ -127,11 +132,34 @@ def make_config(
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
+    if mode == "client" and credentials is None:
+        credentials = os.environ.get(CREDENTIALS_ENV) or None
+    fragments = [extra or {}]
+    if credentials:
+        try:
+            fragments.insert(0, load_client_config(credentials))
+        except (OSError, ValueError) as exc:
+            raise RigError(f"zenoh credentials: {credentials}: {exc}") from None
+    for frag in fragments:
+        for path, value in _leaves(frag):
+            conf.insert_json5(path, json.dumps(value))
     if mode == "client":
         # Keep retrying the router for a while, so node start order does not matter.
         conf.insert_json5("connect/timeout_ms", "10000")
         conf.insert_json5("connect/exit_on_failure", "true")
     return conf
+
+
+def _leaves(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """`{"a": {"b": 1}}` -> `[("a/b", 1)]`; lists and scalars are leaves."""
+    out: list[tuple[str, Any]] = []
+    for k, v in d.items():
+        path = f"{prefix}/{k}" if prefix else k
+        if isinstance(v, dict) and v:
+            out += _leaves(v, path)
+        else:
+            out.append((path, v))
+    return out
 
 
 def tls_config(ca: str | Path, cert: str | Path, key_file: str | Path, *, mtls: bool = True) -> dict[str, Any]:
@@ -205,9 +233,15 @@ def write_zenoh_config(path: str | Path, *parts: dict[str, Any]) -> Path:
     return p
 
 
+def _source(sample: zenoh.Sample) -> str:
+    """The publisher that stamped this sample (zenoh session id and entity id), '' if none."""
+    si = sample.source_info
+    return "" if si is None else str(si.source_id)
+
+
 @dataclass
 class Subscription(Generic[M]):
-    """A typed inbox fed by a Zenoh callback that only enqueues `(bytes, recv_ns)`."""
+    """A typed inbox fed by a Zenoh callback that only enqueues `(bytes, recv_ns, key, source)`."""
 
     topic: str
     msg_type: type[M]
@@ -217,17 +251,17 @@ class Subscription(Generic[M]):
     overflow: int = 0
     last_error: str = ""
     reasons: dict[str, int] = field(default_factory=dict)  # why messages were dropped
-    _queue: queue.Queue[tuple[bytes, int, str]] = field(init=False)
+    _queue: queue.Queue[tuple[bytes, int, str, str]] = field(init=False)
     _decoder: msgspec.json.Decoder[M] = field(init=False)
-    _last_seq: dict[str, tuple[int, int]] = field(init=False)  # key -> (seq, sent_ns)
+    gate: SeqGate = field(init=False)  # per (key, publisher): rig/seqgate.py
 
     def __post_init__(self) -> None:
         self._queue = queue.Queue(maxsize=self.maxsize)
         self._decoder = decoder_for(self.msg_type)
-        self._last_seq = {}
+        self.gate = SeqGate()
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        item = (sample.payload.to_bytes(), time.time_ns(), str(sample.key_expr))
+        item = (sample.payload.to_bytes(), time.time_ns(), str(sample.key_expr), _source(sample))
         try:
             self._queue.put_nowait(item)
         except queue.Full:
@@ -244,7 +278,7 @@ class Subscription(Generic[M]):
         self.reasons[reason] = self.reasons.get(reason, 0) + 1
         self.last_error = detail[:200]
 
-    def _decode(self, raw: bytes, key_expr: str = "") -> M | None:
+    def _decode(self, raw: bytes, key_expr: str = "", source: str = "") -> M | None:
         self.received += 1
         try:
             msg = self._decoder.decode(raw)
@@ -252,28 +286,11 @@ class Subscription(Generic[M]):
         except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError) as exc:
             self._drop("malformed", str(exc).splitlines()[0])
             return None
-        reason = self._seq_check(key_expr, msg.seq, msg.sent_ns)
+        reason = self.gate.check(key_expr, msg.seq, msg.sent_ns, source)
         if reason:
-            self._drop(reason, f"{key_expr}: seq {msg.seq}")
+            self._drop(reason, f"{key_expr}: seq {msg.seq} from {source or 'no source id'}")
             return None
         return msg
-
-    def _seq_check(self, key_expr: str, seq: int, sent_ns: int) -> str:
-        """Per publishing key: a seq must move forward by at most MAX_SEQ_JUMP (a replayed or
-        stale message is dropped); seq 0 with a newer sent_ns is a restarted publisher."""
-        prev = self._last_seq.get(key_expr)
-        if prev is None:
-            ok, reason = seq <= MAX_FIRST_SEQ, "seq_implausible"
-        else:
-            last_seq, last_sent = prev
-            if last_seq < seq <= last_seq + MAX_SEQ_JUMP or (seq == 0 and sent_ns > last_sent):
-                ok, reason = True, ""
-            else:
-                ok, reason = False, "stale_seq" if seq <= last_seq else "seq_implausible"
-        if ok:
-            self._last_seq[key_expr] = (seq, sent_ns)
-            return ""
-        return reason
 
     def wait(self, timeout: float | None) -> M | None:
         """Block up to `timeout` s for the next valid message (None on timeout)."""
@@ -281,10 +298,10 @@ class Subscription(Generic[M]):
         while True:
             remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
             try:
-                raw, _, key_expr = self._queue.get(timeout=remaining)
+                raw, _, key_expr, source = self._queue.get(timeout=remaining)
             except queue.Empty:
                 return None
-            msg = self._decode(raw, key_expr)
+            msg = self._decode(raw, key_expr, source)
             if msg is not None:
                 return msg
 
@@ -293,10 +310,10 @@ class Subscription(Generic[M]):
         out: list[M] = []
         while True:
             try:
-                raw, _, key_expr = self._queue.get_nowait()
+                raw, _, key_expr, source = self._queue.get_nowait()
             except queue.Empty:
                 return out
-            msg = self._decode(raw, key_expr)
+            msg = self._decode(raw, key_expr, source)
             if msg is not None:
                 out.append(msg)
 
@@ -307,18 +324,20 @@ class Subscription(Generic[M]):
 
 
 class Publisher(Generic[M]):
-    """Stamps `seq` and `sent_ns` on every message and puts it as JSON."""
+    """Stamps `seq` and `sent_ns` on every message and puts it as JSON, with the zenoh source
+    info (this publisher's global id, seq) that keys the receivers' seq gates."""
 
     def __init__(self, pub: zenoh.Publisher, topic: str) -> None:
         self._pub = pub
+        self._id = pub.id
         self.topic = topic
         self.seq = 0
 
     def put(self, msg: M) -> None:
-        msg.seq = self.seq
+        msg.seq = seq = self.seq
         msg.sent_ns = time.time_ns()
         self.seq += 1
-        self._pub.put(encode(msg))
+        self._pub.put(encode(msg), source_info=zenoh.SourceInfo(self._id, seq))
 
 
 @dataclass
@@ -328,6 +347,7 @@ class RawSample:
     key: str
     payload: bytes
     recv_ns: int
+    source: str = ""  # the publisher's zenoh source id ('' if it stamped none)
 
 
 class Bus:
@@ -343,11 +363,14 @@ class Bus:
         mode: str = "client",
         config_file: str | None = None,
         allow_remote: bool = False,
+        credentials: str | None = None,
+        extra: dict[str, Any] | None = None,
     ) -> None:
         self.ns = ns
         self.node = node
         conf = make_config(
-            mode, listen=listen, connect=connect, config_file=config_file, allow_remote=allow_remote
+            mode, listen=listen, connect=connect, config_file=config_file, allow_remote=allow_remote,
+            credentials=credentials, extra=extra,
         )
         try:
             self._session = zenoh.open(conf)
@@ -417,7 +440,8 @@ class Bus:
         inbox: queue.Queue[RawSample] = queue.Queue(maxsize=maxsize)
 
         def on_sample(sample: zenoh.Sample) -> None:
-            inbox.put(RawSample(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+            inbox.put(RawSample(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns(),
+                                _source(sample)))
 
         zsub = self._session.declare_subscriber(key(self.ns, pattern), on_sample)
         self._subs.append((Subscription(pattern, Message, 1), zsub))
@@ -457,10 +481,19 @@ def _undeclare(entity: Any) -> None:
 
 
 def open_router(ns: str, listen: list[str], *, config_file: str | None = None,
-                allow_remote: bool = False) -> Bus:
-    """The run's router (hosted by `rig up`): the endpoint every node connects to."""
+                allow_remote: bool = False, security: dict[str, Any] | None = None) -> Bus:
+    """The run's router (hosted by `rig up`): the endpoint every node connects to.
+    `security`: rig.access.router_security (authentication, access control, QoS)."""
     return Bus(ns, "rig", listen=listen, mode="router", config_file=config_file,
-               allow_remote=allow_remote)
+               allow_remote=allow_remote, extra=security)
+
+
+def config_has(config_file: str, path: str) -> bool:
+    """Whether a zenoh config file sets `path` to something (e.g. `access_control/enabled`)."""
+    try:
+        return zenoh.Config.from_file(config_file).get_json(path) not in (None, "null", "false", "[]")
+    except (zenoh.ZError, ValueError, OSError):
+        return False
 
 
 def wait_for(predicate: Any, timeout: float, interval: float = 0.05) -> bool:
@@ -474,4 +507,5 @@ def wait_for(predicate: Any, timeout: float, interval: float = 0.05) -> bool:
 
 
 __all__ = ["Bus", "Publisher", "Subscription", "RawSample", "open_router", "free_port", "key",
-           "make_config", "wait_for", "tls_config", "companion_acl", "write_zenoh_config"]
+           "make_config", "wait_for", "tls_config", "companion_acl", "write_zenoh_config",
+           "config_has", "SeqGate", "MAX_FIRST_SEQ", "MAX_SEQ_JUMP"]

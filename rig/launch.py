@@ -24,7 +24,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rig.bus import Bus, free_port, open_router
+from rig.access import CREDENTIALS_ENV, SECRETS_ENV, RunSecrets, role_of, router_security
+from rig.bus import Bus, config_has, free_port, open_router
 from rig.errors import RigError
 from rig.messages import CompanionStats, Event, ProcessStats, RunControl, SimClock
 from rig.profile import Profile
@@ -79,7 +80,7 @@ class LaunchResult:
 
 
 def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: LaunchOptions,
-                zenoh_config: str) -> NodeProc:
+                zenoh_config: str, secrets: Path | None = None) -> NodeProc:
     log_path = run_dir / "logs" / f"{name}.log"
     cmd = [opts.python, "-u", "-m", f"nodes.{name}", "--ns", ns, "--run-dir", str(run_dir)]
     for ep in endpoint:
@@ -89,6 +90,9 @@ def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: La
     if zenoh_config:
         cmd += ["--zenoh-config", zenoh_config]
     env = dict(os.environ)
+    env.pop(CREDENTIALS_ENV, None)
+    if secrets is not None:  # the path of the node's own 0600 credential file, never the secret
+        env[CREDENTIALS_ENV] = str(secrets / f"{role_of(name)}.json")
     # One BLAS thread per node: a node's compute is its own, not spread over the other core.
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     env.setdefault("OMP_NUM_THREADS", "1")
@@ -138,6 +142,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
     router: Bus | None = None
     link = None  # MAVLink endpoints / emulated UART (rig/mavlink/link.py), if link.mode mavlink
     procs: dict[str, NodeProc] = {}
+    secrets: RunSecrets | None = None
     t_start = time.monotonic()
     result = LaunchResult(EXIT_OK, "finished")
 
@@ -161,16 +166,27 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         from rig.mavlink.link import start_link  # noqa: PLC0415 - pymavlink only when needed
 
         link = start_link(profile, run_dir, opts.nodes)
+        if connect:  # another host's router: the credentials copied from its run, if given
+            folder = Path(os.environ[SECRETS_ENV]) if os.environ.get(SECRETS_ENV) else None
+        else:  # our router: fresh credentials for this run (rig/access.py)
+            secrets = RunSecrets.create(run_dir / "secrets")
+            folder = secrets.folder
         for name in opts.nodes:
-            procs[name] = _start_node(name, ns, dial, run_dir, opts, zcfg)
+            procs[name] = _start_node(name, ns, dial, run_dir, opts, zcfg, folder)
         _isolate_companion(profile, procs)
         result.pids = {n: p.proc.pid for n, p in procs.items()}
         _raise_priority()  # the router is on every message's path
         if connect:
+            creds = str(folder / "rig.json") if folder is not None else None
             router = Bus(ns, "rig", connect=connect, allow_remote=opts.allow_remote,
-                         config_file=zcfg or None)
+                         config_file=zcfg or None, credentials=creds)
         else:
-            router = open_router(ns, endpoint, config_file=zcfg or None, allow_remote=opts.allow_remote)
+            assert secrets is not None
+            # A profile's own zenoh config with access control (the mutual-TLS path) keeps its
+            # ACL; the run's authentication and the recorder's drop path apply on top of it.
+            own_acl = bool(zcfg) and config_has(zcfg, "access_control/enabled")
+            router = open_router(ns, endpoint, config_file=zcfg or None, allow_remote=opts.allow_remote,
+                                 security=router_security(ns, secrets, acl=not own_acl))
         if link is not None:
             link.attach(router)  # the emulated UART's stats on mavlink/uart
         say(f"router on {endpoint[0]}; starting {', '.join(opts.nodes)}")
@@ -190,7 +206,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         events = router.publisher("rig/event", Event)
 
         def restart(name: str) -> NodeProc:
-            p = _start_node(name, ns, dial, run_dir, opts, zcfg)
+            p = _start_node(name, ns, dial, run_dir, opts, zcfg, folder)
             procs[name] = p
             result.pids[name] = p.proc.pid
             return p
@@ -204,6 +220,8 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             link.close()
         if router is not None:
             router.close()
+        if secrets is not None:
+            secrets.remove()
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
         try:

@@ -1,0 +1,185 @@
+"""Who may publish what, and the per-run secrets that prove who is who (no zenoh import here).
+
+    secrets = RunSecrets.create(run_dir / "secrets", ROLES)      # rig up, before any node
+    env["RIG_ZENOH_CREDENTIALS"] = str(secrets.node_file("fc"))  # each node: its own file
+    router_cfg = router_security(ns, secrets)                    # dict for rig.bus.open_router
+
+Every `rig up` run is authenticated and access-controlled by default, with nothing to set up:
+- zenoh user/password authentication (`transport/auth/usrpwd`): the launcher makes a random
+  password per role per run. The router's dictionary and each role's credentials are files of
+  mode 0600 in `<run>/secrets/` (mode 0700). A node gets the *path* of its file in its
+  environment (`RIG_ZENOH_CREDENTIALS`), never the password on its command line, where `ps`
+  would show it. A client without a valid user and password is refused when it connects.
+  The dictionary is deleted when the run ends.
+- zenoh access control keyed on those usernames, from the one table below (`PUBLISHES`):
+  each role may put only on its own keys under `rig/<ns>/`; everyone may subscribe, query
+  and declare liveliness, and receive everything. A put on another role's key is dropped at
+  the router (default deny).
+- the recorder's egress is congestion-controlled `drop` at the router (`qos/network`
+  overwrite keyed on the recorder's zenoh id, which the launcher fixes per run), so a
+  stalled recorder loses its own messages instead of blocking the router for the others.
+
+Why user/password and not TLS or a unix socket: usrpwd works on the loopback TCP endpoint
+every node already uses and on the multi-host TCP path, needs no certificate generation,
+and gives the ACL a per-node subject (`usernames`). A unix socket would authenticate nobody
+per node (any process of the user may connect, so no per-role ACL). Per-run TLS would need
+a CA and a certificate per node for every run. The multi-host mutual-TLS profile
+(`tls_config` + `companion_acl`, tests/test_security.py) still works on top of this.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets as _secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+CREDENTIALS_ENV = "RIG_ZENOH_CREDENTIALS"
+"""A node's own credential file (JSON: zenoh config fragment), set by the launcher."""
+SECRETS_ENV = "RIG_SECRETS"
+"""For `rig up --connect` on another host: the desktop run's `secrets/` folder (copied over),
+whose role files the remote nodes and launcher use."""
+
+PUBLISHES: dict[str, tuple[str, ...]] = {
+    "sim": ("sim/**",),
+    "fc": ("fc/actuators", "fc/odometry", "fc/acc_setpoint", "fc/status", "fc/event",
+           "fc/heartbeat", "mavlink/setpoint", "mavlink/fc", "mavlink/gcs"),
+    "companion": ("fc/setpoint", "companion/**", "mavlink/companion"),
+    "monitor": ("monitor/**", "monitor_$*/**"),
+    "recorder": ("recorder/heartbeat", "recorder/event"),
+    "rig": ("ctl", "rig/**", "mavlink/uart"),
+    "fuzz": ("**",),
+    "replay": ("**",),
+}
+"""THE table of who publishes what (keys under `rig/<ns>/`). `rig` is the launcher (start
+command, its events, the emulated UART's stats). `fuzz` (rig/fuzz.py) and `replay`
+(`rig replay --connect`) are the user's own fault-injection and playback tools: they may put
+anywhere, but only with the run's credentials, which only the user can read."""
+
+ROLES = tuple(PUBLISHES)
+
+_READS = ["declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+          "declare_liveliness_subscriber", "liveliness_query"]
+
+
+def _password() -> str:
+    return _secrets.token_urlsafe(24)
+
+
+def _zid() -> str:
+    """A zenoh id: 128-bit hex, lowercase, no leading zero."""
+    return "1" + _secrets.token_hex(15)
+
+
+def _write_private(path: Path, text: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(path, 0o600)
+
+
+@dataclass
+class RunSecrets:
+    """One run's credentials: a password per role, and the recorder's fixed zenoh id."""
+
+    folder: Path
+    passwords: dict[str, str] = field(default_factory=dict)
+    recorder_zid: str = ""
+
+    @classmethod
+    def create(cls, folder: Path, roles: tuple[str, ...] = ROLES) -> RunSecrets:
+        folder = Path(folder)
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        os.chmod(folder, 0o700)
+        s = cls(folder, {r: _password() for r in roles}, _zid())
+        _write_private(s.dictionary_file, "".join(f"{u}:{p}\n" for u, p in s.passwords.items()))
+        for role in roles:
+            _write_private(s.node_file(role), json.dumps(s.client_config(role)))
+        return s
+
+    @property
+    def dictionary_file(self) -> Path:
+        return self.folder / "router.txt"
+
+    def node_file(self, role: str) -> Path:
+        return self.folder / f"{role}.json"
+
+    def client_config(self, role: str) -> dict[str, Any]:
+        conf: dict[str, Any] = {"transport": {"auth": {"usrpwd": {
+            "user": role, "password": self.passwords[role]}}}}
+        if role == "recorder":
+            conf["id"] = self.recorder_zid
+        return conf
+
+    def remove(self) -> None:
+        """Delete every secret (the run is over; nothing may connect any more)."""
+        for p in self.folder.glob("*"):
+            p.unlink(missing_ok=True)
+        try:
+            self.folder.rmdir()
+        except OSError:
+            pass
+
+
+def role_of(node: str) -> str:
+    """The role whose credentials a node uses (a tagged monitor `monitor_b` is a monitor)."""
+    return "monitor" if node.startswith("monitor") else node
+
+
+def table_acl(ns: str, roles: tuple[str, ...] = ROLES,
+              publishes: dict[str, tuple[str, ...]] | None = None) -> dict[str, Any]:
+    """Zenoh `access_control` from PUBLISHES: default deny; per role, ingress put/delete on its
+    own keys only; for all, reads and liveliness anywhere, and egress of every put (so every
+    node receives everything it subscribes to). Zenoh gives deny precedence over allow, so
+    only allow rules are used."""
+    table = publishes or PUBLISHES
+    everything = ["rig/**", "@/**"]
+    rules: list[dict[str, Any]] = [
+        {"id": "reads", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": _READS, "key_exprs": everything},
+        {"id": "receive", "permission": "allow", "flows": ["egress"],
+         "messages": ["put", "delete"], "key_exprs": everything},
+    ]
+    subjects, policies = [], []
+    for role in roles:
+        rules.append({"id": f"{role}_puts", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put", "delete"],
+                      "key_exprs": [f"rig/{ns}/{t}" for t in table[role]]})
+        subjects.append({"id": role, "usernames": [role]})
+        policies.append({"id": f"{role}_policy", "rules": ["reads", "receive", f"{role}_puts"],
+                         "subjects": [role]})
+    return {"access_control": {"enabled": True, "default_permission": "deny", "rules": rules,
+                               "subjects": subjects, "policies": policies}}
+
+
+def recorder_qos(recorder_zid: str) -> dict[str, Any]:
+    """`qos/network`: everything the router sends to the recorder is congestion-controlled
+    `drop`, whatever the publisher asked for. A stalled recorder then costs the router at
+    most `drop.wait_before_drop` once per congestion episode instead of blocking every
+    publisher's path (up to `block.wait_before_close`)."""
+    return {"qos": {"network": [{
+        "id": "recorder_drops", "zids": [recorder_zid], "messages": ["put", "delete"],
+        "flows": ["egress"], "key_exprs": ["rig/**"],
+        "overwrite": {"congestion_control": "drop"}}]}}
+
+
+def router_security(ns: str, s: RunSecrets, *, acl: bool = True) -> dict[str, Any]:
+    """The router's config fragment: the usrpwd dictionary, the table's ACL (unless the
+    user's own zenoh config brings one), and the recorder's drop path."""
+    conf: dict[str, Any] = {"transport": {"auth": {"usrpwd": {
+        "dictionary_file": str(s.dictionary_file)}}}}
+    if acl:
+        conf.update(table_acl(ns))
+    conf.update(recorder_qos(s.recorder_zid))
+    return conf
+
+
+def load_client_config(path: str | Path) -> dict[str, Any]:
+    """A credential file written by RunSecrets (a zenoh config fragment)."""
+    return json.loads(Path(path).read_text())
+
+
+__all__ = ["PUBLISHES", "ROLES", "RunSecrets", "table_acl", "recorder_qos", "router_security",
+           "role_of", "load_client_config", "CREDENTIALS_ENV", "SECRETS_ENV"]
