@@ -52,11 +52,13 @@ PUBLISHES: dict[str, tuple[str, ...]] = {
     "rig": ("ctl", "rig/**", "mavlink/uart"),
     "fuzz": ("**",),
     "replay": ("**",),
+    "viewer": (),
 }
 """THE table of who publishes what (keys under `rig/<ns>/`). `rig` is the launcher (start
 command, its events, the emulated UART's stats). `fuzz` (rig/fuzz.py) and `replay`
 (`rig replay --connect`) are the user's own fault-injection and playback tools: they may put
-anywhere, but only with the run's credentials, which only the user can read."""
+anywhere, but only with the run's credentials, which only the user can read. `viewer`
+(a live view, a test's observer) reads everything and puts nothing."""
 
 ROLES = tuple(PUBLISHES)
 
@@ -144,12 +146,14 @@ def table_acl(ns: str, roles: tuple[str, ...] = ROLES,
     ]
     subjects, policies = [], []
     for role in roles:
-        rules.append({"id": f"{role}_puts", "permission": "allow", "flows": ["ingress"],
-                      "messages": ["put", "delete"],
-                      "key_exprs": [f"rig/{ns}/{t}" for t in table[role]]})
+        own = ["reads", "receive"]
+        if table[role]:
+            rules.append({"id": f"{role}_puts", "permission": "allow", "flows": ["ingress"],
+                          "messages": ["put", "delete"],
+                          "key_exprs": [f"rig/{ns}/{t}" for t in table[role]]})
+            own.append(f"{role}_puts")
         subjects.append({"id": role, "usernames": [role]})
-        policies.append({"id": f"{role}_policy", "rules": ["reads", "receive", f"{role}_puts"],
-                         "subjects": [role]})
+        policies.append({"id": f"{role}_policy", "rules": own, "subjects": [role]})
     return {"access_control": {"enabled": True, "default_permission": "deny", "rules": rules,
                                "subjects": subjects, "policies": policies}}
 

@@ -172,3 +172,128 @@ def test_acl_companion_may_publish_only_its_keys(tmp_path: Path, pki) -> None:
         fc_pub = fc.publisher("sim/state", SimState, control=True)
         probe = comp.subscribe("sim/state", SimState)
         assert wait_for(lambda: (fc_pub.put(state), probe.wait(0.2))[1] is not None, 10.0)
+
+
+# -- every run: per-run credentials and the table's access control (rig/access.py) -----------
+from rig.access import PUBLISHES, RunSecrets, router_security  # noqa: E402
+from rig.messages import ActuatorMotors, Heartbeat  # noqa: E402
+from rig.seqgate import SeqGate  # noqa: E402
+
+
+@pytest.fixture
+def secure_router(tmp_path: Path):
+    secrets = RunSecrets.create(tmp_path / "secrets")
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with open_router("run", [ep], security=router_security("run", secrets)) as router:
+        yield ep, secrets, router
+
+
+def _as(role: str, ep: str, secrets: RunSecrets) -> Bus:
+    return Bus("run", role, connect=[ep], credentials=str(secrets.node_file(role)))
+
+
+def test_secrets_are_private_and_differ_per_run(tmp_path: Path) -> None:
+    a = RunSecrets.create(tmp_path / "a")
+    b = RunSecrets.create(tmp_path / "b")
+    assert (a.folder.stat().st_mode & 0o777) == 0o700
+    for p in a.folder.iterdir():
+        assert (p.stat().st_mode & 0o777) == 0o600, p
+    assert set(a.passwords) == set(PUBLISHES) and not set(a.passwords.values()) & set(b.passwords.values())
+    a.remove()
+    assert not a.folder.exists()
+
+
+def test_foreign_client_refused(secure_router, tmp_path: Path) -> None:
+    """A plain zenoh client without the run's credentials, or with a wrong password, cannot
+    open a session on the run's router; with its role's file it can."""
+    import json as _json
+
+    import zenoh
+
+    ep, secrets, _ = secure_router
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(_json.dumps({"transport": {"auth": {"usrpwd": {"user": "companion",
+                                                                     "password": "guess"}}}}))
+    for creds in (None, wrong):
+        conf = make_config("client", connect=[ep], credentials=str(creds) if creds else "")
+        conf.insert_json5("connect/timeout_ms", "1500")
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(conf).close()
+    with _as("companion", ep, secrets):
+        pass
+
+
+def test_table_acl_each_role_publishes_only_its_keys(secure_router) -> None:
+    """From PUBLISHES: the companion's fc/setpoint arrives, the same put from the monitor (an
+    authenticated node of another role) and fc/actuators from the companion are refused."""
+    ep, secrets, _ = secure_router
+    with _as("fc", ep, secrets) as fc, _as("companion", ep, secrets) as comp, \
+            _as("monitor", ep, secrets) as mon, _as("sim", ep, secrets) as sim:
+        sp_in = sim.subscribe("fc/setpoint", TrajectorySetpoint, maxsize=1000)
+        act_in = sim.subscribe("fc/actuators", ActuatorMotors, maxsize=1000)
+        hb_in = sim.subscribe("monitor/heartbeat", Heartbeat, maxsize=1000)
+        good = comp.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        assert wait_for(lambda: (good.put(TrajectorySetpoint(velocity=[1.0, None, None])),
+                                 sp_in.wait(0.2))[1] is not None, 10.0)
+        forged_sp = mon.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        forged_act = comp.publisher("fc/actuators", ActuatorMotors, control=True)
+        mon_hb = mon.publisher("monitor/heartbeat", Heartbeat)
+        fc_act = fc.publisher("fc/actuators", ActuatorMotors, control=True)
+        time.sleep(0.3)
+        sp_in.drain()
+        for _ in range(20):
+            forged_sp.put(TrajectorySetpoint(velocity=[None, None, 3.0]))
+            forged_act.put(ActuatorMotors(control=[1.0, 1.0, 1.0, 1.0]))
+            mon_hb.put(Heartbeat(node="monitor", counter=0, pid=1, host="h"))
+            fc_act.put(ActuatorMotors(control=[0.5, 0.5, 0.5, 0.5]))
+            time.sleep(0.01)
+        assert wait_for(lambda: len(hb_in.drain()) > 0, 5.0), "the monitor's own key did not arrive"
+        time.sleep(0.3)
+        assert sp_in.drain() == [], "a setpoint from the monitor got through"
+        acts = act_in.drain()
+        assert acts and all(a.control == [0.5] * 4 for a in acts), "the companion's fc/actuators got through"
+
+
+def test_forged_seq_does_not_silence_the_genuine_publisher(secure_router) -> None:
+    """Two publishers on fc/setpoint (the genuine companion and one holding the companion's
+    credentials): 5 forged setpoints with seq + 999,000, after which every genuine setpoint
+    is still accepted (the gates are per publisher); nothing dropped as stale."""
+    ep, secrets, _ = secure_router
+    with _as("fc", ep, secrets) as fc, _as("companion", ep, secrets) as comp, \
+            _as("companion", ep, secrets) as thief:
+        sub = fc.subscribe("fc/setpoint", TrajectorySetpoint, maxsize=10000)
+        genuine = comp.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        assert wait_for(lambda: (genuine.put(TrajectorySetpoint(velocity=[1.0, None, None])),
+                                 sub.wait(0.2))[1] is not None, 10.0)
+        forged = thief.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        time.sleep(0.3)
+        sub.drain()
+        for _ in range(10):
+            genuine.put(TrajectorySetpoint(velocity=[1.0, None, None]))
+        forged.seq = genuine.seq + 999_000
+        for _ in range(5):
+            forged.put(TrajectorySetpoint(velocity=[None, None, 3.0]))
+        time.sleep(0.1)
+        for _ in range(200):
+            genuine.put(TrajectorySetpoint(velocity=[1.0, None, None]))
+            time.sleep(0.001)
+        got: list[TrajectorySetpoint] = []
+        assert wait_for(lambda: (got.extend(sub.drain()), len(got) >= 215)[1], 10.0), len(got)
+        assert sum(1 for m in got if m.velocity[0] == 1.0) == 210
+        assert sub.reasons == {}, sub.reasons
+
+
+def test_seq_gate_per_publisher() -> None:
+    """The one gate (bus subscriptions and the recorder): per (key, source)."""
+    g = SeqGate()
+    t = 1_000
+    assert g.check("k", 0, t, "a") == ""
+    assert g.check("k", 1, t + 1, "a") == ""
+    assert g.check("k", 999_001, t + 2, "b") == ""            # a second publisher: its own stream
+    assert g.check("k", 2, t + 3, "a") == ""                  # the genuine one is not silenced
+    assert g.check("k", 2, t + 3, "a") == "stale_seq"         # a duplicate
+    assert g.check("k", 1, t + 1, "") == "stale_seq"          # a replay from no / another source
+    assert g.check("k", 3 + 1_000_001, t + 4, "a") == "seq_implausible"
+    assert g.check("k", 0, t + 5, "a") == ""                  # a restart: seq 0, newer sent_ns
+    assert g.check("j", 100_000_001, t, "a") == "seq_implausible"
+    assert g.check("j", -1, t, "a") == "seq_implausible"
