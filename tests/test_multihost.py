@@ -70,7 +70,12 @@ def test_companion_on_second_host_link_cut_and_back(netns, tmp_path: Path, proc_
     desk = proc_reaper.popen([sys.executable, "-m", "rig.cli", "up", *common, "--except", "companion",
                               "--listen", f"tcp/{DESKTOP_IP}:{port}", "--out", str(outa)],
                              cwd=REPO_ROOT, stdout=fa, stderr=subprocess.STDOUT)
-    env = dict(os.environ, RIG_HOST_TAG="b")  # the second host's monitor: monitor_b
+    # the desktop's run credentials (rig/access.py), as a user would copy them to the other host
+    assert wait_until(lambda: bool(list(outa.glob("*/secrets/rig.json"))), 60), \
+        (tmp_path / "a.txt").read_text()[-3000:]
+    secrets = next(outa.glob("*/secrets"))
+    # the second host's monitor: monitor_b
+    env = dict(os.environ, RIG_HOST_TAG="b", RIG_SECRETS=str(secrets))
     comp = proc_reaper.popen(["ip", "netns", "exec", ns, sys.executable, "-m", "rig.cli", "up", *common,
                               "--only", "companion", "--only", "monitor",
                               "--connect", f"tcp/{DESKTOP_IP}:{port}", "--out", str(outb)],
