@@ -301,3 +301,80 @@ def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     assert r["messages_received"] == r["messages_sent"] > 0, r
     assert r["hop_n"] > 0 and "sleep_late_p50_ms" in r, r
     assert (tmp_path / "bench_replay.json").is_file()
+
+
+# -- a stalled recorder does not stall the others (rig/access.py recorder_qos) -----------------
+_STALLED_RECORDER = """
+import sys, time
+from rig.bus import Bus
+bus = Bus("st", "recorder", connect=[sys.argv[1]], credentials=sys.argv[2],
+          extra={"transport": {"link": {"tcp": {"so_rcvbuf": 16384}}}})
+inbox = bus.subscribe_raw("**")
+print("ready", flush=True)
+while True:
+    time.sleep(0.01)
+    while not inbox.empty():
+        inbox.get_nowait()
+"""
+
+
+@pytest.mark.parametrize("drop_to_recorder", [True, False], ids=["recorder_drops", "all_block"])
+def test_stalled_recorder_and_the_control_path(drop_to_recorder: bool, tmp_path: Path) -> None:
+    """A recorder process (the recorder's credentials and fixed zenoh id) is SIGSTOPped while a
+    publisher streams 1 KB control messages at 500 Hz to an fc-like subscriber. Socket
+    buffers are small here (16 KiB each side) so they fill within the stall. With the
+    recorder's drop rule the subscriber's latency stays at its floor; with every link
+    blocking (the old configuration) the router waits for the recorder and the control path
+    stalls for up to rig.bus.BLOCK_CLOSE_US."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from rig.access import RunSecrets, router_security
+
+    secrets = RunSecrets.create(tmp_path / "secrets")
+    sec = router_security("st", secrets)
+    if not drop_to_recorder:
+        del sec["qos"]
+    sec["transport"]["link"] = {"tcp": {"so_sndbuf": 16384}}
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with open_router("st", [ep], security=sec):
+        rec = subprocess.Popen([sys.executable, "-c", _STALLED_RECORDER, ep, str(secrets.node_file("recorder"))],
+                               stdout=subprocess.PIPE, cwd=Path(__file__).parent.parent)
+        try:
+            assert rec.stdout.readline().strip() == b"ready"
+            with Bus("st", "sim", connect=[ep], credentials=str(secrets.node_file("sim"))) as sim, \
+                    Bus("st", "fc", connect=[ep], credentials=str(secrets.node_file("fc"))) as fc:
+                sub = fc.subscribe("sim/state", Heartbeat, maxsize=100_000)
+                pub = sim.publisher("sim/state", Heartbeat, control=True)
+                pad = "x" * 1000
+                time.sleep(0.5)
+                lat: list[tuple[float, bool]] = []
+
+                def stream(seconds: float, stalled: bool) -> None:
+                    t_end = time.monotonic() + seconds
+                    while time.monotonic() < t_end:
+                        pub.put(Heartbeat(node="sim", counter=0, pid=1, host=pad))
+                        time.sleep(0.002)
+                        now = time.time_ns()
+                        lat.extend(((now - m.sent_ns) / 1e6, stalled) for m in sub.drain())
+                stream(1.0, False)
+                os.kill(rec.pid, signal.SIGSTOP)
+                try:
+                    stream(1.5, True)
+                finally:
+                    os.kill(rec.pid, signal.SIGCONT)
+                stream(0.5, False)
+        finally:
+            rec.kill()
+            rec.wait(timeout=10)
+    before = [x for x, s in lat if not s]
+    during = [x for x, s in lat if s]
+    assert len(before) > 200 and during, (len(before), len(during))
+    worst = max(during)
+    if drop_to_recorder:
+        # the floor: the same stream's worst latency outside the stall, plus 10 ms of VM jitter
+        assert worst < max(before) + 10.0, (worst, max(before))
+    else:
+        assert worst > 100.0, f"the old configuration did not stall ({worst:.1f} ms): the test lost its point"
