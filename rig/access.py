@@ -158,25 +158,39 @@ def table_acl(ns: str, roles: tuple[str, ...] = ROLES,
                                "subjects": subjects, "policies": policies}}
 
 
+ROUTER_QUEUE_BATCHES = 16
+"""Batches (64 KiB each, allocated lazily) per priority in each of the router's tx queues:
+zenoh's maximum, instead of its default 2, so a short stall of the router's own tx task or
+of the recorder's reading is absorbed rather than dropped."""
+DROP_WAIT_US = 1_000
+"""How long the router waits for room in the recorder's full queue before it drops (zenoh's
+default). It blocks the router's routing for the others once per congestion episode (zenoh
+then drops at once until the queue drains): 10 ms showed as a 12-14 ms latency blip at the
+stall's onset in tests/test_bus.py::test_stalled_recorder_and_the_control_path."""
+
+
 def recorder_qos(recorder_zid: str) -> dict[str, Any]:
     """`qos/network`: everything the router sends to the recorder is congestion-controlled
-    `drop`, whatever the publisher asked for. A stalled recorder then costs the router at
-    most `drop.wait_before_drop` once per congestion episode instead of blocking every
-    publisher's path (up to `block.wait_before_close`)."""
+    `drop`, whatever the publisher asked for, after DROP_WAIT_US. A stalled recorder then
+    loses its own messages (counted as seq gaps in its recording) instead of blocking every
+    publisher's path (up to rig.bus.BLOCK_CLOSE_US, after which zenoh closes the link)."""
     return {"qos": {"network": [{
         "id": "recorder_drops", "zids": [recorder_zid], "messages": ["put", "delete"],
         "flows": ["egress"], "key_exprs": ["rig/**"],
-        "overwrite": {"congestion_control": "drop"}}]}}
+        "overwrite": {"congestion_control": "drop"}}]},
+        "transport": {"link": {"tx": {"queue": {
+            "size": {"real_time": ROUTER_QUEUE_BATCHES, "data": ROUTER_QUEUE_BATCHES},
+            "congestion_control": {"drop": {"wait_before_drop": DROP_WAIT_US}}}}}}}
 
 
 def router_security(ns: str, s: RunSecrets, *, acl: bool = True) -> dict[str, Any]:
     """The router's config fragment: the usrpwd dictionary, the table's ACL (unless the
     user's own zenoh config brings one), and the recorder's drop path."""
-    conf: dict[str, Any] = {"transport": {"auth": {"usrpwd": {
-        "dictionary_file": str(s.dictionary_file)}}}}
+    qos = recorder_qos(s.recorder_zid)
+    conf: dict[str, Any] = {"qos": qos["qos"], "transport": {
+        "auth": {"usrpwd": {"dictionary_file": str(s.dictionary_file)}}, **qos["transport"]}}
     if acl:
         conf.update(table_acl(ns))
-    conf.update(recorder_qos(s.recorder_zid))
     return conf
 
 

@@ -337,7 +337,7 @@ def test_stalled_recorder_and_the_control_path(drop_to_recorder: bool, tmp_path:
     sec = router_security("st", secrets)
     if not drop_to_recorder:
         del sec["qos"]
-    sec["transport"]["link"] = {"tcp": {"so_sndbuf": 16384}}
+    sec["transport"]["link"]["tcp"] = {"so_sndbuf": 16384}
     ep = f"tcp/127.0.0.1:{free_port()}"
     with open_router("st", [ep], security=sec):
         rec = subprocess.Popen([sys.executable, "-c", _STALLED_RECORDER, ep, str(secrets.node_file("recorder"))],
