@@ -3,7 +3,8 @@
     python -m rig.fuzz --run-dir recordings/<run> -n 10000 --rate 800 --seed 1
 
 opens a Bus client on the run's router (endpoint and namespace read from the run's node
-logs, or given with --connect/--ns) and publishes N bad messages round-robin over every
+logs, credentials from the run's `secrets/fuzz.json`; or given with --connect/--ns and
+$RIG_ZENOH_CREDENTIALS) and publishes N bad messages round-robin over every
 subscribed key, at most `rate` per second:
 
     sim/state  sim/payload  fc/actuators  fc/setpoint  fc/odometry  ctl
@@ -342,13 +343,16 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
 
     try:
+        creds = None  # with --connect: $RIG_ZENOH_CREDENTIALS, if set (rig/access.py)
         if args.run_dir:
             ns, ep = endpoint_from_run_dir(args.run_dir)
+            creds = args.run_dir / "secrets" / "fuzz.json"  # the run's fuzz role (rig/access.py)
+            creds = str(creds) if creds.is_file() else None
         elif args.connect and args.ns:
             ns, ep = args.ns, args.connect
         else:
             raise RigError("fuzz: give --run-dir, or --connect and --ns")
-        with Bus(ns, "fuzz", connect=[ep]) as bus:
+        with Bus(ns, "fuzz", connect=[ep], credentials=creds) as bus:
             keys = tuple(k for k in (args.keys.split(",") if args.keys else FUZZ_KEYS)
                          if k and k not in args.exclude.split(","))
             res = run_fuzz(bus, args.n, args.rate, seed=args.seed, keys=keys)

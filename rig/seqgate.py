@@ -8,15 +8,20 @@ source id the publisher stamps on every sample (its session id and entity id, se
 `rig.bus.Publisher.put`). So a second publisher on a key, with whatever seq it claims, has
 its own stream and can never make the genuine publisher's messages look stale.
 
-Rules, per (topic, source):
+Rules, for a sample with a source id, per (topic, source):
 - a known source: its seq must move forward by 1..MAX_SEQ_JUMP; seq 0 with a newer
   `sent_ns` than its last accepted message is the same publisher restarted; anything else
   is `stale_seq` (not newer) or `seq_implausible` (too far ahead);
 - a new source: its first seq must be at most MAX_FIRST_SEQ (a late subscriber may join a
-  publisher that has run for a while, but not for days), and its `sent_ns` must be newer
-  than every message already accepted on the topic: a replay of an earlier message from
-  another source (a different or no source id) is `stale_seq`. A genuine new or restarted
-  publisher sends fresh messages, so it passes.
+  publisher that has run for a while, but not for days);
+- either way its `sent_ns` may be at most REPLAY_WINDOW_NS older than the newest message
+  accepted on the topic from anyone, else `stale_seq`: a replay of earlier messages under
+  another publisher's id cannot start a stream of its own.
+
+A sample without a source id (`Bus.put_raw`: replay, fault injection; a foreign client)
+has no stream of its own: it must move the topic's highest accepted seq forward (the
+per-key rule), so it can neither replay nor step back, and it changes nothing for the
+publishers that do identify themselves.
 """
 
 from __future__ import annotations
@@ -26,42 +31,54 @@ MAX_FIRST_SEQ = 100_000_000
 subscriber), but not from one claiming more messages than a run can hold (250 Hz, 4.6 days)."""
 MAX_SEQ_JUMP = 1_000_000
 """Beyond this forward jump a seq is forged or corrupt (250 Hz for 66 minutes)."""
+REPLAY_WINDOW_NS = 250_000_000
+"""How much older than the topic's newest message a sample from a publisher may be: the
+interleaving of two live publishers on one key is milliseconds; a replay is older (the
+fuzzer's are 0.5-3 s)."""
 
 
 class SeqGate:
     """Seq plausibility per (topic, source). `check` returns '' (accepted) or the reason."""
 
-    __slots__ = ("max_first", "max_jump", "last", "newest")
+    __slots__ = ("max_first", "max_jump", "window_ns", "last", "top", "newest")
 
-    def __init__(self, max_first: int = MAX_FIRST_SEQ, max_jump: int = MAX_SEQ_JUMP) -> None:
+    def __init__(self, max_first: int = MAX_FIRST_SEQ, max_jump: int = MAX_SEQ_JUMP,
+                 window_ns: int = REPLAY_WINDOW_NS) -> None:
         self.max_first = max_first
         self.max_jump = max_jump
+        self.window_ns = window_ns
         self.last: dict[tuple[str, str], tuple[int, int]] = {}  # (topic, source) -> (seq, sent_ns)
+        self.top: dict[str, tuple[int, int]] = {}  # topic -> (highest seq, its sent_ns), any source
         self.newest: dict[str, int] = {}  # topic -> newest accepted sent_ns, any source
 
+    def _follows(self, prev: tuple[int, int] | None, seq: int, sent_ns: int) -> str:
+        if prev is None:
+            return "" if 0 <= seq <= self.max_first else "seq_implausible"
+        last_seq, last_sent = prev
+        if last_seq < seq <= last_seq + self.max_jump or (seq == 0 and sent_ns > last_sent):
+            return ""
+        return "stale_seq" if seq <= last_seq else "seq_implausible"
+
     def check(self, topic: str, seq: int, sent_ns: int, source: str = "") -> str:
-        k = (topic, source)
-        prev = self.last.get(k)
-        if prev is not None:
-            last_seq, last_sent = prev
-            if last_seq < seq <= last_seq + self.max_jump or (seq == 0 and sent_ns > last_sent):
-                reason = ""
-            else:
-                reason = "stale_seq" if seq <= last_seq else "seq_implausible"
-        elif not 0 <= seq <= self.max_first:
-            reason = "seq_implausible"
-        elif sent_ns <= self.newest.get(topic, -1):
-            reason = "stale_seq"  # an old message from a source not seen before: a replay
+        if not source:
+            reason = self._follows(self.top.get(topic), seq, sent_ns)
         else:
-            reason = ""
-        if not reason:
-            self.last[k] = (seq, sent_ns)
-            if sent_ns > self.newest.get(topic, -1):
-                self.newest[topic] = sent_ns
-        return reason
+            reason = self._follows(self.last.get((topic, source)), seq, sent_ns)
+            if not reason and sent_ns < self.newest.get(topic, sent_ns) - self.window_ns:
+                reason = "stale_seq"  # older than what another publisher sent: a replay
+        if reason:
+            return reason
+        if source:
+            self.last[(topic, source)] = (seq, sent_ns)
+        top = self.top.get(topic)
+        if top is None or seq > top[0] or not source:
+            self.top[topic] = (seq, sent_ns)
+        if sent_ns > self.newest.get(topic, -1):
+            self.newest[topic] = sent_ns
+        return ""
 
     def sources(self, topic: str) -> list[str]:
-        """The publishers accepted on `topic` so far."""
+        """The identified publishers accepted on `topic` so far."""
         return [s for t, s in self.last if t == topic]
 
 

@@ -286,14 +286,22 @@ def test_forged_seq_does_not_silence_the_genuine_publisher(secure_router) -> Non
 def test_seq_gate_per_publisher() -> None:
     """The one gate (bus subscriptions and the recorder): per (key, source)."""
     g = SeqGate()
-    t = 1_000
+    ms = 1_000_000
+    t = 1_000_000 * ms
     assert g.check("k", 0, t, "a") == ""
-    assert g.check("k", 1, t + 1, "a") == ""
-    assert g.check("k", 999_001, t + 2, "b") == ""            # a second publisher: its own stream
-    assert g.check("k", 2, t + 3, "a") == ""                  # the genuine one is not silenced
-    assert g.check("k", 2, t + 3, "a") == "stale_seq"         # a duplicate
-    assert g.check("k", 1, t + 1, "") == "stale_seq"          # a replay from no / another source
-    assert g.check("k", 3 + 1_000_001, t + 4, "a") == "seq_implausible"
-    assert g.check("k", 0, t + 5, "a") == ""                  # a restart: seq 0, newer sent_ns
+    assert g.check("k", 1, t + 4 * ms, "a") == ""
+    assert g.check("k", 999_001, t + 5 * ms, "b") == ""        # a second publisher: its own stream
+    assert g.check("k", 2, t + 8 * ms, "a") == ""              # the genuine one is not silenced
+    assert g.check("k", 2, t + 8 * ms, "a") == "stale_seq"     # a duplicate
+    assert g.check("k", 3 + 1_000_001, t + 9 * ms, "a") == "seq_implausible"
+    assert g.check("k", 0, t + 10 * ms, "a") == ""             # a restart: seq 0, newer sent_ns
+    # a replay under a new publisher id, and one after a fresh message under that id
+    assert g.check("k", 1, t + 4 * ms - 300 * ms, "c") == "stale_seq"
+    assert g.check("k", 5, t + 11 * ms, "d") == ""
+    assert g.check("k", 6, t - 300 * ms, "d") == "stale_seq"
+    # no source id (put_raw): the key's highest seq must move forward
+    assert g.check("k", 2, t + 12 * ms, "") == "stale_seq"
+    assert g.check("k", 999_002, t + 12 * ms, "") == ""
+    assert g.check("k", 3, t + 13 * ms, "a") == ""             # ...and changes nothing for "a"
     assert g.check("j", 100_000_001, t, "a") == "seq_implausible"
     assert g.check("j", -1, t, "a") == "seq_implausible"
