@@ -199,5 +199,15 @@ def load_client_config(path: str | Path) -> dict[str, Any]:
     return json.loads(Path(path).read_text())
 
 
-__all__ = ["PUBLISHES", "ROLES", "RunSecrets", "table_acl", "recorder_qos", "router_security",
-           "role_of", "load_client_config", "CREDENTIALS_ENV", "SECRETS_ENV"]
+__all__ = [
+    "CREDENTIALS_ENV",
+    "PUBLISHES",
+    "ROLES",
+    "SECRETS_ENV",
+    "RunSecrets",
+    "load_client_config",
+    "recorder_qos",
+    "role_of",
+    "router_security",
+    "table_acl",
+]

@@ -36,7 +36,7 @@ from typing import Any, Generic, TypeVar
 import msgspec
 import zenoh
 
-from rig.access import CREDENTIALS_ENV, load_client_config
+from rig.access import CREDENTIALS_ENV, PUBLISHES, load_client_config
 from rig.errors import RigError
 from rig.messages import Message, decoder_for, encode
 from rig.seqgate import MAX_FIRST_SEQ, MAX_SEQ_JUMP, SeqGate
@@ -175,8 +175,8 @@ def tls_config(ca: str | Path, cert: str | Path, key_file: str | Path, *, mtls: 
     }}}}
 
 
-COMPANION_PUBLISHES = ("fc/setpoint", "companion/**")
-"""What a companion may put on the bus (its heartbeat and events are under companion/)."""
+COMPANION_PUBLISHES = PUBLISHES["companion"]
+"""What a companion may put on the bus: its row of the one table (rig/access.py)."""
 
 
 def companion_acl(*, companion_cn: str = "companion",

@@ -168,6 +168,9 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         link = start_link(profile, run_dir, opts.nodes)
         if connect:  # another host's router: the credentials copied from its run, if given
             folder = Path(os.environ[SECRETS_ENV]) if os.environ.get(SECRETS_ENV) else None
+            if folder is None:
+                say(f"no ${SECRETS_ENV}: connecting without credentials (a rig up router refuses "
+                    f"that; copy its run's secrets/ folder here and set {SECRETS_ENV} to it)")
         else:  # our router: fresh credentials for this run (rig/access.py)
             secrets = RunSecrets.create(run_dir / "secrets")
             folder = secrets.folder

@@ -40,7 +40,7 @@ fuzzer's are 0.5-3 s)."""
 class SeqGate:
     """Seq plausibility per (topic, source). `check` returns '' (accepted) or the reason."""
 
-    __slots__ = ("max_first", "max_jump", "window_ns", "last", "top", "newest")
+    __slots__ = ("last", "max_first", "max_jump", "newest", "top", "window_ns")
 
     def __init__(self, max_first: int = MAX_FIRST_SEQ, max_jump: int = MAX_SEQ_JUMP,
                  window_ns: int = REPLAY_WINDOW_NS) -> None:
@@ -82,4 +82,4 @@ class SeqGate:
         return [s for t, s in self.last if t == topic]
 
 
-__all__ = ["SeqGate", "MAX_FIRST_SEQ", "MAX_SEQ_JUMP"]
+__all__ = ["MAX_FIRST_SEQ", "MAX_SEQ_JUMP", "SeqGate"]

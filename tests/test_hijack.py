@@ -25,13 +25,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_rig_up import _assert_no_survivors, _wait_running, start
 
 from rig.bus import Bus, make_config
 from rig.fuzz import endpoint_from_run_dir
 from rig.messages import ActuatorMotors, SimState, TrajectorySetpoint
 from rig.record import load_recording
-
-from test_rig_up import _assert_no_survivors, _wait_running, start
 
 HOVER_Z = -2.0
 
@@ -47,7 +46,7 @@ def test_hijack_refused_and_forged_seq_does_not_take_control(tmp_path: Path, pro
     run = start(proc_reaper, tmp_path, 6)
     _wait_running(run)
     d = run.run_dir()
-    ns, ep = endpoint_from_run_dir(d)
+    _, ep = endpoint_from_run_dir(d)
     # the secrets: 0600 files in a 0700 folder; a node has the path in its environment and the
     # password nowhere on its command line
     assert (d / "secrets").stat().st_mode & 0o777 == 0o700

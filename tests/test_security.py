@@ -23,10 +23,20 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from rig.bus import (Bus, companion_acl, free_port, make_config, open_router, tls_config, wait_for,
-                     write_zenoh_config)
+from rig.access import PUBLISHES, RunSecrets, router_security
+from rig.bus import (
+    Bus,
+    companion_acl,
+    free_port,
+    make_config,
+    open_router,
+    tls_config,
+    wait_for,
+    write_zenoh_config,
+)
 from rig.errors import RigError
-from rig.messages import SimState, TrajectorySetpoint
+from rig.messages import ActuatorMotors, Heartbeat, SimState, TrajectorySetpoint
+from rig.seqgate import SeqGate
 
 
 # -- certificates -----------------------------------------------------------------------------
@@ -175,9 +185,6 @@ def test_acl_companion_may_publish_only_its_keys(tmp_path: Path, pki) -> None:
 
 
 # -- every run: per-run credentials and the table's access control (rig/access.py) -----------
-from rig.access import PUBLISHES, RunSecrets, router_security  # noqa: E402
-from rig.messages import ActuatorMotors, Heartbeat  # noqa: E402
-from rig.seqgate import SeqGate  # noqa: E402
 
 
 @pytest.fixture
