@@ -1,7 +1,8 @@
 """recorder node: every message under rig/<ns>/** into `run.mcap` (zstd, flushed every second).
 
 Everything that arrives is recorded. A message that does not decode or validate as its
-topic's type, or whose `seq` is not plausible for its topic (see `SeqGate`), is written to
+topic's type, or whose `seq` is not plausible for its publisher (`SeqGate`, rig/seqgate.py:
+the same gate the bus subscriptions use, keyed per publisher's source id), is written to
 the channel `_quarantine/<topic>` instead (first 64 KiB of it), so `rig analyze` reads only
 the real stream and the seq-gap accounting stays exact. Counts per key and reason are
 reported as a `recorder/event` "bad_input" (rig/fuzz.py describes the policy).

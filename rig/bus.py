@@ -18,7 +18,13 @@ Usage in a node::
             actuators.put(ActuatorMotors(stamp_ns=..., control=[...]))
 
 Callbacks only enqueue raw bytes; decoding happens in the node's own thread, where a
-malformed payload is dropped and counted per key (`Subscription.bad`).
+malformed payload is dropped and counted per key (`Subscription.bad`), and so is one whose
+seq is not plausible for its publisher (rig/seqgate.py: every `Publisher.put` stamps zenoh
+source info, so the gate is per publisher, not per key).
+
+Security (rig/access.py): `rig up`'s router takes only clients with the run's credentials
+(user/password per role; a node finds its file through $RIG_ZENOH_CREDENTIALS), lets each
+role put only on its own keys, and never waits for the recorder (its egress drops).
 """
 
 from __future__ import annotations

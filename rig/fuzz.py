@@ -25,7 +25,9 @@ Kinds (each message is one of them, chosen by a seeded generator):
 
 What is *not* generated, on purpose: a well-formed, in-range message with exactly the next
 seq (a forged command). No content check can tell that from the real publisher; keeping it
-out is authentication's job (mutual TLS + access control, tests/test_security.py).
+out is authentication's job: every run's router takes only the run's roles and lets each put
+only its own keys (rig/access.py, tests/test_security.py, tests/test_hijack.py). The fuzzer
+itself uses the run's `fuzz` role, which may put anywhere.
 
 How nodes treat them (the "stale or replayed seq" decision):
 - bus: malformed / non-finite / wrong length / negative seq -> dropped, counted per key
