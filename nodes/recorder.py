@@ -3,8 +3,9 @@
 Everything that arrives is recorded. A message that does not decode or validate as its
 topic's type, or whose `seq` is not plausible for its publisher (`SeqGate`, rig/seqgate.py:
 the same gate the bus subscriptions use, keyed per publisher's source id), is written to
-the channel `_quarantine/<topic>` instead (first 64 KiB of it), so `rig analyze` reads only
-the real stream and the seq-gap accounting stays exact. Counts per key and reason are
+the channel `_quarantine/<topic>` instead (first 64 KiB of it), and so is a second
+publisher's stream on a topic whose publisher is alive (`ChannelOwner`), so `rig analyze`
+reads only the real stream and the seq-gap accounting stays exact. Counts per key and reason are
 reported as a `recorder/event` "bad_input" (rig/fuzz.py describes the policy).
 """
 
@@ -23,6 +24,7 @@ from rig.messages import decoder_for, type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
 from rig.record import McapRecorder, decode_payload
+from rig.seqgate import ChannelOwner
 from rig.sysinfo import git_commit, host_facts
 from rig.viz.recording import scene_for
 
@@ -62,6 +64,7 @@ def run(ctx: NodeContext) -> None:
     }
     inbox = ctx.bus.subscribe_raw("**")
     gate = SeqGate()
+    owner = ChannelOwner()
     rejected: dict[str, dict[str, int]] = {}
     reporter = BadInputReporter(ctx)
     with McapRecorder(ctx.run_dir / "run.mcap", metadata=metadata,
@@ -76,6 +79,8 @@ def run(ctx: NodeContext) -> None:
             topic = sample.key.removeprefix(prefix)
             data = sample.payload
             reason = classify(topic, data, gate, sample.source)
+            if not reason and not owner.owns(topic, sample.source, sample.recv_ns):
+                reason = "second_publisher"  # its own stream on the bus, not in this channel
             if reason:
                 r = rejected.setdefault(topic, {})
                 r[reason] = r.get(reason, 0) + 1

@@ -82,4 +82,33 @@ class SeqGate:
         return [s for t, s in self.last if t == topic]
 
 
-__all__ = ["MAX_FIRST_SEQ", "MAX_SEQ_JUMP", "SeqGate"]
+HANDOVER_MIN_NS = 500_000_000
+"""A topic's channel passes to another publisher only after its owner has been silent this
+long, and at least 3 of the owner's last intervals (a restarted node takes longer than that
+to come back; a second live publisher never does)."""
+
+
+class ChannelOwner:
+    """Which publisher's stream a topic's recorded channel holds: the first one accepted, until
+    it falls silent (HANDOVER_MIN_NS, or 3 of its last intervals if longer) and another
+    takes over (a restarted node). A second publisher accepted by the gate while the owner
+    is alive gets its own stream on the bus, but not in the channel, so the channel's seq
+    accounting stays that of one publisher."""
+
+    __slots__ = ("owners",)
+
+    def __init__(self) -> None:
+        self.owners: dict[str, tuple[str, int, int]] = {}  # topic -> (source, last recv, interval)
+
+    def owns(self, topic: str, source: str, recv_ns: int) -> bool:
+        o = self.owners.get(topic)
+        if o is not None and o[0] == source:
+            self.owners[topic] = (source, recv_ns, recv_ns - o[1])
+            return True
+        if o is None or recv_ns - o[1] > max(HANDOVER_MIN_NS, 3 * o[2]):
+            self.owners[topic] = (source, recv_ns, 0)
+            return True
+        return False
+
+
+__all__ = ["HANDOVER_MIN_NS", "MAX_FIRST_SEQ", "MAX_SEQ_JUMP", "ChannelOwner", "SeqGate"]

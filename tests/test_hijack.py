@@ -97,6 +97,10 @@ def test_hijack_refused_and_forged_seq_does_not_take_control(tmp_path: Path, pro
     fc_bad = [json.loads(e["detail"]) for e in s["events"] if e["node"] == "fc" and e["kind"] == "bad_input"]
     stale = fc_bad[-1].get("fc/setpoint", {}).get("stale_seq", 0) if fc_bad else 0
     assert stale == 0, f"the fc dropped {stale} genuine setpoints as stale"
+    # the recording holds the genuine stream only: the thief's 5 are quarantined, no gaps
+    assert s["topics"]["fc/setpoint"]["gaps"] == 0, s["topics"]["fc/setpoint"]
+    q = json.loads(s["metadata"]["bad_input"]["recorder"])
+    assert q.get("fc/setpoint", {}).get("second_publisher") == 5, q
     assert not (d / "secrets").exists(), "the run's secrets outlived it"
     _assert_no_survivors(run)
 

@@ -36,7 +36,7 @@ from rig.bus import (
 )
 from rig.errors import RigError
 from rig.messages import ActuatorMotors, Heartbeat, SimState, TrajectorySetpoint
-from rig.seqgate import SeqGate
+from rig.seqgate import ChannelOwner, SeqGate
 
 
 # -- certificates -----------------------------------------------------------------------------
@@ -312,3 +312,16 @@ def test_seq_gate_per_publisher() -> None:
     assert g.check("k", 3, t + 13 * ms, "a") == ""             # ...and changes nothing for "a"
     assert g.check("j", 100_000_001, t, "a") == "seq_implausible"
     assert g.check("j", -1, t, "a") == "seq_implausible"
+
+
+def test_channel_owner_keeps_one_publisher_per_recorded_channel() -> None:
+    o = ChannelOwner()
+    ms = 1_000_000
+    assert o.owns("k", "a", 0) and o.owns("k", "a", 20 * ms)
+    assert not o.owns("k", "b", 30 * ms)                       # a second live publisher
+    assert o.owns("k", "a", 40 * ms)
+    assert not o.owns("k", "b", 40 * ms + 499 * ms)            # the owner silent < 0.5 s
+    assert o.owns("k", "b", 40 * ms + 501 * ms)                # ... > 0.5 s: a restarted node
+    assert o.owns("h", "a", 0) and o.owns("h", "a", 1000 * ms)  # a 1 Hz topic
+    assert not o.owns("h", "b", 2500 * ms)                     # < 3 of its intervals
+    assert o.owns("h", "b", 4100 * ms)
