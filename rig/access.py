@@ -32,15 +32,19 @@ from __future__ import annotations
 import json
 import os
 import secrets as _secrets
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rig.errors import RigError
+
 CREDENTIALS_ENV = "RIG_ZENOH_CREDENTIALS"
 """A node's own credential file (JSON: zenoh config fragment), set by the launcher."""
 SECRETS_ENV = "RIG_SECRETS"
-"""For `rig up --connect` on another host: the desktop run's `secrets/` folder (copied over),
-whose role files the remote nodes and launcher use."""
+"""A credentials folder to use instead of fresh ones: for `rig up --connect` on another host,
+the desktop run's `secrets/` folder (copied over); for the desktop's `rig up`, a folder made
+once with `python -m rig.access DIR` and shared with the other hosts (kept after the run)."""
 
 PUBLISHES: dict[str, tuple[str, ...]] = {
     "sim": ("sim/**",),
@@ -100,6 +104,21 @@ class RunSecrets:
         for role in roles:
             _write_private(s.node_file(role), json.dumps(s.client_config(role)))
         return s
+
+    @classmethod
+    def load(cls, folder: Path) -> RunSecrets:
+        """Credentials made earlier (`python -m rig.access DIR`, for a multi-host rig whose
+        hosts share them): refused unless the folder is the user's alone (mode 0700)."""
+        folder = Path(folder)
+        try:
+            mode = folder.stat().st_mode & 0o777
+            lines = (folder / "router.txt").read_text().split()
+            zid = json.loads((folder / "recorder.json").read_text())["id"]
+        except (OSError, ValueError, KeyError) as exc:
+            raise RigError(f"{SECRETS_ENV}={folder}: not a credentials folder ({exc})") from None
+        if mode & 0o077:
+            raise RigError(f"{SECRETS_ENV}={folder}: mode {mode:o}, must be 0700 (it holds passwords)")
+        return cls(folder, dict(line.split(":", 1) for line in lines), zid)
 
     @property
     def dictionary_file(self) -> Path:
@@ -211,3 +230,17 @@ __all__ = [
     "router_security",
     "table_acl",
 ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m rig.access DIR`: make a credentials folder for RIG_SECRETS."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m rig.access DIR", file=sys.stderr)
+        sys.exit(2)
+    s = RunSecrets.create(Path(args[0]))
+    print(f"credentials for {', '.join(s.passwords)} in {s.folder} (mode 0700)")
+
+
+if __name__ == "__main__":
+    main()

@@ -171,7 +171,9 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             if folder is None:
                 say(f"no ${SECRETS_ENV}: connecting without credentials (a rig up router refuses "
                     f"that; copy its run's secrets/ folder here and set {SECRETS_ENV} to it)")
-        else:  # our router: fresh credentials for this run (rig/access.py)
+        elif os.environ.get(SECRETS_ENV):  # our router, with credentials made beforehand
+            folder = RunSecrets.load(Path(os.environ[SECRETS_ENV])).folder
+        else:  # our router: fresh credentials for this run (rig/access.py), removed at the end
             secrets = RunSecrets.create(run_dir / "secrets")
             folder = secrets.folder
         for name in opts.nodes:
@@ -184,12 +186,13 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
             router = Bus(ns, "rig", connect=connect, allow_remote=opts.allow_remote,
                          config_file=zcfg or None, credentials=creds)
         else:
-            assert secrets is not None
+            assert folder is not None
             # A profile's own zenoh config with access control (the mutual-TLS path) keeps its
             # ACL; the run's authentication and the recorder's drop path apply on top of it.
             own_acl = bool(zcfg) and config_has(zcfg, "access_control/enabled")
             router = open_router(ns, endpoint, config_file=zcfg or None, allow_remote=opts.allow_remote,
-                                 security=router_security(ns, secrets, acl=not own_acl))
+                                 security=router_security(ns, secrets or RunSecrets.load(folder),
+                                                          acl=not own_acl))
         if link is not None:
             link.attach(router)  # the emulated UART's stats on mavlink/uart
         say(f"router on {endpoint[0]}; starting {', '.join(opts.nodes)}")

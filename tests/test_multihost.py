@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from rig.access import RunSecrets
 from rig.bus import free_port
 from rig.record import load_recording
 
@@ -67,15 +68,14 @@ def test_companion_on_second_host_link_cut_and_back(netns, tmp_path: Path, proc_
               "--no-plots"]
     outa, outb = tmp_path / "a", tmp_path / "b"
     fa, fb = open(tmp_path / "a.txt", "wb"), open(tmp_path / "b.txt", "wb")
+    # credentials both hosts share (rig/access.py), made beforehand as a user would
+    secrets = RunSecrets.create(tmp_path / "secrets")
     desk = proc_reaper.popen([sys.executable, "-m", "rig.cli", "up", *common, "--except", "companion",
                               "--listen", f"tcp/{DESKTOP_IP}:{port}", "--out", str(outa)],
-                             cwd=REPO_ROOT, stdout=fa, stderr=subprocess.STDOUT)
-    # the desktop's run credentials (rig/access.py), as a user would copy them to the other host
-    assert wait_until(lambda: bool(list(outa.glob("*/secrets/rig.json"))), 60), \
-        (tmp_path / "a.txt").read_text()[-3000:]
-    secrets = next(outa.glob("*/secrets"))
+                             cwd=REPO_ROOT, stdout=fa, stderr=subprocess.STDOUT,
+                             env=dict(os.environ, RIG_SECRETS=str(secrets.folder)))
     # the second host's monitor: monitor_b
-    env = dict(os.environ, RIG_HOST_TAG="b", RIG_SECRETS=str(secrets))
+    env = dict(os.environ, RIG_HOST_TAG="b", RIG_SECRETS=str(secrets.folder))
     comp = proc_reaper.popen(["ip", "netns", "exec", ns, sys.executable, "-m", "rig.cli", "up", *common,
                               "--only", "companion", "--only", "monitor",
                               "--connect", f"tcp/{DESKTOP_IP}:{port}", "--out", str(outb)],
