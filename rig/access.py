@@ -15,9 +15,10 @@ Every `rig up` run is authenticated and access-controlled by default, with nothi
   each role may put only on its own keys under `rig/<ns>/`; everyone may subscribe, query
   and declare liveliness, and receive everything. A put on another role's key is dropped at
   the router (default deny).
-- the recorder's egress is congestion-controlled `drop` at the router (`qos/network`
-  overwrite keyed on the recorder's zenoh id, which the launcher fixes per run), so a
-  stalled recorder loses its own messages instead of blocking the router for the others.
+- the egress toward the recorder and the live view (OFF_CONTROL_PATH) is congestion-
+  controlled `drop` at the router (`qos/network` overwrite keyed on their zenoh ids, which
+  the launcher fixes per run), so a stalled recorder loses its own messages (seq gaps in its
+  recording) instead of blocking the router for the others.
 
 Why user/password and not TLS or a unix socket: usrpwd works on the loopback TCP endpoint
 every node already uses and on the multi-host TCP path, needs no certificate generation,
@@ -53,6 +54,7 @@ PUBLISHES: dict[str, tuple[str, ...]] = {
     "companion": ("fc/setpoint", "companion/**", "mavlink/companion"),
     "monitor": ("monitor/**", "monitor_$*/**"),
     "recorder": ("recorder/heartbeat", "recorder/event"),
+    "foxglove": ("foxglove/heartbeat", "foxglove/event"),
     "rig": ("ctl", "rig/**", "mavlink/uart"),
     "fuzz": ("**",),
     "replay": ("**",),
@@ -65,6 +67,9 @@ anywhere, but only with the run's credentials, which only the user can read. `vi
 (a live view, a test's observer) reads everything and puts nothing."""
 
 ROLES = tuple(PUBLISHES)
+OFF_CONTROL_PATH = ("recorder", "foxglove")
+"""Consumers of every topic that must never slow the others down: the router drops toward
+them when they do not keep up (`drop_qos`), keyed on the zenoh id the launcher fixes for them."""
 
 _READS = ["declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
           "declare_liveliness_subscriber", "liveliness_query"]
@@ -88,18 +93,24 @@ def _write_private(path: Path, text: str) -> None:
 
 @dataclass
 class RunSecrets:
-    """One run's credentials: a password per role, and the recorder's fixed zenoh id."""
+    """One run's credentials: a password per role, and the fixed zenoh ids of the roles off
+    the control path (OFF_CONTROL_PATH)."""
 
     folder: Path
     passwords: dict[str, str] = field(default_factory=dict)
-    recorder_zid: str = ""
+    zids: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def recorder_zid(self) -> str:
+        return self.zids.get("recorder", "")
 
     @classmethod
     def create(cls, folder: Path, roles: tuple[str, ...] = ROLES) -> RunSecrets:
         folder = Path(folder)
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
         os.chmod(folder, 0o700)
-        s = cls(folder, {r: _password() for r in roles}, _zid())
+        s = cls(folder, {r: _password() for r in roles},
+                {r: _zid() for r in roles if r in OFF_CONTROL_PATH})
         _write_private(s.dictionary_file, "".join(f"{u}:{p}\n" for u, p in s.passwords.items()))
         for role in roles:
             _write_private(s.node_file(role), json.dumps(s.client_config(role)))
@@ -113,12 +124,13 @@ class RunSecrets:
         try:
             mode = folder.stat().st_mode & 0o777
             lines = (folder / "router.txt").read_text().split()
-            zid = json.loads((folder / "recorder.json").read_text())["id"]
+            zids = {r: json.loads((folder / f"{r}.json").read_text())["id"]
+                    for r in OFF_CONTROL_PATH if (folder / f"{r}.json").is_file()}
         except (OSError, ValueError, KeyError) as exc:
             raise RigError(f"{SECRETS_ENV}={folder}: not a credentials folder ({exc})") from None
         if mode & 0o077:
             raise RigError(f"{SECRETS_ENV}={folder}: mode {mode:o}, must be 0700 (it holds passwords)")
-        return cls(folder, dict(line.split(":", 1) for line in lines), zid)
+        return cls(folder, dict(line.split(":", 1) for line in lines), zids)
 
     @property
     def dictionary_file(self) -> Path:
@@ -130,8 +142,8 @@ class RunSecrets:
     def client_config(self, role: str) -> dict[str, Any]:
         conf: dict[str, Any] = {"transport": {"auth": {"usrpwd": {
             "user": role, "password": self.passwords[role]}}}}
-        if role == "recorder":
-            conf["id"] = self.recorder_zid
+        if role in self.zids:
+            conf["id"] = self.zids[role]
         return conf
 
     def remove(self) -> None:
@@ -188,13 +200,13 @@ then drops at once until the queue drains): 10 ms showed as a 12-14 ms latency b
 stall's onset in tests/test_bus.py::test_stalled_recorder_and_the_control_path."""
 
 
-def recorder_qos(recorder_zid: str) -> dict[str, Any]:
-    """`qos/network`: everything the router sends to the recorder is congestion-controlled
+def drop_qos(zids: list[str]) -> dict[str, Any]:
+    """`qos/network`: everything the router sends to the recorder (and the live view) is congestion-controlled
     `drop`, whatever the publisher asked for, after DROP_WAIT_US. A stalled recorder then
     loses its own messages (counted as seq gaps in its recording) instead of blocking every
     publisher's path (up to rig.bus.BLOCK_CLOSE_US, after which zenoh closes the link)."""
     return {"qos": {"network": [{
-        "id": "recorder_drops", "zids": [recorder_zid], "messages": ["put", "delete"],
+        "id": "off_control_path_drops", "zids": list(zids), "messages": ["put", "delete"],
         "flows": ["egress"], "key_exprs": ["rig/**"],
         "overwrite": {"congestion_control": "drop"}}]},
         "transport": {"link": {"tx": {"queue": {
@@ -205,7 +217,7 @@ def recorder_qos(recorder_zid: str) -> dict[str, Any]:
 def router_security(ns: str, s: RunSecrets, *, acl: bool = True) -> dict[str, Any]:
     """The router's config fragment: the usrpwd dictionary, the table's ACL (unless the
     user's own zenoh config brings one), and the recorder's drop path."""
-    qos = recorder_qos(s.recorder_zid)
+    qos = drop_qos(list(s.zids.values()))
     conf: dict[str, Any] = {"qos": qos["qos"], "transport": {
         "auth": {"usrpwd": {"dictionary_file": str(s.dictionary_file)}}, **qos["transport"]}}
     if acl:
@@ -225,7 +237,7 @@ __all__ = [
     "SECRETS_ENV",
     "RunSecrets",
     "load_client_config",
-    "recorder_qos",
+    "drop_qos",
     "role_of",
     "router_security",
     "table_acl",

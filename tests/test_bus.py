@@ -303,7 +303,7 @@ def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     assert (tmp_path / "bench_replay.json").is_file()
 
 
-# -- a stalled recorder does not stall the others (rig/access.py recorder_qos) -----------------
+# -- a stalled recorder does not stall the others (rig/access.py drop_qos) -----------------
 _STALLED_RECORDER = """
 import sys, time
 from rig.bus import Bus

@@ -207,7 +207,7 @@ def test_secrets_are_private_and_differ_per_run(tmp_path: Path) -> None:
         assert (p.stat().st_mode & 0o777) == 0o600, p
     assert set(a.passwords) == set(PUBLISHES) and not set(a.passwords.values()) & set(b.passwords.values())
     again = RunSecrets.load(a.folder)  # RIG_SECRETS: made beforehand, shared by the hosts
-    assert again.passwords == a.passwords and again.recorder_zid == a.recorder_zid
+    assert again.passwords == a.passwords and again.zids == a.zids and again.recorder_zid
     a.folder.chmod(0o755)
     with pytest.raises(RigError, match="must be 0700"):
         RunSecrets.load(a.folder)
