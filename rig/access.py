@@ -67,6 +67,9 @@ anywhere, but only with the run's credentials, which only the user can read. `vi
 (a live view, a test's observer) reads everything and puts nothing."""
 
 ROLES = tuple(PUBLISHES)
+OFF_PATH_RCVBUF = 4 * 1024 * 1024
+"""SO_RCVBUF of the recorder's and live view's links (Linux doubles it; capped by
+net.core.rmem_max): ~10 s of a normal run's traffic."""
 OFF_CONTROL_PATH = ("recorder", "foxglove")
 """Consumers of every topic that must never slow the others down: the router drops toward
 them when they do not keep up (`drop_qos`), keyed on the zenoh id the launcher fixes for them."""
@@ -144,6 +147,9 @@ class RunSecrets:
             "user": role, "password": self.passwords[role]}}}}
         if role in self.zids:
             conf["id"] = self.zids[role]
+            # a large fixed receive buffer: a reader that pauses (GIL, zstd, a stall) is
+            # absorbed by its socket before the router's queue toward it fills and drops
+            conf["transport"]["link"] = {"tcp": {"so_rcvbuf": OFF_PATH_RCVBUF}}
         return conf
 
     def remove(self) -> None:
