@@ -1,9 +1,11 @@
 """recorder node: every message under rig/<ns>/** into `run.mcap` (zstd, flushed every second).
 
 Everything that arrives is recorded. A message that does not decode or validate as its
-topic's type, or whose `seq` is not plausible for its topic (see `SeqGate`), is written to
-the channel `_quarantine/<topic>` instead (first 64 KiB of it), so `rig analyze` reads only
-the real stream and the seq-gap accounting stays exact. Counts per key and reason are
+topic's type, or whose `seq` is not plausible for its publisher (`SeqGate`, rig/seqgate.py:
+the same gate the bus subscriptions use, keyed per publisher's source id), is written to
+the channel `_quarantine/<topic>` instead (first 64 KiB of it), and so is a second
+publisher's stream on a topic whose publisher is alive (`ChannelOwner`), so `rig analyze`
+reads only the real stream and the seq-gap accounting stays exact. Counts per key and reason are
 reported as a `recorder/event` "bad_input" (rig/fuzz.py describes the policy).
 """
 
@@ -22,6 +24,7 @@ from rig.messages import decoder_for, type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
 from rig.record import McapRecorder, decode_payload
+from rig.seqgate import ChannelOwner
 from rig.sysinfo import git_commit, host_facts
 from rig.viz.recording import scene_for
 
@@ -34,7 +37,7 @@ batching changes no timestamp, and ~1300 wake-ups a second become 50 (a wake-up 
 tens of microseconds of CPU on a VM)."""
 
 
-def classify(topic: str, payload: bytes, gate: SeqGate) -> str:
+def classify(topic: str, payload: bytes, gate: SeqGate, source: str = "") -> str:
     """'' if the message belongs in its topic's channel, else the quarantine reason."""
     msg_type = type_for_topic(topic)
     if msg_type is None:
@@ -46,7 +49,7 @@ def classify(topic: str, payload: bytes, gate: SeqGate) -> str:
         msg.validate()
     except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError):
         return "malformed"
-    return gate.check(topic, msg.seq, msg.sent_ns)
+    return gate.check(topic, msg.seq, msg.sent_ns, source)
 
 
 def run(ctx: NodeContext) -> None:
@@ -61,6 +64,7 @@ def run(ctx: NodeContext) -> None:
     }
     inbox = ctx.bus.subscribe_raw("**")
     gate = SeqGate()
+    owner = ChannelOwner()
     rejected: dict[str, dict[str, int]] = {}
     reporter = BadInputReporter(ctx)
     with McapRecorder(ctx.run_dir / "run.mcap", metadata=metadata,
@@ -74,7 +78,9 @@ def run(ctx: NodeContext) -> None:
         def write(sample) -> None:
             topic = sample.key.removeprefix(prefix)
             data = sample.payload
-            reason = classify(topic, data, gate)
+            reason = classify(topic, data, gate, sample.source)
+            if not reason and not owner.owns(topic, sample.source, sample.recv_ns):
+                reason = "second_publisher"  # its own stream on the bus, not in this channel
             if reason:
                 r = rejected.setdefault(topic, {})
                 r[reason] = r.get(reason, 0) + 1

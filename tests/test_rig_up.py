@@ -210,6 +210,8 @@ def test_mcap_topics_and_seq_gaps(normal_run: Run) -> None:
     assert not missing, f"topics missing from the MCAP: {missing}; have {sorted(by)}"
     gaps = {}
     for topic, msgs in by.items():
+        if topic.startswith("viz/"):  # the recorder's own 3D scene (Foxglove schemas): no seq
+            continue
         seqs = sorted(m["seq"] for m in msgs)
         # one publisher per topic: seqs are unique and consecutive
         assert len(set(seqs)) == len(seqs), f"{topic}: duplicate seq"

@@ -23,10 +23,20 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from rig.bus import (Bus, companion_acl, free_port, make_config, open_router, tls_config, wait_for,
-                     write_zenoh_config)
+from rig.access import PUBLISHES, RunSecrets, router_security
+from rig.bus import (
+    Bus,
+    companion_acl,
+    free_port,
+    make_config,
+    open_router,
+    tls_config,
+    wait_for,
+    write_zenoh_config,
+)
 from rig.errors import RigError
-from rig.messages import SimState, TrajectorySetpoint
+from rig.messages import ActuatorMotors, Heartbeat, SimState, TrajectorySetpoint
+from rig.seqgate import ChannelOwner, SeqGate
 
 
 # -- certificates -----------------------------------------------------------------------------
@@ -172,3 +182,153 @@ def test_acl_companion_may_publish_only_its_keys(tmp_path: Path, pki) -> None:
         fc_pub = fc.publisher("sim/state", SimState, control=True)
         probe = comp.subscribe("sim/state", SimState)
         assert wait_for(lambda: (fc_pub.put(state), probe.wait(0.2))[1] is not None, 10.0)
+
+
+# -- every run: per-run credentials and the table's access control (rig/access.py) -----------
+
+
+@pytest.fixture
+def secure_router(tmp_path: Path):
+    secrets = RunSecrets.create(tmp_path / "secrets")
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with open_router("run", [ep], security=router_security("run", secrets)) as router:
+        yield ep, secrets, router
+
+
+def _as(role: str, ep: str, secrets: RunSecrets) -> Bus:
+    return Bus("run", role, connect=[ep], credentials=str(secrets.node_file(role)))
+
+
+def test_secrets_are_private_and_differ_per_run(tmp_path: Path) -> None:
+    a = RunSecrets.create(tmp_path / "a")
+    b = RunSecrets.create(tmp_path / "b")
+    assert (a.folder.stat().st_mode & 0o777) == 0o700
+    for p in a.folder.iterdir():
+        assert (p.stat().st_mode & 0o777) == 0o600, p
+    assert set(a.passwords) == set(PUBLISHES) and not set(a.passwords.values()) & set(b.passwords.values())
+    again = RunSecrets.load(a.folder)  # RIG_SECRETS: made beforehand, shared by the hosts
+    assert again.passwords == a.passwords and again.zids == a.zids and again.recorder_zid
+    a.folder.chmod(0o755)
+    with pytest.raises(RigError, match="must be 0700"):
+        RunSecrets.load(a.folder)
+    with pytest.raises(RigError, match="not a credentials folder"):
+        RunSecrets.load(tmp_path)
+    a.remove()
+    assert not a.folder.exists()
+
+
+def test_foreign_client_refused(secure_router, tmp_path: Path) -> None:
+    """A plain zenoh client without the run's credentials, or with a wrong password, cannot
+    open a session on the run's router; with its role's file it can."""
+    import json as _json
+
+    import zenoh
+
+    ep, secrets, _ = secure_router
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(_json.dumps({"transport": {"auth": {"usrpwd": {"user": "companion",
+                                                                     "password": "guess"}}}}))
+    for creds in (None, wrong):
+        conf = make_config("client", connect=[ep], credentials=str(creds) if creds else "")
+        conf.insert_json5("connect/timeout_ms", "1500")
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(conf).close()
+    with _as("companion", ep, secrets):
+        pass
+
+
+def test_table_acl_each_role_publishes_only_its_keys(secure_router) -> None:
+    """From PUBLISHES: the companion's fc/setpoint arrives, the same put from the monitor (an
+    authenticated node of another role) and fc/actuators from the companion are refused."""
+    ep, secrets, _ = secure_router
+    with _as("fc", ep, secrets) as fc, _as("companion", ep, secrets) as comp, \
+            _as("monitor", ep, secrets) as mon, _as("sim", ep, secrets) as sim:
+        sp_in = sim.subscribe("fc/setpoint", TrajectorySetpoint, maxsize=1000)
+        act_in = sim.subscribe("fc/actuators", ActuatorMotors, maxsize=1000)
+        hb_in = sim.subscribe("monitor/heartbeat", Heartbeat, maxsize=1000)
+        good = comp.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        assert wait_for(lambda: (good.put(TrajectorySetpoint(velocity=[1.0, None, None])),
+                                 sp_in.wait(0.2))[1] is not None, 10.0)
+        forged_sp = mon.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        forged_act = comp.publisher("fc/actuators", ActuatorMotors, control=True)
+        mon_hb = mon.publisher("monitor/heartbeat", Heartbeat)
+        fc_act = fc.publisher("fc/actuators", ActuatorMotors, control=True)
+        time.sleep(0.3)
+        sp_in.drain()
+        for _ in range(20):
+            forged_sp.put(TrajectorySetpoint(velocity=[None, None, 3.0]))
+            forged_act.put(ActuatorMotors(control=[1.0, 1.0, 1.0, 1.0]))
+            mon_hb.put(Heartbeat(node="monitor", counter=0, pid=1, host="h"))
+            fc_act.put(ActuatorMotors(control=[0.5, 0.5, 0.5, 0.5]))
+            time.sleep(0.01)
+        assert wait_for(lambda: len(hb_in.drain()) > 0, 5.0), "the monitor's own key did not arrive"
+        time.sleep(0.3)
+        assert sp_in.drain() == [], "a setpoint from the monitor got through"
+        acts = act_in.drain()
+        assert acts and all(a.control == [0.5] * 4 for a in acts), "the companion's fc/actuators got through"
+
+
+def test_forged_seq_does_not_silence_the_genuine_publisher(secure_router) -> None:
+    """Two publishers on fc/setpoint (the genuine companion and one holding the companion's
+    credentials): 5 forged setpoints with seq + 999,000, after which every genuine setpoint
+    is still accepted (the gates are per publisher); nothing dropped as stale."""
+    ep, secrets, _ = secure_router
+    with _as("fc", ep, secrets) as fc, _as("companion", ep, secrets) as comp, \
+            _as("companion", ep, secrets) as thief:
+        sub = fc.subscribe("fc/setpoint", TrajectorySetpoint, maxsize=10000)
+        genuine = comp.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        assert wait_for(lambda: (genuine.put(TrajectorySetpoint(velocity=[1.0, None, None])),
+                                 sub.wait(0.2))[1] is not None, 10.0)
+        forged = thief.publisher("fc/setpoint", TrajectorySetpoint, control=True)
+        time.sleep(0.3)
+        sub.drain()
+        for _ in range(10):
+            genuine.put(TrajectorySetpoint(velocity=[1.0, None, None]))
+        forged.seq = genuine.seq + 999_000
+        for _ in range(5):
+            forged.put(TrajectorySetpoint(velocity=[None, None, 3.0]))
+        time.sleep(0.1)
+        for _ in range(200):
+            genuine.put(TrajectorySetpoint(velocity=[1.0, None, None]))
+            time.sleep(0.001)
+        got: list[TrajectorySetpoint] = []
+        assert wait_for(lambda: (got.extend(sub.drain()), len(got) >= 215)[1], 10.0), len(got)
+        assert sum(1 for m in got if m.velocity[0] == 1.0) == 210
+        assert sub.reasons == {}, sub.reasons
+
+
+def test_seq_gate_per_publisher() -> None:
+    """The one gate (bus subscriptions and the recorder): per (key, source)."""
+    g = SeqGate()
+    ms = 1_000_000
+    t = 1_000_000 * ms
+    assert g.check("k", 0, t, "a") == ""
+    assert g.check("k", 1, t + 4 * ms, "a") == ""
+    assert g.check("k", 999_001, t + 5 * ms, "b") == ""        # a second publisher: its own stream
+    assert g.check("k", 2, t + 8 * ms, "a") == ""              # the genuine one is not silenced
+    assert g.check("k", 2, t + 8 * ms, "a") == "stale_seq"     # a duplicate
+    assert g.check("k", 3 + 1_000_001, t + 9 * ms, "a") == "seq_implausible"
+    assert g.check("k", 0, t + 10 * ms, "a") == ""             # a restart: seq 0, newer sent_ns
+    # a replay under a new publisher id, and one after a fresh message under that id
+    assert g.check("k", 1, t + 4 * ms - 300 * ms, "c") == "stale_seq"
+    assert g.check("k", 5, t + 11 * ms, "d") == ""
+    assert g.check("k", 6, t - 300 * ms, "d") == "stale_seq"
+    # no source id (put_raw): the key's highest seq must move forward
+    assert g.check("k", 2, t + 12 * ms, "") == "stale_seq"
+    assert g.check("k", 999_002, t + 12 * ms, "") == ""
+    assert g.check("k", 3, t + 13 * ms, "a") == ""             # ...and changes nothing for "a"
+    assert g.check("j", 100_000_001, t, "a") == "seq_implausible"
+    assert g.check("j", -1, t, "a") == "seq_implausible"
+
+
+def test_channel_owner_keeps_one_publisher_per_recorded_channel() -> None:
+    o = ChannelOwner()
+    ms = 1_000_000
+    assert o.owns("k", "a", 0) and o.owns("k", "a", 20 * ms)
+    assert not o.owns("k", "b", 30 * ms)                       # a second live publisher
+    assert o.owns("k", "a", 40 * ms)
+    assert not o.owns("k", "b", 40 * ms + 499 * ms)            # the owner silent < 0.5 s
+    assert o.owns("k", "b", 40 * ms + 501 * ms)                # ... > 0.5 s: a restarted node
+    assert o.owns("h", "a", 0) and o.owns("h", "a", 1000 * ms)  # a 1 Hz topic
+    assert not o.owns("h", "b", 2500 * ms)                     # < 3 of its intervals
+    assert o.owns("h", "b", 4100 * ms)
