@@ -36,6 +36,8 @@ from rig.profile import load_profile  # noqa: E402
 from rig.record import load_recording  # noqa: E402
 from rig.sysid.workflow import identify  # noqa: E402
 
+BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # issue 4's bars, each flight against the PID
+
 TUNINGS = {
     "thesis (step_mpc_thesis)": ["w_velocity=1.5", "proc_std=[0.002,0.001]"],
     "w_velocity 3": ["w_velocity=3"],
@@ -82,10 +84,11 @@ def main() -> int:
             models.append(d / f"model{ts}.npz")
             identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=models[-1], plot=False)
         pid = {s: fly("step_pid", [f"seed={s}", *plant], d / f"pid{s}") for s in args.seeds}
-        print("| tuning | rise / PID | swing RMS / PID | peak swing | swing settles | velocity settles | verdicts |")
-        print("|---|---|---|---|---|---|---|")
+        print("| tuning | rise / PID | swing RMS / PID | peak swing | swing settles | settling / PID "
+              "| velocity settles | verdicts | bars held |")
+        print("|---|---|---|---|---|---|---|---|---|")
         for name, extra in tunings.items():
-            rise, rms, peak, sst, vst, labels = [], [], [], [], [], []
+            rise, rms, peak, sst, vst, labels, ssr, ok = [], [], [], [], [], [], [], 0
             for m in models:
                 for s in args.seeds:
                     sets = [f"seed={s}", *plant, f"nodes.companion.mpc.model={m}",
@@ -95,12 +98,16 @@ def main() -> int:
                     rms.append(v.swing.rms_deg / p.swing.rms_deg)
                     peak.append(v.swing.peak_deg)
                     sst.append(v.swing.settling_time_s or np.inf)
+                    ssr.append(sst[-1] / (p.swing.settling_time_s or np.inf))
+                    ok += (rise[-1] <= BAR_RISE and rms[-1] <= BAR_RMS and ssr[-1] <= BAR_SETTLE
+                           and v.label == "stable")
                     vst.append(v.step.settling_time_s if v.step.settled else np.inf)
                     labels.append(v.label)
             verdicts = ", ".join(f"{labels.count(k)} {k}" for k in ("stable", "marginal", "unstable")
                                  if labels.count(k))
             print(f"| {name} | {span(rise, '.2f')} | {span(rms, '.2f')} | {span(peak, '.1f')} deg "
-                  f"| {span(sst, '.1f')} s | {span(vst, '.1f')} s | {verdicts} |", flush=True)
+                  f"| {span(sst, '.1f')} s | {span(ssr, '.2f')} | {span(vst, '.1f')} s | {verdicts} "
+                  f"| {ok} of {len(labels)} |", flush=True)
         print(f"\nPID: rise {span([p.step.rise_time_s for p in pid.values()], '.2f')} s, swing RMS "
               f"{span([p.swing.rms_deg for p in pid.values()], '.2f')} deg, peak "
               f"{span([p.swing.peak_deg for p in pid.values()], '.1f')} deg, swing settles: "

@@ -9,7 +9,7 @@
 name: companion_slow
 duration_s: 20
 seed: 1
-payload: {kind: single, mass_kg: 0.2, length_m: 0.5, damping_nms: 0.003}
+payload: {kind: single, mass_kg: 0.2, length_m: 0.5}   # a cable, damped by air drag (0.012 N s/m)
 scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
 nodes:
   companion:

@@ -5,7 +5,7 @@
 name: train_pid
 duration_s: 120
 seed: 7
-payload: {kind: single, mass_kg: 0.2, length_m: 0.5, damping_nms: 0.003}
+payload: {kind: single, mass_kg: 0.2, length_m: 0.5}   # a cable, damped by air drag (0.012 N s/m)
 scenario: {kind: random_steps, hover_alt_m: 2.0, step_time_s: 3.0, amplitude_mps: 1.5,
            hold_min_s: 2.0, hold_max_s: 6.0}
 nodes:

@@ -112,6 +112,9 @@ def _parser() -> argparse.ArgumentParser:
 
     el = sub.add_parser("estimate-length", help="cable length from the swing frequency (FFT)")
     el.add_argument("recording", type=Path)
+    el.add_argument("--hook-below-m", type=float, default=None, metavar="H",
+                    help="also correct for a hook H m below the vehicle's CoM (the attitude "
+                         "loop's compliance: rig/sysid/length.py)")
 
     sw = sub.add_parser("sweep", help="run a grid of profiles; results.csv, figures, report")
     sw.add_argument("sweep", type=Path)
@@ -298,7 +301,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_estimate_length(args: argparse.Namespace) -> int:
-    rep = estimate_length_from_recording(args.recording)
+    if args.hook_below_m is not None and not 0 <= args.hook_below_m <= 1:
+        raise RigError(f"--hook-below-m: expected 0..1 m, got {args.hook_below_m:g}")
+    rep = estimate_length_from_recording(args.recording, args.hook_below_m)
     e = rep.estimate
     g = 9.81
     print(f"swing frequency {e.freq_hz:.4f} Hz (omega {2 * np.pi * e.freq_hz:.3f} rad/s)")
@@ -308,6 +313,13 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
         nerr = (e.naive_length_m / rep.true_length_m - 1) * 100
         line += f"\ntrue {rep.true_length_m:.3f} m: error {err:+.1f} % (naive {nerr:+.1f} %)"
     print(line)
+    if rep.hooked_length_m is not None:
+        line = f"corrected for a hook {args.hook_below_m:.3f} m below the CoM: {rep.hooked_length_m:.3f} m"
+        if rep.true_length_m:
+            line += f" (error {(rep.hooked_length_m / rep.true_length_m - 1) * 100:+.1f} %)"
+        print(line)
+    if rep.true_hook_m and args.hook_below_m is None:
+        print(f"(the recording's hook is {rep.true_hook_m:.3f} m below the CoM: --hook-below-m corrects for it)")
     if rep.mode_note:
         print(rep.mode_note)
     print("convergence over window length:")

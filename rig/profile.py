@@ -46,13 +46,16 @@ class PayloadCfg:
     kind: Literal["none", "single", "double"] = _f("single", "payload variant")
     mass_kg: float = _f(0.2, "payload (upper) mass, kg", gt=0, le=5)
     length_m: float = _f(0.5, "cable (upper link) length, m", gt=0, le=5)
-    damping_nms: float = _f(0.003, "cable joint damping, N m s/rad (its reaction torque on the "
-                            "frame feeds the swing through the attitude loop)", ge=0, le=1)
+    damping_nms: float = _f(0.0, "cable joint damping, N m s/rad; the thesis's payload: 0.003 "
+                            "(its reaction torque on the frame feeds the swing through the "
+                            "attitude loop: profiles/*_joint_damped.yaml)", ge=0, le=1)
     mass2_kg: float = _f(0.1, "double pendulum: lower mass, kg", gt=0, le=5)
     length2_m: float = _f(0.6, "double pendulum: lower link, m", gt=0, le=5)
-    drag_ns_m: float = _f(0.0, "linear air drag on each payload mass, N s/m (against the wind); "
-                          "0.012 on 0.5 m damps as the thesis's joint damping 0.003",
+    drag_ns_m: float = _f(0.012, "linear air drag on each payload mass, N s/m (against the "
+                          "wind); 0.012 on 0.5 m damps as the thesis's joint damping 0.003",
                           ge=0, le=10)
+    hook_below_m: float = _f(0.0, "cable attachment point (hook) below the vehicle's CoM, m",
+                             ge=0, le=1)
 
 
 @dataclass

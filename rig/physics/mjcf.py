@@ -16,7 +16,8 @@ Model contents
 - sites "rotor1".."rotor4" at the PX4 quad-X positions and `motor` actuators "motor1".."motor4"
   whose control is the rotor thrust in N (0..thrust_max). The gear "0 0 1 0 0 +-k_yaw" adds the
   yaw reaction torque: FRD yaw + (nose right) for CCW motors 1, 2, which is -z in FLU.
-- payload: the cable pivot is the frame origin (its CoM). Each link is a body at the pivot
+- payload: the cable pivot (the hook) is `payload.hook_below_m` below the frame origin (its
+  CoM) on the body's down axis (FLU -z; 0: at the CoM). Each link is a body at its pivot
   with two hinges (a universal joint: no twist dof, so a tiny point-mass inertia never makes
   the system stiff) and an inertial point `length` below. Hinge "cableK_f" (axis -y FLU) moves
   the mass towards the frame's front for a positive angle, "cableK_r" (axis -x FLU) towards
@@ -55,12 +56,14 @@ def _vec(*xs: float) -> str:
     return " ".join(_f(x) for x in xs)
 
 
-def _link_xml(index: int, mass: float, length: float, damping: float, inner: str, indent: str) -> str:
-    """One cable link: a body at its pivot, two hinges, a point mass `length` below."""
+def _link_xml(index: int, mass: float, length: float, damping: float, inner: str, indent: str,
+              pivot_z: float = 0.0) -> str:
+    """One cable link: a body at its pivot (`pivot_z` in the parent body), two hinges, a point
+    mass `length` below."""
     i_pt = max(_POINT_INERTIA_RATIO * mass * length * length, 1e-12)
     r_ball = min(0.03, 0.1 * length)  # visual only
     return (
-        f'{indent}<body name="payload{index}" pos="0 0 0">\n'
+        f'{indent}<body name="payload{index}" pos="0 0 {_f(pivot_z)}">\n'
         f'{indent}  <joint name="cable{index}_r" type="hinge" axis="-1 0 0" damping="{_f(damping)}"/>\n'
         f'{indent}  <joint name="cable{index}_f" type="hinge" axis="0 -1 0" damping="{_f(damping)}"/>\n'
         f'{indent}  <inertial pos="0 0 {_f(-length)}" mass="{_f(mass)}" diaginertia="{_vec(i_pt, i_pt, i_pt)}"/>\n'
@@ -126,13 +129,14 @@ def build_mjcf(
         )
 
     payload_xml = ""
+    hook_z = -payload.hook_below_m  # the hook, below the CoM on the body's down axis
     if payload.kind == "single":
-        payload_xml = _link_xml(1, payload.mass_kg, payload.length_m, payload.damping_nms, "", "      ")
+        payload_xml = _link_xml(1, payload.mass_kg, payload.length_m, payload.damping_nms, "", "      ", hook_z)
     elif payload.kind == "double":
-        inner = _link_xml(2, payload.mass2_kg, payload.length2_m, payload.damping_nms, "", "        ")
-        # Link 2's pivot is mass 1: shift its body down by l1.
-        inner = inner.replace('<body name="payload2" pos="0 0 0">', f'<body name="payload2" pos="0 0 {_f(-payload.length_m)}">', 1)
-        payload_xml = _link_xml(1, payload.mass_kg, payload.length_m, payload.damping_nms, inner, "      ")
+        # Link 2's pivot is mass 1: its body sits l1 down link 1.
+        inner = _link_xml(2, payload.mass2_kg, payload.length2_m, payload.damping_nms, "", "        ",
+                          -payload.length_m)
+        payload_xml = _link_xml(1, payload.mass_kg, payload.length_m, payload.damping_nms, inner, "      ", hook_z)
 
     arm_geoms = (
         f'      <geom name="arm13" type="capsule" fromto="{_vec(a, a, 0, -a, -a, 0)}" size="0.008" rgba="0.3 0.3 0.3 1"/>\n'

@@ -58,7 +58,7 @@ class PlantState:
     quat: np.ndarray  # (4,) w-first, rotates body FRD into world NED, w >= 0
     omega_frd: np.ndarray  # (3,) rad/s, body FRD
     acc_ned: np.ndarray  # (3,) m/s^2, kinematic acceleration of the frame (no gravity), NED
-    swing_n: float  # rad, atan2(d_N, d_D) of d = payload1 - pivot (0 without payload)
+    swing_n: float  # rad, atan2(d_N, d_D) of d = payload1 - hook (the cable; 0 without payload)
     swing_e: float  # rad, atan2(d_E, d_D)
     swing_rate_n: float  # rad/s, time derivative of swing_n
     swing_rate_e: float  # rad/s, time derivative of swing_e
@@ -127,6 +127,7 @@ class Plant:
         self._qvel = d.qvel
         self._xfrc = d.xfrc_applied[self._frame_id]
         self._pl_drag = float(payload.drag_ns_m)
+        self._hook = payload.kind != "none" and payload.hook_below_m > 0
         # (body id, its applied-force row) of every payload mass that feels air drag
         self._drag_links = [(i, d.xfrc_applied[i]) for i in self._link_ids] if self._pl_drag > 0 else []
         self._warn = d.warning.number
@@ -299,6 +300,13 @@ class Plant:
                 raise PhysicsError(f"physics: {what} state at t={self.t_s:.3f} s ({name})")
 
     # ------------------------------------------------------------------ output
+    def _hook_velocity_ned(self, vel_ned: np.ndarray, r_ned: np.ndarray) -> np.ndarray:
+        """Velocity of the hook, `r_ned` from the frame CoM: v + omega x r (world NED)."""
+        if not self._hook or not self._rotates:
+            return vel_ned
+        mujoco.mj_objectVelocity(self.model, self.data, _BODY, self._frame_id, self._vel6, 0)
+        return vel_ned + np.cross(enu_to_ned(self._vel6[0:3]), r_ned)
+
     def state(self) -> PlantState:
         """Ground-truth state now (fresh arrays, NED/FRD).
 
@@ -331,10 +339,12 @@ class Plant:
         if self._link_ids:
             p1 = self._link_ids[0]
             payload_pos = enu_to_ned(d.xipos[p1])
-            dn, de, dd = payload_pos - pos
+            # The cable's pivot: the hook (link 1's body origin), at the CoM unless hook_below_m.
+            hook = enu_to_ned(d.xpos[p1]) if self._hook else pos
+            dn, de, dd = payload_pos - hook
             # Velocity of the mass (body CoM) in world orientation: [ang(3), lin(3)].
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, p1, self._vel6, 0)
-            vn, ve, vd = enu_to_ned(self._vel6[3:6]) - vel
+            vn, ve, vd = enu_to_ned(self._vel6[3:6]) - self._hook_velocity_ned(vel, hook - pos)
             swing_n = math.atan2(dn, dd)
             swing_e = math.atan2(de, dd)
             rate_n = (dd * vn - dn * vd) / (dn * dn + dd * dd)

@@ -45,27 +45,33 @@ class Vehicle:
 
 @dataclass(frozen=True)
 class Payload:
-    """A payload hanging from the frame's CoM on a massless cable.
+    """A payload hanging on a massless cable from a hook `hook_below_m` below the frame's CoM.
 
     kind "single": point mass `mass_kg` on a cable of `length_m`.
     kind "double": link 1 = (`mass_kg`, `length_m`) pivot -> mass 1,
                    link 2 = (`mass2_kg`, `length2_m`) mass 1 -> mass 2.
     kind "none":   no payload (masses and lengths are ignored).
-    `damping_nms` is the joint damping (N m s/rad) at every cable joint; its reaction torque
-    acts on the frame (and through the attitude loop can feed the swing: README, "The payload's damping").
-    `drag_ns_m` is linear air drag on every payload mass (N s/m), F = -drag (v - wind): the
-    damping that acts on the mass alone. A joint damping c and a drag c / l^2 damp a
-    fixed-pivot swing alike (0.012 N s/m on 0.5 m is the thesis's 0.003 N m s). The default
-    is the thesis's joint damping, no drag.
+    The default is a cable: it carries no bending moment, so nothing but its tension acts on
+    the frame, and the swing is damped by air drag on the mass.
+    `drag_ns_m` is linear air drag on every payload mass (N s/m), F = -drag (v - wind), the
+    default 0.012 N s/m: a joint damping c and a drag c / l^2 damp a fixed-pivot swing alike,
+    so 0.012 on 0.5 m is the thesis's 0.003 N m s.
+    `damping_nms` is viscous damping (N m s/rad) in every cable joint, the thesis's payload
+    (0.003, profiles/*_joint_damped.yaml); its reaction torque acts on the frame, and through
+    the attitude loop it feeds the swing (README, "The payload's damping"). Default 0.
+    `hook_below_m` puts the cable's attachment point (the hook) that far below the frame's CoM,
+    along the body's down axis (default 0: the CoM). The tension's moment about the CoM then
+    tilts the frame; the swing angles are those of the cable, hook to mass.
     """
 
     kind: PayloadKind = "single"
     mass_kg: float = 0.2  # kg, (first) mass
     length_m: float = 0.5  # m, pivot -> (first) mass
-    damping_nms: float = 0.003  # N m s / rad, per cable joint axis
+    damping_nms: float = 0.0  # N m s / rad, per cable joint axis (the thesis: 0.003)
     mass2_kg: float = 0.1  # kg, second mass ("double" only)
     length2_m: float = 0.6  # m, first -> second mass ("double" only)
-    drag_ns_m: float = 0.0  # N s / m, linear air drag on every payload mass
+    drag_ns_m: float = 0.012  # N s / m, linear air drag on every payload mass
+    hook_below_m: float = 0.0  # m, cable attachment point below the frame's CoM
 
     def __post_init__(self) -> None:
         if self.kind not in ("none", "single", "double"):
@@ -78,6 +84,8 @@ class Payload:
             raise ValueError("payload: damping_nms must be >= 0")
         if self.drag_ns_m < 0:
             raise ValueError("payload: drag_ns_m must be >= 0")
+        if not 0 <= self.hook_below_m <= 1:
+            raise ValueError("payload: hook_below_m must be in [0, 1] m")
 
     @property
     def total_mass_kg(self) -> float:

@@ -15,6 +15,29 @@ points, so the bin spacing is <= resolution_hz (0.01 Hz). The peak is searched o
 band that l in [l_min, l_max] allows under the free-floating formula, then refined by a
 parabola through the log-magnitude of the peak bin and its neighbours (refine=True; the
 thesis takes the bin itself, which is refine=False).
+
+Hook offset. Real vehicles hang the cable from a hook a distance h below the CoM. The cable's
+tension then has a moment about the CoM, the frame tilts (by phi) against its attitude loop,
+the tilted thrust pushes the frame and the hook moves with the tilt, and the swing slows: on
+this rig's vehicle a 2 cm hook makes the free-floating formula read a 0.5 m cable 16 % long,
+a 5 cm hook 61 % (README, "System identification"). Linearised in one vertical plane (x the
+frame's horizontal position, phi its tilt, positive where the thrust pushes +x, theta the
+cable from the vertical; the hook is at x - h phi, the mass at x - h phi + l theta; thrust
+(M + m) g, its horizontal part (M + m) g phi; tau the attitude loop's torque), Lagrange gives
+
+    (M + m) x'' - m h phi'' + m l theta''        = (M + m) g phi
+    -m h x'' + (J + m h^2) phi'' - m h l theta'' + m g h phi = tau
+    x'' - h phi'' + l theta''                    = -g theta
+
+with J the frame's inertia about the swing's axis. With h = 0 (or tau infinitely stiff)
+phi = 0 and omega^2 = (g/l)(M+m)/M. With h > 0 the frame is the upper body of a double
+pendulum whose "hinge" is the attitude loop: PX4's cascade, attitude P (rate setpoint
+-P_att phi) and rate PID (normalised torque u = P (w_sp - w) + I int(w_sp - w) - D w'),
+torque J alpha_ref u (alpha_ref rad/s^2 per unit of normalised torque, the rig's
+torque_scale). `hooked_swing_mode` returns the least-damped oscillatory eigenvalue of that
+7-state linear system and `length_from_frequency_hooked` inverts it for l (bisection: the
+mode's frequency falls monotonically with l). The loop's filters, motor lag and sample rates
+are left out (all far faster than the swing).
 """
 
 from __future__ import annotations
@@ -27,8 +50,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 __all__ = [
-    "ConvergencePoint", "G", "LengthEstimate", "convergence", "double_pendulum_modes",
-    "estimate_length", "free_floating_omega", "length_from_frequency",
+    "AttitudeLoop", "ConvergencePoint", "G", "LengthEstimate", "convergence",
+    "double_pendulum_modes", "estimate_length", "free_floating_omega", "hooked_swing_mode",
+    "length_from_frequency", "length_from_frequency_hooked",
 ]  # fmt: skip
 
 G = 9.81  # m/s^2, the value the thesis uses
@@ -61,6 +85,69 @@ def double_pendulum_modes(
     big = (-b + disc) / (2.0 * a)  # no cancellation: -b > 0
     small = c / (a * big)  # Vieta, avoids cancellation in (-b - disc)
     return math.sqrt(small), math.sqrt(big)
+
+
+@dataclass(frozen=True)
+class AttitudeLoop:
+    """The fc's attitude cascade about the swing's axis, as PX4 parameters (defaults: the rig's
+    fc, rig/control/px4.py FcParams, pitch axis; alpha_ref its ALPHA_REF_RP)."""
+
+    inertia_kgm2: float = 1.326e-3  # J, kg m^2 (honeybee, pitch)
+    attitude_p: float = 4.0  # MC_PITCH_P, 1/s
+    rate_p: float = 0.15  # MC_PITCHRATE_P
+    rate_i: float = 0.2  # MC_PITCHRATE_I
+    rate_d: float = 0.003  # MC_PITCHRATE_D
+    alpha_ref: float = 200.0  # rad/s^2 per unit of normalised torque
+
+
+def hooked_swing_mode(
+    length_m: float, vehicle_mass_kg: float, payload_mass_kg: float, hook_below_m: float,
+    loop: AttitudeLoop = AttitudeLoop(), g: float = G,
+) -> complex:
+    """The swing mode's eigenvalue (1/s; imag = omega_d) with the hook h below the CoM and the
+    attitude loop `loop` (the linear model in the module docstring)."""
+    M, m, h, ln = vehicle_mass_kg, payload_mass_kg, hook_below_m, length_m
+    J = loop.inertia_kgm2
+    k = J * loop.alpha_ref  # N m per unit of normalised torque
+    mass = np.array([[M + m, -m * h, m * ln],
+                     [-m * h, J + m * h * h + k * loop.rate_d, -m * h * ln],
+                     [m * ln, -m * h * ln, m * ln * ln]])
+    stiff = np.array([[0.0, -(M + m) * g, 0.0],
+                      [0.0, m * g * h + k * loop.rate_p * loop.attitude_p, 0.0],
+                      [0.0, 0.0, m * g * ln]])
+    inv = np.linalg.inv(mass)
+    # state [x, phi, theta, x', phi', theta', z], z = int(w_sp - w) = the rate integrator
+    a = np.zeros((7, 7))
+    a[0:3, 3:6] = np.eye(3)
+    a[3:6, 0:3] = -inv @ stiff
+    a[3:6, 4] = -inv[:, 1] * k * loop.rate_p
+    a[3:6, 6] = inv[:, 1] * k * loop.rate_i
+    a[6, 1], a[6, 4] = -loop.attitude_p, -1.0
+    ev = np.linalg.eigvals(a)
+    osc = [e for e in ev if e.imag > 1e-9]
+    if not osc:
+        raise ValueError(f"no oscillatory mode for l = {length_m} m, hook {hook_below_m} m")
+    return complex(max(osc, key=lambda e: e.real))
+
+
+def length_from_frequency_hooked(
+    freq_hz: float, vehicle_mass_kg: float, payload_mass_kg: float, hook_below_m: float,
+    loop: AttitudeLoop = AttitudeLoop(), l_min: float = 0.05, l_max: float = 10.0, g: float = G,
+) -> float:
+    """The cable length whose hooked swing mode (`hooked_swing_mode`) swings at freq_hz (m)."""
+    w = 2.0 * math.pi * freq_hz
+
+    def f(ln: float) -> float:
+        return hooked_swing_mode(ln, vehicle_mass_kg, payload_mass_kg, hook_below_m, loop, g).imag - w
+
+    lo, hi = l_min, l_max
+    if f(lo) < 0 or f(hi) > 0:
+        raise ValueError(f"{freq_hz:.4f} Hz is outside the hooked swing's range for l in "
+                         f"[{l_min}, {l_max}] m")
+    for _ in range(60):  # the mode's frequency falls with l
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 @dataclass(frozen=True)

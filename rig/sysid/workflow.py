@@ -19,13 +19,14 @@ import numpy as np
 
 from rig import __version__
 from rig.analysis.extract import recorded_profile
+from rig.control.px4 import ALPHA_REF_RP, FcParams
 from rig.errors import RigError
 from rig.physics import VEHICLES
 from rig.record import load_recording
 from rig.sysid.data import IdData, load_id_data
 from rig.sysid.dmdc import fit_dmdc
 from rig.sysid.havokc import fit_havokc
-from rig.sysid.length import convergence, estimate_length
+from rig.sysid.length import AttitudeLoop, convergence, estimate_length, length_from_frequency_hooked
 from rig.sysid.metrics import evaluate, open_loop
 from rig.sysid.model import LinearModel
 from rig.sysid.pareto import (
@@ -166,10 +167,21 @@ class LengthReport:
     convergence: list[Any]
     true_length_m: float | None
     mode_note: str
+    true_hook_m: float = 0.0  # the recording's payload.hook_below_m
+    hooked_length_m: float | None = None  # corrected for the hook offset given (None: not asked)
 
 
-def estimate_length_from_recording(path: Path) -> LengthReport:
-    """The FFT cable-length estimate from a recording's cable-angle sensor (fc/odometry)."""
+def fc_attitude_loop(vehicle_name: str) -> AttitudeLoop:
+    """The fc's pitch cascade (PX4 default gains, the rig's alpha_ref) for `hooked_swing_mode`."""
+    p = FcParams()
+    return AttitudeLoop(inertia_kgm2=VEHICLES[vehicle_name].inertia_kgm2[1], attitude_p=p.pitch_p,
+                        rate_p=p.rate_p[1], rate_i=p.rate_i[1], rate_d=p.rate_d[1],
+                        alpha_ref=ALPHA_REF_RP)
+
+
+def estimate_length_from_recording(path: Path, hook_below_m: float | None = None) -> LengthReport:
+    """The FFT cable-length estimate from a recording's cable-angle sensor (fc/odometry);
+    with `hook_below_m`, also the length corrected for a hook that far below the CoM."""
 
     rec = load_recording(path, topics=["fc/odometry"])
     prof = recorded_profile(rec)
@@ -191,4 +203,8 @@ def estimate_length_from_recording(path: Path) -> LengthReport:
     if pl.kind == "double":
         note = ("double pendulum: the estimate is the length of a single pendulum with the "
                 "dominant mode's frequency")
-    return LengthReport(est, conv, true_l, note)
+    hooked = None
+    if hook_below_m is not None:
+        hooked = length_from_frequency_hooked(est.freq_hz, M, m, hook_below_m,
+                                              fc_attitude_loop(prof.vehicle.name))
+    return LengthReport(est, conv, true_l, note, float(getattr(pl, "hook_below_m", 0.0)), hooked)
