@@ -1,8 +1,8 @@
 """MPC tuning against issue 4's bars, over training flights and flight seeds (lockstep).
 
-    python benchmarks/mpc_tuning.py          # ~4 min on 2 cores
+    python benchmarks/mpc_tuning.py          # ~3 min on 2 cores (idle)
     python benchmarks/mpc_tuning.py --train-seeds 7 --seeds 1 2
-    python benchmarks/mpc_tuning.py --set payload.damping_nms=0 --set payload.drag_ns_m=0.012 \
+    python benchmarks/mpc_tuning.py --set payload.damping_nms=0.003 --set payload.drag_ns_m=0 \
         --tuning "w_velocity 2:w_velocity=2" --tuning "default:"     # another plant, own tunings
 
 For each training seed, profiles/train_pid.yaml is flown in lockstep and identified (DMDc,
@@ -10,8 +10,9 @@ q = 50, Ts = 30 ms). Each MPC tuning then flies profiles/step_mpc.yaml on every 
 against profiles/step_pid.yaml on the same seed, with instant compute (the dynamics only:
 deadlines are a real-time matter). Prints, per tuning, the range over all (training, flight)
 pairs of: rise time / PID's (bar <= 1.5), swing RMS over the 10 s after the step / PID's
-(bar <= 0.40), peak swing, swing settling below 1 deg (bar: half the PID's, which never
-settles in 15 s), velocity settling, and the verdicts. `--set` changes every flight (training,
+(bar <= 0.5), peak swing, swing settling below 1 deg and its ratio to the PID's (bar <= 0.4),
+velocity settling, the verdicts (bar: every flight stable), and how many flights held all four
+bars, each against the PID on the same flight seed. `--set` changes every flight (training,
 PID and MPC: the plant); `--tuning "label:key=value,key=value"` (keys under
 nodes.companion.mpc) replaces the built-in list.
 """
@@ -39,12 +40,9 @@ from rig.sysid.workflow import identify  # noqa: E402
 BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # issue 4's bars, each flight against the PID
 
 TUNINGS = {
-    "thesis (step_mpc_thesis)": ["w_velocity=1.5", "proc_std=[0.002,0.001]"],
-    "w_velocity 3": ["w_velocity=3"],
-    "rig default (step_mpc)": [],
-    "w_velocity 4": ["w_velocity=4"],
-    "w_velocity 3.75, swing rate 20": ["w_swing_rate=20"],
-    "w_velocity 3.75, input rate 5": ["w_input_rate=5"],
+    "rig default (step_mpc: w_velocity 3.5, input rate 15)": [],
+    "w_velocity 3.75, input rate 10 (the earlier default)": ["w_velocity=3.75", "w_input_rate=10"],
+    "thesis (step_mpc_thesis)": ["w_velocity=1.5", "w_input_rate=10", "proc_std=[0.002,0.001]"],
 }
 
 
@@ -62,7 +60,7 @@ def span(xs: list[float], fmt: str) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--train-seeds", type=int, nargs="+", default=[7, 8, 9, 10])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="profile override for every flight (repeatable)")
     ap.add_argument("--tuning", action="append", default=[], metavar="LABEL:K=V,K=V",
@@ -101,6 +99,8 @@ def main() -> int:
                     ssr.append(sst[-1] / (p.swing.settling_time_s or np.inf))
                     ok += (rise[-1] <= BAR_RISE and rms[-1] <= BAR_RMS and ssr[-1] <= BAR_SETTLE
                            and v.label == "stable")
+                    print(f"  {name}, model {m.stem}, seed {s}: rise {rise[-1]:.3f}, RMS {rms[-1]:.3f}, "
+                          f"settling {ssr[-1]:.3f} of the PID's, {v.label}", file=sys.stderr, flush=True)
                     vst.append(v.step.settling_time_s if v.step.settled else np.inf)
                     labels.append(v.label)
             verdicts = ", ".join(f"{labels.count(k)} {k}" for k in ("stable", "marginal", "unstable")

@@ -2,15 +2,18 @@
 
     python benchmarks/sysid_noise.py                 # training seeds 7..10, ~4 min on 2 cores
     python benchmarks/sysid_noise.py --seeds 7 8
+    python benchmarks/sysid_noise.py --cases default  # issue 3's bar on the default plant only
 
 For each training seed, profiles/train_pid.yaml is flown in lockstep (deterministic, sim
 time) four times: with the default sensor noise, without the measurement noise on what the
 model is fitted to (velocity and cable angle; attitude and gyro noise stay, so the vehicle
-jitters the same way), without any sensor noise, and with the default noise on the payload
-damped by air drag instead of joint friction (the same fixed-pivot damping; joint friction's
-reaction on the frame feeds the swing, see the README). Each flight is identified at q = 50,
+jitters the same way), without any sensor noise, and with the default noise on the thesis's
+joint-damped payload (the same fixed-pivot damping as the default cable's air drag, but joint
+friction's reaction on the frame feeds the swing, see the README). Each flight is identified at q = 50,
 Ts = 30 ms (DMDc full rank, and HAVOKc p = 60) on its first 70 s and scored open loop on its
-last 50 s (NMAE, issue 3's metric). Prints a Markdown table; the README quotes one run.
+last 50 s (NMAE, issue 3's metric). Prints a Markdown table, and issue 3's bar (both outputs
+< 5 %, HAVOKc within 1.5x of DMDc, swing mode within 2 % of the free-floating pendulum) per
+case; the README quotes one run.
 """
 
 from __future__ import annotations
@@ -30,15 +33,16 @@ from rig.profile import load_profile  # noqa: E402
 from rig.sysid.data import load_id_data  # noqa: E402
 from rig.sysid.dmdc import fit_dmdc  # noqa: E402
 from rig.sysid.havokc import fit_havokc  # noqa: E402
+from rig.sysid.length import free_floating_omega  # noqa: E402
 from rig.sysid.metrics import evaluate  # noqa: E402
 from rig.sysid.workflow import swing_frequency_hz  # noqa: E402
 
 NOISE_CASES = {
-    "default sensor noise": [],
+    "default": [],
     "no velocity / cable-angle noise": ["noise.vel_mps=0", "noise.swing_rad=0"],
     "no sensor noise": ["noise.vel_mps=0", "noise.swing_rad=0", "noise.att_rad=0",
                         "noise.rate_radps=0", "noise.pos_m=0"],
-    "drag-damped payload, default noise": ["payload.damping_nms=0", "payload.drag_ns_m=0.012"],
+    "joint-damped payload, default noise": ["payload.damping_nms=0.003", "payload.drag_ns_m=0"],
 }
 
 
@@ -61,10 +65,12 @@ def score(seed: int, sets: list[str], out: Path) -> list[tuple[str, float, float
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9, 10])
+    ap.add_argument("--cases", nargs="+", default=list(NOISE_CASES), choices=list(NOISE_CASES),
+                    metavar="CASE", help=f"cases to fly (default all: {', '.join(NOISE_CASES)})")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory(prefix="sysid_noise_") as tmp:
-        for case, sets in NOISE_CASES.items():
+        for case, sets in ((c, NOISE_CASES[c]) for c in args.cases):
             for seed in args.seeds:
                 for method, v, sw, f, peak in score(seed, sets, Path(tmp) / f"{len(rows)}"):
                     rows.append((case, seed, method, v, sw, f, peak))
@@ -74,6 +80,16 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|")
     for case, seed, method, v, sw, f, peak in rows:
         print(f"| {case} | {seed} | {method} | {v:.1f} % | {sw:.1f} % | {f:.4f} Hz | {peak:.0f} deg |")
+    f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
+    print(f"\nissue 3's bar (free-floating swing {f_true:.4f} Hz):")
+    for case in args.cases:
+        ok = 0
+        for seed in args.seeds:
+            d = [r for r in rows if r[0] == case and r[1] == seed and r[2] == "DMDc"][0]
+            h = [r for r in rows if r[0] == case and r[1] == seed and r[2] != "DMDc"][0]
+            ok += (d[3] < 5 and d[4] < 5 and (h[3] + h[4]) <= 1.5 * (d[3] + d[4])
+                   and abs(d[5] / f_true - 1) < 0.02)
+        print(f"  {case}: {ok} of {len(args.seeds)} training seeds")
     return 0
 
 

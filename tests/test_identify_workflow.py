@@ -49,54 +49,24 @@ def test_training_data_resampled_to_ts(training: Path) -> None:
     assert abs(len(test.t) * 0.03 - 50.0) < 0.031
 
 
-def test_dmdc_q50_on_training_flight(training: Path, tmp_path: Path) -> None:
+def test_dmdc_q50_meets_5_percent_on_the_default_plant(training: Path, tmp_path: Path) -> None:
+    """Issue 3's bar on the default plant (the cable, damped by air drag on the mass; seed 7):
+    both outputs under 5 % NMAE over the held-out 50 s, open loop from the initial condition
+    with the input only (the thesis's metric; measured v 3.8 %, swing 2.7 %; training seeds
+    8-10: benchmarks/sysid_noise.py), and the model's swing mode within 2 % of the
+    free-floating pendulum (measured +0.7 %), decaying (measured -0.085 1/s)."""
     res = identify([training], method="dmdc", q=50, p=None, ts_s=0.03, out=tmp_path / "m.npz")
     model = LinearModel.load(tmp_path / "m.npz")
     assert model.q == 50 and model.A.shape == (100, 100)
     assert model.sources and len(model.sources[0]["sha256"]) == 64
     nm = res.model.fit["test"]["nmae"]
-    # Held-out 50 s, open loop from the initial condition with the input only (the thesis's
-    # metric). The velocity is predicted within 5 %; see README for the swing figure.
-    assert nm["v_n"] < 0.05, nm
-    # The swing mode of the model against the free-floating pendulum: within 2 %.
+    assert nm["v_n"] < 0.05 and nm["swing_n"] < 0.05, nm
     f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
     assert res.swing_freq_hz is not None
     assert abs(res.swing_freq_hz / f_true - 1) < 0.02, (res.swing_freq_hz, f_true)
     assert (tmp_path / "m.png").stat().st_size > 1000
-    # The default payload's swing is self-excited (test_joint_damping_feeds_the_swing_drag_damps_it):
-    # the model's swing mode grows (measured +0.038 1/s), which is why the swing's 50 s
-    # open-loop error is above 5 % here (README).
-    assert res.swing_growth_per_s is not None and res.swing_growth_per_s > 0.01
+    assert res.swing_growth_per_s is not None and res.swing_growth_per_s < -0.02
     assert LinearModel.load(tmp_path / "m.npz").fit["swing_growth_per_s"] == res.swing_growth_per_s
-
-
-DRAG_PAYLOAD = ["payload.damping_nms=0", "payload.drag_ns_m=0.012"]
-
-
-@pytest.fixture(scope="module")
-def training_drag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The training flight with the same damping as air drag on the mass (no joint damping)."""
-    run = tmp_path_factory.mktemp("train_drag")
-    fly(load_profile(PROFILES / "train_pid.yaml", DRAG_PAYLOAD), run, "lockstep", analyze=False, compute_delay=False)
-    return run
-
-
-def test_dmdc_q50_meets_5_percent_on_a_drag_damped_payload(training_drag: Path, tmp_path: Path) -> None:
-    """Issue 3's bar, on the payload whose swing is not fed by the frame (see
-    test_joint_damping_feeds_the_swing_drag_damps_it): both outputs under 5 % NMAE over the
-    held-out 50 s, open loop (measured v 3.8 %, swing 2.7 % on seed 7; seeds 8-10: v 0.8-2.5 %,
-    swing 1.9-3.0 %), the swing mode within 2 % of the free-floating pendulum (measured +0.7 %),
-    and HAVOKc within 1.5 x of DMDc."""
-    res = identify([training_drag], method="dmdc", q=50, p=None, ts_s=0.03, out=tmp_path / "m.npz",
-                   plot=False)
-    nm = res.model.fit["test"]["nmae"]
-    assert nm["v_n"] < 0.05 and nm["swing_n"] < 0.05, nm
-    f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
-    assert res.swing_freq_hz is not None and abs(res.swing_freq_hz / f_true - 1) < 0.02
-    assert res.swing_growth_per_s is not None and res.swing_growth_per_s < -0.02  # measured -0.085
-    h = identify([training_drag], method="havokc", q=50, p=60, ts_s=0.03, out=tmp_path / "h.npz",
-                 plot=False)
-    assert h.model.fit["test"]["nmae_mean"] <= 1.5 * res.model.fit["test"]["nmae_mean"]
 
 
 def test_havokc_within_1_5x_of_dmdc(training: Path, tmp_path: Path) -> None:
@@ -133,27 +103,46 @@ def _swing_growth_rate(run: Path) -> float:
     return growth_rate(data.t[keep], data.y[keep, 1])
 
 
-@pytest.mark.parametrize(("damping", "sign"), [("payload.damping_nms=0.003", +1),
-                                                ("payload.drag_ns_m=0.012", -1)])
-def test_joint_damping_feeds_the_swing_drag_damps_it(tmp_path: Path, damping: str, sign: int) -> None:
+JOINT_DAMPED = ["payload.damping_nms=0.003", "payload.drag_ns_m=0"]
+
+
+@pytest.mark.parametrize(("payload", "sign"), [([], -1), (JOINT_DAMPED, +1)], ids=["cable", "joint"])
+def test_hovering_swing_decays_on_the_cable_joint_damping_pumps_it(tmp_path: Path, payload: list[str],
+                                                                  sign: int) -> None:
     """Why the default payload is damped by air drag, not by cable-joint friction.
 
-    A kick, then hover on a zero acceleration setpoint (fc in closed loop, 50 s). The same
-    damping (fixed-pivot sigma -0.03 1/s either way) as joint friction puts its reaction torque
-    on the frame; the attitude loop answers with a tilt in phase with the swing rate, and that
-    tilt's thrust pumps the swing: it grows (measured sigma +0.024 1/s from 11 deg, towards a
-    ~41 deg limit cycle). As drag on the mass it decays (measured -0.034 1/s). Bounds: half
-    the measured rates, of the right sign.
+    A kick (1 m/s^2 for 0.5 s), then hover on a zero acceleration setpoint (fc in closed loop,
+    40 s; length_probe). On the default plant, the cable with air drag on the mass, the swing
+    decays (measured sigma -0.036 1/s; the fixed-pivot -b/2m is -0.030). The same damping as
+    joint friction puts its reaction torque on the frame; the attitude loop answers with a tilt
+    in phase with the swing rate, and that tilt's thrust pumps the swing: it grows (measured
+    +0.070 1/s at 2-5 deg, towards a ~42 deg limit cycle; README, "The payload's damping").
+    Bounds: half the measured rates, of the right sign.
     """
-    prof = load_profile(PROFILES / "length_probe.yaml",
-                        ["payload.damping_nms=0", "payload.drag_ns_m=0", damping,
-                         "noise.swing_rad=0", "duration_s=60"])
+    prof = load_profile(PROFILES / "length_probe.yaml", [*payload, "noise.swing_rad=0", "duration_s=40"])
     fly(prof, tmp_path, "lockstep", analyze=False, compute_delay=False)
     sigma = _swing_growth_rate(tmp_path / "run.mcap")
     if sign > 0:
         assert sigma > 0.012, sigma
     else:
-        assert sigma < -0.017, sigma
+        assert sigma < -0.018, sigma
+
+
+def test_hook_offset_lengthens_the_estimate_and_the_correction_recovers_it(tmp_path: Path) -> None:
+    """A hook 2 cm below the CoM: the free-floating formula reads the 0.5 m cable 16 % long
+    (measured 0.582 m); corrected for the hook through the attitude loop's compliance
+    (rig/sysid/length.py: hooked_swing_mode) it reads 0.501 m. Bounds: > 10 % long
+    uncorrected, within 1 % corrected."""
+    prof = load_profile(PROFILES / "length_probe.yaml", ["payload.hook_below_m=0.02", "duration_s=45"])
+    fly(prof, tmp_path, "lockstep", analyze=False, compute_delay=False)
+    rep = estimate_length_from_recording(tmp_path / "run.mcap", hook_below_m=0.02)
+    assert rep.true_hook_m == 0.02
+    assert rep.estimate.length_m > 0.55, rep.estimate
+    assert rep.hooked_length_m is not None and abs(rep.hooked_length_m / 0.5 - 1) < 0.01, rep
+    r = cli("estimate-length", str(tmp_path), "--hook-below-m", "0.02")
+    assert r.returncode == 0 and "corrected for a hook 0.020 m below the CoM: 0.50" in r.stdout, r.stdout
+    r = cli("estimate-length", str(tmp_path), "--hook-below-m", "-1")
+    assert r.returncode == 2 and "--hook-below-m" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_double_pendulum_reports_dominant_mode(tmp_path: Path) -> None:
@@ -171,7 +160,7 @@ def test_cli_identify_and_errors(training: Path, tmp_path: Path) -> None:
     r = cli("identify", str(training), "--q", "20", "--ts", "0.03", "-o", str(out), "--no-plot")
     assert r.returncode == 0, r.stderr
     assert "NMAE" in r.stdout and out.is_file()
-    assert "growing at +" in r.stdout and "self-excited" in r.stdout, r.stdout  # q = 20: +0.036 1/s
+    assert "decaying at -" in r.stdout, r.stdout  # the default plant's swing mode decays (q = 20: -0.088 1/s)
     garbage = tmp_path / "garbage.mcap"
     garbage.write_bytes(b"not an mcap at all")
     for args in (["identify", str(tmp_path / "missing.mcap")],

@@ -403,8 +403,8 @@ def test_payload_drag_damps_a_fixed_pivot_swing() -> None:
     joint.reset(swing_n_rad=AMP)
     tj, xj = record_swing(joint, periods(math.sqrt(G / l)))
     assert growth_rate(tj, xj) == pytest.approx(-b / (2 * m), rel=0.005)
-    # Off by default: the default payload is the thesis's (joint damping 0.003 N m s only).
-    assert Payload().drag_ns_m == 0.0 and Payload().damping_nms == 0.003
+    # The default payload is a cable: the thesis's damping magnitude as drag, no joint torque.
+    assert Payload().drag_ns_m == 0.012 and Payload().damping_nms == 0.0
 
 
 def test_payload_drag_leans_the_cable_downwind() -> None:
@@ -477,3 +477,46 @@ def test_sensor_noise() -> None:
     # statistics: std close to the setting (10 % for 4000 samples)
     draws = np.array([noise.apply(s).pos_ned - s.pos_ned for _ in range(4000)])
     assert draws.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
+
+
+def test_hook_below_the_com_is_the_cable_pivot() -> None:
+    # payload.hook_below_m = h: the cable hangs from a point h below the frame's CoM. On a welded
+    # frame that point is a fixed pivot, so omega^2 = g / l (tolerance 1 %, as the fixed-pivot
+    # test; measured 0.02 %), the mass rests h + l below the CoM, and the swing angle is the
+    # cable's (hook to mass), not the CoM-to-mass direction.
+    m, l, h = 0.2, 0.5, 0.05
+    plant = Plant(HONEYBEE, Payload("single", m, l, drag_ns_m=0.0, hook_below_m=h), fixed_frame=True)
+    s = plant.state()
+    assert s.payload_pos_ned - s.pos_ned == pytest.approx([0.0, 0.0, h + l], abs=1e-12)
+    plant.reset(swing_n_rad=AMP)
+    s = plant.state()
+    assert s.swing_n == pytest.approx(AMP, rel=1e-12)
+    d = s.payload_pos_ned - s.pos_ned
+    assert math.atan2(d[0], d[2]) < AMP  # seen from the CoM the cable looks steeper than it is
+    w_th = math.sqrt(G / l)
+    t, x = record_swing(plant, periods(w_th))
+    assert zero_crossing_omega(t, x) == pytest.approx(w_th, rel=0.01)
+    # Level hover, no swing: the hook hangs straight down, nothing tilts the frame.
+    free = Plant(HONEYBEE, Payload("single", m, l, hook_below_m=h))
+    free.step([free.hover_cmd] * 4, n=500)
+    s = free.state()
+    assert abs(s.swing_n) < 1e-9 and np.abs(s.omega_frd).max() < 1e-9
+    with pytest.raises(ValueError, match="hook_below_m"):
+        Payload(hook_below_m=-0.01)
+
+
+def test_hook_swing_rate_is_the_cables() -> None:
+    # A free frame rolling (differential thrust) with a hook 5 cm below the CoM: the hook moves
+    # with omega x r, and swing_rate_e is the time derivative of the cable's swing_e (checked
+    # against a central difference over 2 ms; tolerance 1 % of the rate, measured 0.01 %).
+    plant = Plant(HONEYBEE, Payload("single", hook_below_m=0.05))
+    u = plant.hover_cmd
+    cmd = [u + 0.01, u - 0.01, u - 0.01, u + 0.01]
+    plant.step(cmd, n=100)
+    a = plant.state().swing_e
+    plant.step(cmd)
+    s = plant.state()
+    plant.step(cmd)
+    b = plant.state().swing_e
+    assert abs(s.swing_rate_e) > 0.05
+    assert s.swing_rate_e == pytest.approx((b - a) / 0.002, rel=0.01)

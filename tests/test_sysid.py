@@ -40,6 +40,7 @@ from rig.sysid import (
     snapshots,
     stabilise_delay_form,
 )
+from rig.sysid.length import AttitudeLoop, hooked_swing_mode, length_from_frequency_hooked
 
 TS = 0.03  # s, the thesis's MPC sample time
 M_VEH, M_PAY = 0.66, 0.2  # kg, the thesis vehicle and single payload
@@ -424,6 +425,36 @@ def _swing_angle(length_m: float, seed: int, fs: float = 100.0, duration_s: floa
     rng = np.random.default_rng(seed)
     theta = 0.2 * np.exp(-zeta * w * t) * np.cos(w * np.sqrt(1 - zeta**2) * t + 0.3)
     return theta + 0.01 + 0.005 * rng.standard_normal(t.size)  # offset, sensor noise
+
+
+def test_hooked_swing_mode_without_a_hook_is_the_free_floating_swing():
+    # h = 0: the tension passes through the CoM, the attitude loop never acts, and the mode is
+    # the undamped free-floating pendulum (to rounding).
+    for length_m in (0.3, 0.5, 1.0):
+        lam = hooked_swing_mode(length_m, M_VEH, M_PAY, 0.0)
+        assert lam.imag == pytest.approx(free_floating_omega(length_m, M_VEH, M_PAY), rel=1e-9)
+        assert abs(lam.real) < 1e-9
+
+
+def test_hooked_swing_mode_slows_with_the_hook_and_inverts():
+    # A hook below the CoM: the tension's moment tilts the frame against its attitude loop; the
+    # swing slows and the loop's rate damping damps it (rig's fc: 2 cm -> 0.747 Hz, sigma
+    # -0.27 1/s against 0.805 Hz; the lockstep flight measured 0.746 Hz:
+    # test_identify_workflow.py). The inverse recovers the length to the bisection's precision.
+    f0 = free_floating_omega(0.5, M_VEH, M_PAY)
+    lams = [hooked_swing_mode(0.5, M_VEH, M_PAY, h) for h in (0.0, 0.01, 0.02, 0.05)]
+    assert all(a.imag > b.imag for a, b in zip(lams, lams[1:]))
+    assert lams[2].imag / (2 * math.pi) == pytest.approx(0.747, abs=0.001)
+    assert lams[2].real == pytest.approx(-0.27, abs=0.01)
+    assert lams[2].imag < f0
+    for h in (0.0, 0.02, 0.05):
+        f = hooked_swing_mode(0.8, M_VEH, M_PAY, h).imag / (2 * math.pi)
+        assert length_from_frequency_hooked(f, M_VEH, M_PAY, h) == pytest.approx(0.8, rel=1e-9)
+    with pytest.raises(ValueError, match="outside"):
+        length_from_frequency_hooked(50.0, M_VEH, M_PAY, 0.02)
+    # an infinitely stiff attitude loop (here: 1000 x the P gains) removes the hook's effect
+    stiff = AttitudeLoop(attitude_p=4e3, rate_p=150.0, rate_i=0.0, rate_d=0.0)
+    assert hooked_swing_mode(0.5, M_VEH, M_PAY, 0.05, stiff).imag == pytest.approx(f0, rel=1e-3)
 
 
 def test_free_floating_worked_check():
