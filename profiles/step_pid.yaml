@@ -7,6 +7,8 @@ payload: {kind: single, mass_kg: 0.2, length_m: 0.5}   # a cable, damped by air 
 scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
 nodes:
   companion: {controller: pid, ts_s: 0.02}
-# The PID baseline damps the swing only through the cable joint (damping ratio ~0.02),
-# so the verdict is usually "marginal" (swing not settled by the end). No expectation.
+# The PID leaves the swing to the cable's air drag (damping ratio 0.056 after the step,
+# below 1 deg 8.2 s after it; lockstep, seed 1): "stable". On the thesis's joint-damped
+# payload (--set payload.damping_nms=0.003 --set payload.drag_ns_m=0) the swing is pumped to a
+# limit cycle and the verdict is "marginal". No expectation.
 expect: {verdict: any}
