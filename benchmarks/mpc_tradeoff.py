@@ -30,14 +30,15 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-import rig.lockstep as lockstep  # noqa: E402
+import rig.cores.fc as fc_core  # noqa: E402
 from rig.analysis.extract import trace_from_recording  # noqa: E402
 from rig.analysis.verdict import Verdict, verdict  # noqa: E402
+from rig.fly import fly as fly_profile  # noqa: E402
 from rig.profile import load_profile  # noqa: E402
 from rig.record import load_recording  # noqa: E402
 from rig.sysid.workflow import identify  # noqa: E402
 
-_FC_PARAMS = lockstep.fc_params
+_FC_PARAMS = fc_core.fc_params
 
 
 def fly(name: str, sets: list[str], out: Path, vel_p_scale: float = 1.0) -> Verdict:
@@ -47,12 +48,12 @@ def fly(name: str, sets: list[str], out: Path, vel_p_scale: float = 1.0) -> Verd
         return dataclasses.replace(p, xy_vel_p=p.xy_vel_p * vel_p_scale, xy_vel_i=p.xy_vel_i * vel_p_scale,
                                    xy_vel_d=p.xy_vel_d * vel_p_scale)
 
-    lockstep.fc_params = params  # the benchmark's only way in: the gains are not profile keys
+    fc_core.fc_params = params  # the benchmark's only way in: the gains are not profile keys
     try:
-        rec = lockstep.run_lockstep(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out,
-                                    compute_delay=False)
+        rec = fly_profile(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out, "lockstep",
+                          analyze=False, compute_delay=False).mcap
     finally:
-        lockstep.fc_params = _FC_PARAMS
+        fc_core.fc_params = _FC_PARAMS
     tr = trace_from_recording(load_recording(rec))
     return verdict(dataclasses.replace(tr, deadline_met=np.ones_like(tr.deadline_met)))
 
@@ -71,8 +72,8 @@ def main() -> int:
         d = Path(tmp)
         models = []
         for ts in args.train_seeds:
-            rec = lockstep.run_lockstep(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}"]),
-                                        d / f"train{ts}", compute_delay=False)
+            rec = fly_profile(load_profile(REPO / "profiles" / "train_pid.yaml", [f"seed={ts}"]),
+                              d / f"train{ts}", "lockstep", analyze=False, compute_delay=False).mcap
             models.append(d / f"model{ts}.npz")
             identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=models[-1], plot=False)
         for kp in args.vel_p:

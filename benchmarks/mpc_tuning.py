@@ -40,9 +40,9 @@ from rig.sysid.workflow import identify  # noqa: E402
 BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # issue 4's bars, each flight against the PID
 
 TUNINGS = {
-    "rig default (step_mpc: w_velocity 3.5, input rate 15)": [],
-    "w_velocity 3.75, input rate 10 (the earlier default)": ["w_velocity=3.75", "w_input_rate=10"],
-    "thesis (step_mpc_thesis)": ["w_velocity=1.5", "w_input_rate=10", "proc_std=[0.002,0.001]"],
+    "rig default (step_mpc: w_velocity 3.75)": [],
+    "w_velocity 3.5, input rate 15": ["w_velocity=3.5", "w_input_rate=15"],
+    "thesis (step_mpc_thesis)": ["w_velocity=1.5", "proc_std=[0.002,0.001]"],
 }
 
 

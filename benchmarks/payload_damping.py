@@ -35,7 +35,7 @@ sys.path.insert(0, str(REPO))
 from rig.analysis.extract import trace_from_recording  # noqa: E402
 from rig.analysis.metrics import find_extrema  # noqa: E402
 from rig.analysis.verdict import verdict  # noqa: E402
-from rig.lockstep import run_lockstep  # noqa: E402
+from rig.fly import fly  # noqa: E402
 from rig.profile import load_profile  # noqa: E402
 from rig.record import load_recording  # noqa: E402
 
@@ -55,7 +55,8 @@ def envelope(sets: list[str], out: Path, duration: float) -> tuple[np.ndarray, n
     """(half-cycle times after the kick, amplitudes in deg, kick end time) of a free swing."""
     prof = load_profile(REPO / "profiles" / "length_probe.yaml",
                         [f"duration_s={duration}", "noise.swing_rad=0", *sets])
-    tr = trace_from_recording(load_recording(run_lockstep(prof, out, compute_delay=False)))
+    tr = trace_from_recording(load_recording(fly(prof, out, "lockstep", analyze=False,
+                                                 compute_delay=False).mcap))
     t0 = prof.scenario.step_time_s + prof.scenario.pulse_s
     sel = tr.t >= t0
     ext = find_extrema(tr.t[sel], np.degrees(tr.swing_n[sel]), 0.02)
@@ -88,8 +89,8 @@ def main() -> int:
             tail = al[tl >= tl[-1] - 10.0] if al.size else al
             lc = f"{tail.mean():.1f} deg" if over > 0 and tail.size else "decays"
             pid = load_profile(REPO / "profiles" / "step_pid.yaml", sets)
-            v = verdict(trace_from_recording(load_recording(run_lockstep(pid, d / f"p{k}",
-                                                                          compute_delay=False))))
+            rec = fly(pid, d / f"p{k}", "lockstep", analyze=False, compute_delay=False).mcap
+            v = verdict(trace_from_recording(load_recording(rec)))
             sw = v.swing
             zeta = "-" if sw.damping_ratio is None else f"{sw.damping_ratio:.3f}"
             sst = "never" if sw.settling_time_s is None else f"{sw.settling_time_s:.1f} s"

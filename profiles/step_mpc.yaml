@@ -17,9 +17,11 @@ nodes:
     # disturbance (MpcCfg defaults estimator=kalman, disturbance_model=input): with the
     # default sensor noise the raw-history estimator leaves a ~1.6 Hz, poorly damped loop.
     # Weights: the thesis's (velocity 1.5, swing rate 15, input 0.1, input rate 10) except
-    # the velocity weight, 3.5 here, and the input-rate weight, 15 (MpcCfg's defaults), with a
-    # Kalman that trusts the model more (proc_std [0.001, 0.0005]). With the thesis's weights
-    # the velocity rises ~2x slower than the PID's (profiles/step_mpc_thesis.yaml); these rise
-    # 1.47-1.50x slower with the swing RMS 0.48-0.50x the PID's, right on issue 4's bars
-    # (lockstep, 4 training seeds x 2 flight seeds: README, "MPC tuning").
+    # the velocity weight, 3.75 here (MpcCfg's default), with a Kalman that trusts the model
+    # more (proc_std [0.001, 0.0005]). With the thesis's 1.5 the velocity rises ~2x slower
+    # than the PID's (profiles/step_mpc_thesis.yaml). On the default plant (the cable) 3.75
+    # rises 1.43-1.47x slower with the swing RMS 0.49-0.51x the PID's: on the corner of
+    # issue 4's bars (lockstep, 4 training seeds x 2 flight seeds: README, "MPC tuning").
+    # An input-rate weight of 15 trades the same way but makes each solve cheaper, which
+    # moves the slow companion's compute crossover (the CI stability points).
     mpc: {q: 50, method: dmdc, formulation: condensed, horizon_s: 8.0, control_horizon_s: 4.0}

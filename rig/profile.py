@@ -119,12 +119,12 @@ class MpcCfg:
     formulation: Literal["condensed", "sparse"] = _f("condensed", "QP formulation")
     horizon_s: float = _f(8.0, "prediction horizon, s", gt=0, le=60)
     control_horizon_s: float = _f(4.0, "control horizon, s", gt=0, le=60)
-    w_velocity: float = _f(3.5, "velocity error weight (the thesis: 1.5; see profiles/step_mpc.yaml)",
+    w_velocity: float = _f(3.75, "velocity error weight (the thesis: 1.5; see profiles/step_mpc.yaml)",
                            ge=0)
     w_swing_rate: float = _f(15.0, "swing rate weight", ge=0)
     w_swing: float = _f(0.0, "swing angle weight", ge=0)
     w_input: float = _f(0.1, "input weight", ge=0)
-    w_input_rate: float = _f(15.0, "input rate weight (the thesis: 10)", ge=0)
+    w_input_rate: float = _f(10.0, "input rate weight", ge=0)
     solve_time_frac: float = _f(0.5, "solver time limit as a fraction of Ts", gt=0, le=1)
     adaptive_rho: bool = _f(False, "OSQP re-tunes rho during solves (a refactorisation: an "
                             "occasional long solve); off: the same cost every tick", )
