@@ -9,12 +9,16 @@ point: each controller family traces a curve in the (rise time, swing RMS) plane
 controller dominates where its curve lies below the other's.
 
 - MPC: profiles/step_mpc.yaml with w_velocity in `--w-velocity` (the other weights as
-  shipped), on DMDc q = 50 models from each training seed (profiles/train_pid.yaml, lockstep).
+  shipped, or as `--mpc-set KEY=VALUE` under nodes.companion.mpc sets them), on DMDc q = 50
+  models from each training seed (profiles/train_pid.yaml, lockstep).
 - PID: profiles/step_pid.yaml with PX4's MPC_XY_VEL_P_ACC in `--vel-p` (MPC_XY_VEL_I_ACC and
   MPC_XY_VEL_D_ACC scaled with it, so the loop's shape stays PX4's).
 
 Every flight: lockstep, `--no-compute-delay` (the dynamics only), on each flight seed. Prints
-the table (mean over the flights, and the range) and writes docs/mpc_pid_tradeoff.png.
+the table (mean over the flights, and the range) and writes docs/mpc_pid_tradeoff.png. The
+shipped PNG: `--train-seeds 7 8 --seeds 1 2 --w-velocity 1.5 2.5 3.5 5 8 --vel-p 0.9 1.2 1.8
+2.4 3.0 --mpc-set w_input_rate=15` (the shipped 3.75 at input rate 10 lies on that curve:
+rise 1.46-1.49 s, RMS 1.59-1.61 deg).
 """
 
 from __future__ import annotations
@@ -65,6 +69,8 @@ def main() -> int:
     ap.add_argument("--w-velocity", type=float, nargs="+", default=[1.5, 2.0, 2.5, 3.0, 3.5, 4.5, 6.0, 9.0])
     ap.add_argument("--vel-p", type=float, nargs="+", default=[0.6, 0.9, 1.2, 1.8, 2.4, 3.0],
                     help="MPC_XY_VEL_P_ACC values (PX4 default 1.8)")
+    ap.add_argument("--mpc-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="another MPC weight for every MPC flight (key under nodes.companion.mpc)")
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "mpc_pid_tradeoff.png")
     args = ap.parse_args()
     rows: list[tuple[str, float, list[float], list[float], list[str]]] = []
@@ -83,7 +89,8 @@ def main() -> int:
             print(f"  PID MPC_XY_VEL_P_ACC {kp}: {rows[-1][2]} {rows[-1][3]}", file=sys.stderr, flush=True)
         for wv in args.w_velocity:
             vs = [fly("step_mpc", [f"seed={s}", f"nodes.companion.mpc.model={m}",
-                                   f"nodes.companion.mpc.w_velocity={wv}"], d / f"mpc{wv}_{k}_{s}")
+                                   f"nodes.companion.mpc.w_velocity={wv}",
+                                   *(f"nodes.companion.mpc.{x}" for x in args.mpc_set)], d / f"mpc{wv}_{k}_{s}")
                   for k, m in enumerate(models) for s in args.seeds]
             rows.append(("MPC", wv, [v.step.rise_time_s for v in vs], [v.swing.rms_deg for v in vs],
                          [v.label for v in vs]))
