@@ -83,11 +83,11 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
     # Issue 4's bars, with no tolerance: lockstep without compute delay is deterministic, so
     # these are fixed numbers for this model and seed (measured below). The RMS bar is in its
     # own test: the tuning sits on the corner of the bars (README "MPC tuning").
-    # Settling below 1 deg within 0.4 x the PID's (measured 2.48 s, 2.45 s against 8.19, 8.21 s).
+    # Settling below 1 deg within 0.4 x the PID's (measured 2.47 s, 2.45 s against 8.21, 8.22 s).
     pid_settle = pid.swing.settling_time_s if pid.swing.settling_time_s is not None else WINDOW_S
     assert mpc.swing.settling_time_s is not None
     assert mpc.swing.settling_time_s <= 0.4 * pid_settle, (mpc.swing.settling_time_s, pid_settle)
-    # Peak angle no higher (measured 4.7, 4.8 deg against 12.9, 12.7 deg).
+    # Peak angle no higher (measured 4.7, 4.8 deg against 12.7, 12.5 deg).
     assert mpc.swing.peak_deg <= pid.swing.peak_deg
     # Velocity: settled in the band by the end, and rising at most 1.5x slower than the PID
     # (measured 1.47x, 1.45x; 1.43-1.47x over 4 training seeds x 2 flight seeds).
@@ -100,13 +100,13 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
 @pytest.mark.parametrize("seed", [
     1,
     pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
-        "swing RMS 0.504x the PID's: the shipped tuning sits on the corner of issue 4's bars, "
+        "swing RMS 0.508x the PID's: the shipped tuning sits on the corner of issue 4's bars, "
         "where the MPC's rise/swing-RMS curve crosses them (4 of 8 flights hold all four bars; "
         "README 'MPC tuning', docs/mpc_pid_tradeoff.png)"))),
 ])
 def test_mpc_swing_rms_within_half_of_pid(flights: dict, seed: int) -> None:
     """Issue 4's RMS bar: the swing RMS over the 10 s after the step at most 0.5x the PID's
-    (measured 0.490x on flight seed 1, 0.504x on seed 2; lockstep is deterministic, so the
+    (measured 0.494x on flight seed 1, 0.508x on seed 2; lockstep is deterministic, so the
     seed-2 miss is a fixed fact of this model, marked as an expected failure, not a flake)."""
     mpc, pid = flights[seed]
     assert mpc.swing is not None and pid.swing is not None
