@@ -113,10 +113,11 @@ def test_hovering_swing_decays_on_the_cable_joint_damping_pumps_it(tmp_path: Pat
 
     A kick (1 m/s^2 for 0.5 s), then hover on a zero acceleration setpoint (fc in closed loop,
     40 s; length_probe). On the default plant, the cable with air drag on the mass, the swing
-    decays (measured sigma -0.036 1/s; the fixed-pivot -b/2m is -0.030). The same damping as
+    decays (measured sigma -0.034 1/s from 6 to 60 s in benchmarks/payload_damping.py; the
+    fixed-pivot -b/2m is -0.030). The same damping as
     joint friction puts its reaction torque on the frame; the attitude loop answers with a tilt
     in phase with the swing rate, and that tilt's thrust pumps the swing: it grows (measured
-    +0.070 1/s at 2-5 deg, towards a ~42 deg limit cycle; README, "The payload's damping").
+    +0.071 1/s at 2-5 deg, towards a ~63 deg limit cycle; README, "The payload's damping").
     Bounds: half the measured rates, of the right sign.
     """
     prof = load_profile(PROFILES / "length_probe.yaml", [*payload, "noise.swing_rad=0", "duration_s=40"])
