@@ -7,7 +7,7 @@
 name: step_mpc
 duration_s: 20
 seed: 1
-payload: {kind: single, mass_kg: 0.2, length_m: 0.5, damping_nms: 0.003}
+payload: {kind: single, mass_kg: 0.2, length_m: 0.5}   # a cable, damped by air drag (0.012 N s/m)
 scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
 nodes:
   companion:
@@ -18,8 +18,10 @@ nodes:
     # default sensor noise the raw-history estimator leaves a ~1.6 Hz, poorly damped loop.
     # Weights: the thesis's (velocity 1.5, swing rate 15, input 0.1, input rate 10) except
     # the velocity weight, 3.75 here (MpcCfg's default), with a Kalman that trusts the model
-    # more (proc_std [0.001, 0.0005]). With the thesis's 1.5 the velocity rises ~2.0x slower
-    # than the PID's (profiles/step_mpc_thesis.yaml); 3.75 rises ~1.45x slower with the swing
-    # RMS ~36 % of the PID's (lockstep, 4 training seeds x 3 flight seeds: README, "MPC tuning").
-    # A higher swing-rate weight or a lower input-rate weight leaves a sustained swing.
+    # more (proc_std [0.001, 0.0005]). With the thesis's 1.5 the velocity rises ~2x slower
+    # than the PID's (profiles/step_mpc_thesis.yaml). On the default plant (the cable) 3.75
+    # rises 1.43-1.47x slower with the swing RMS 0.49-0.51x the PID's: on the corner of
+    # issue 4's bars (lockstep, 4 training seeds x 2 flight seeds: README, "MPC tuning").
+    # An input-rate weight of 15 trades the same way but makes each solve cheaper, which
+    # moves the slow companion's compute crossover (the CI stability points).
     mpc: {q: 50, method: dmdc, formulation: condensed, horizon_s: 8.0, control_horizon_s: 4.0}
