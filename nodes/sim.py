@@ -62,8 +62,10 @@ def run(ctx: NodeContext) -> None:
             reporter.maybe(lambda: bad_input_report(ctx.bus, rejects), core.t_ns)
         if out.done:
             break
-        ticker.wait()
-        out = core.step(actuators.drain())
+        late_s = ticker.wait()
+        out = core.step(actuators.drain(), late_s)
+        for ev in out.events:  # the ESCs cut (or re-armed): rig/physics/esc.py
+            ctx.publish_event(ev)
     rtf = core.plant.t_s / max(1e-9, time.monotonic() - wall0)
     log(f"done at t={core.plant.t_s:.3f} s, real-time factor {rtf:.4f}, late ticks {ticker.overruns}")
     while not ctx.stopping:  # say we are done until the launcher stops us

@@ -6,7 +6,17 @@
     rig profile validate FILE | schema   check a profile / print its JSON Schema
     rig params VEHICLE                   the vehicle's fc parameters by PX4 name
 
-Exit codes: 0 ok, 1 verdict not as expected, 2 bad profile or usage, 3 a node failed.
+Exit codes (every command; `rig up` uses them all):
+    0    done: the run finished its duration and its verdict is as the profile expects
+         (`expect: any` accepts any verdict of a flight that stayed in the air)
+    1    finished, but the verdict is not as expected -- a crash is always this (or 3)
+    2    bad input or usage: one line `error: <file or flag>: <key>: ...`, no traceback,
+         nothing started and nothing written (no run folder)
+    3    a node failed: it died, did not come up, or stalled (no progress for its watchdog
+         limit, rig/watchdog.py), whatever `expect` says; or the physics failed
+    130  stopped by the user with SIGINT (Ctrl-C); 143 with SIGTERM: a clean stop -- every
+         node stopped, the recording finished, a summary that says "stopped by the user"
+         and no verdict
 User mistakes print one line (`error: ...`), never a traceback.
 """
 
@@ -17,6 +27,8 @@ import dataclasses
 import json
 import math
 import os
+import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -32,13 +44,14 @@ from rig.analysis.sweep_run import run_sweep
 from rig.bus import Bus, check_endpoints, free_port, make_config, open_router
 from rig.control.compute import fit_work_model
 from rig.control.px4.airframe import airframe_text, vehicle_params
+from rig.checks import check_endpoint_syntax, check_finite, check_ns, check_out, check_up_flags
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.physics import VEHICLES, Payload
 from rig.profile import Profile, load_profile, profile_schema, to_dict
 from rig.record import load_recording, payload_hash, recover
-from rig.replay import replay_bus, replay_foxglove, replay_open_loop
+from rig.replay import load_schedule, replay_bus, replay_foxglove, replay_open_loop
 from rig.results import SECTIONS, write_results
 from rig.summary import EXIT_VERDICT, analyze_path, format_summary
 from rig.sysid.workflow import (
@@ -51,6 +64,10 @@ from rig.viz.live import check_port
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
+
+
+class Stopped(BaseException):
+    """SIGTERM outside launch() (which handles it itself): stop, exit 143."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -197,6 +214,8 @@ def _check_zenoh(profile: Profile, args: argparse.Namespace) -> None:
     """Endpoints and the Zenoh config file are checked before anything starts."""
 
     allow = bool(args.listen or args.connect)
+    check_endpoint_syntax(profile.zenoh.listen, "zenoh.listen")
+    check_endpoint_syntax(profile.zenoh.connect, "zenoh.connect")
     check_endpoints(profile.zenoh.listen, allow, "zenoh.listen")
     check_endpoints(profile.zenoh.connect, allow, "zenoh.connect")
     if profile.zenoh.config_file:
@@ -211,6 +230,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     if args.foxglove_port is not None:
         viewer.append(f"foxglove.port={args.foxglove_port}")
     profile = load_profile(args.profile, args.set + viewer)
+    check_up_flags(args)  # every check before anything starts
     for name in args.only + args.except_:
         if name not in ALL_NODES + (VIEWER,):
             raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)}, {VIEWER})")
@@ -220,6 +240,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         nodes += (VIEWER,)
         check_port(profile.foxglove.port)
     _check_zenoh(profile, args)
+    check_out(args.out)
     run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()
 
@@ -237,11 +258,21 @@ def cmd_up(args: argparse.Namespace) -> int:
         os.environ["RIG_HOST_TAG"] = args.host_tag
     mode = "lockstep" if args.lockstep else "realtime"
     print(f"run {run_dir}", flush=True)
-    res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts, plots=args.plots and not args.no_plots,
-              compute_delay=not args.no_compute_delay, say=lambda m: print(m, flush=True))
+    try:
+        res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts,
+                  plots=args.plots and not args.no_plots, compute_delay=not args.no_compute_delay,
+                  say=lambda m: print(m, flush=True))
+    except (RigError, OSError) as exc:
+        if not any((run_dir / "logs").glob("*.log")):  # nothing started: leave nothing behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+        if isinstance(exc, OSError):
+            raise RigError(f"--out {args.out}: cannot create the run folder there ({exc.strerror})") from None
+        raise
     if tty and not args.quiet and mode == "realtime":
         print()
-    if res.exit_code != 0:
+    if res.stopped_by_user:
+        print(res.reason, file=sys.stderr)
+    elif res.exit_code != 0:
         print(f"FAILED: {res.reason}", file=sys.stderr)
         if res.log_tail:
             print(f"--- last lines of {run_dir / 'logs' / (res.failed_node or '')}.log:\n{res.log_tail}",
@@ -255,6 +286,8 @@ def cmd_up(args: argparse.Namespace) -> int:
         return res.exit_code or EXIT_VERDICT
     print(format_summary(s))
     print(f"summary: {run_dir / 'summary.json'}")
+    if s["verdict_as_expected"] is None:  # stopped by the user: no verdict
+        return res.exit_code
     return res.exit_code or (0 if s["verdict_as_expected"] else EXIT_VERDICT)
 
 
@@ -263,8 +296,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    if args.ts <= 0:
-        raise RigError(f"--ts: expected a number > 0, got {args.ts:g}")
+    check_finite(args.ts, "--ts", 0.0, 1.0)
+    check_finite(args.test_s, "--test-s", 0.0, 86400.0)
     if args.pareto:
         qs = parse_range(args.q, "--q")
         ps = parse_range(args.p, "--p") if args.p else None
@@ -368,6 +401,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
               f"p99 {b.solve_p99_ms:.3f} ms, max {b.solve_max_ms:.3f} ms; %CPU {b.cpu_percent:.1f}; "
               f"fallbacks {b.fallbacks}; statuses {b.statuses}")
         return 0
+    check_finite(args.speed, "--speed", 0.0, 1000.0)
+    check_ns(args.ns)
+    check_endpoint_syntax(args.connect, "--connect")
     topics = [t for t in args.topics.split(",") if t] or None
     if args.foxglove:
         st = replay_foxglove(args.recording, port=args.foxglove_port, speed=args.speed, topics=topics,
@@ -375,6 +411,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"streamed {st.messages} messages over {st.duration_s:.1f} s ({st.loops} pass(es)); "
               f"send error p50 {st.send_error_p50_ms:.3f} ms p99 {st.send_error_p99_ms:.3f} ms")
         return 0
+    schedule = load_schedule(args.recording, topics)  # the input, checked before any router
     if args.connect:
         bus = Bus(args.ns, "replay", connect=args.connect, allow_remote=True)
     else:
@@ -383,7 +420,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"replaying on {ep} under rig/{args.ns}/ (connect a client there)", flush=True)
     with bus:
         time.sleep(0.5)
-        st = replay_bus(args.recording, bus, speed=args.speed, topics=topics, loop=args.loop)
+        st = replay_bus(args.recording, bus, speed=args.speed, topics=topics, loop=args.loop,
+                        schedule=schedule)
     print(f"replayed {st.messages} messages over {st.duration_s:.1f} s ({st.loops} pass(es)); "
           f"send error p50 {st.send_error_p50_ms:.3f} ms p99 {st.send_error_p99_ms:.3f} ms; "
           f"interval error p50 {st.interval_error_p50_ms:.3f} ms p99 {st.interval_error_p99_ms:.3f} ms")
@@ -452,6 +490,8 @@ def cmd_recover(args: argparse.Namespace) -> int:
     res = recover(args.part, args.output)
     tail = " (input was truncated: the unflushed tail is lost)" if res.truncated else ""
     print(f"recovered {res.messages} messages on {res.channels} channels into {res.out_path}{tail}")
+    if res.damaged:
+        print(f"warning: {res.damaged}", file=sys.stderr)
     return 0
 
 
@@ -506,14 +546,22 @@ def main(argv: list[str] | None = None) -> None:
         fuzz.main(argv[1:])
         sys.exit(0)
     args = _parser().parse_args(argv)
+
+    def on_sigterm(_signum: int, _frame: object) -> None:
+        raise Stopped
+
+    signal.signal(signal.SIGTERM, on_sigterm)  # launch() takes it over while nodes run
     try:
         code = COMMANDS[args.cmd](args)
     except RigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        code = 3
+        print("stopped by the user (SIGINT)", file=sys.stderr)
+        code = 128 + signal.SIGINT
+    except Stopped:
+        print("stopped by the user (SIGTERM)", file=sys.stderr)
+        code = 128 + signal.SIGTERM
     sys.exit(code)
 
 

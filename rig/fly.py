@@ -50,6 +50,7 @@ class RunResult:
     restarts: dict[str, int] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
     summary: dict[str, Any] | None = None
+    stopped_by_user: bool = False  # SIGINT / SIGTERM (exit 130 / 143): no verdict
 
     @property
     def mcap(self) -> Path:
@@ -95,7 +96,7 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
         res = RunResult(run_dir, mode, lr.exit_code, lr.reason, wall_s=lr.wall_s,
                         sim_time_s=lr.sim_time_s, failed_node=lr.failed_node,
                         failed_at_s=lr.failed_at_s, log_tail=lr.log_tail, restarts=lr.restarts,
-                        failures=lr.failures)
+                        failures=lr.failures, stopped_by_user=lr.stopped_by_user)
     if analyze and (mode == "lockstep" or "recorder" in opts.nodes):
         res.summary = _summarize(res, profile, plots)
     return res
@@ -119,6 +120,9 @@ def _summarize(res: RunResult, profile: Profile, plots: bool) -> dict[str, Any]:
         s["verdict"] = "unstable"
         s.setdefault("verdict_reasons", []).append(f"run ended: {res.reason}")
         s["verdict_as_expected"] = False
+    elif res.stopped_by_user:  # a clean stop: the metrics, but no verdict
+        s["verdict"], s["verdict_as_expected"] = "stopped", None
+        s["verdict_reasons"] = [f"{res.reason}: no verdict"]
     (res.run_dir / "summary.json").write_text(json.dumps(s, indent=2))
     if plots and rec is not None and "no_analysis" not in s:
         write_plots(rec, res.run_dir / "plots")

@@ -1,7 +1,7 @@
 """Process supervision behind `rig up`: start the nodes, watch them, stop them, keep the record.
 
     result = launch(profile, run_dir, LaunchOptions())
-    result.exit_code   # 0 ok, 1 verdict not as expected, 2 bad profile/usage, 3 a node failed
+    result.exit_code   # 0 finished, 3 a node failed or stalled, 130/143 stopped by SIGINT/SIGTERM
 
 Each node is `python -m nodes.<name>` in its own process group (so a signal to the group
 reaches any child it starts) with PR_SET_PDEATHSIG (so it dies with us). The launcher hosts
@@ -10,6 +10,12 @@ all liveliness tokens (a timeout names the missing node and shows its log tail),
 `start`, shows progress, and stops everything at the end, on Ctrl-C, or when a node dies.
 The recorder is stopped last, so it records the others' final messages; if it dies, its
 `.part` file is recovered. No process outlives `launch()`.
+
+A node that stops making progress while alive (SIGSTOP, a deadlock) is caught by the
+watchdog on its heartbeat's tick count (rig/watchdog.py): a `node_stalled` event on
+`rig/event` (so in the recording), exit 3 naming the node. SIGINT / SIGTERM stop the run
+cleanly: every node is stopped, the recording finished, and the result says "stopped by
+the user" with exit 128 + signal (130, 143).
 """
 
 from __future__ import annotations
@@ -28,9 +34,10 @@ from pathlib import Path
 from rig.access import CREDENTIALS_ENV, SECRETS_ENV, RunSecrets, role_of, router_security
 from rig.bus import Bus, config_has, free_port, open_router
 from rig.errors import RigError
-from rig.messages import CompanionStats, Event, ProcessStats, RunControl, SimClock
+from rig.messages import CompanionStats, Event, Heartbeat, ProcessStats, RunControl, SimClock
 from rig.profile import Profile
 from rig.record import PART_SUFFIX, recover
+from rig.watchdog import Watchdog, stall_limits
 
 ALL_NODES = ("recorder", "monitor", "sim", "fc", "companion")
 STOP_ORDER = ("foxglove", "companion", "sim", "fc", "monitor", "recorder")
@@ -78,6 +85,7 @@ class LaunchResult:
     pids: dict[str, int] = field(default_factory=dict)
     restarts: dict[str, int] = field(default_factory=dict)  # node -> times restarted
     failures: list[str] = field(default_factory=list)  # every node failure seen, one line each
+    stopped_by_user: bool = False  # SIGINT / SIGTERM: a clean stop, no verdict
 
 
 def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: LaunchOptions,
@@ -124,6 +132,7 @@ def stop_nodes(procs: dict[str, NodeProc], grace_s: float) -> None:
         p = procs[name]
         if p.proc.poll() is None:
             _signal_group(p, signal.SIGTERM)
+            _signal_group(p, signal.SIGCONT)  # a stopped (SIGSTOP) node must run to handle it
             grace = grace_s * (4 if name == "recorder" else 1)
             try:
                 p.proc.wait(timeout=grace)
@@ -147,10 +156,11 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
     t_start = time.monotonic()
     result = LaunchResult(EXIT_OK, "finished")
 
-    interrupted = {"flag": False}
+    interrupted = {"flag": False, "signum": 0}
 
-    def on_sigint(_signum: int, _frame: object) -> None:
+    def on_sigint(signum: int, _frame: object) -> None:
         interrupted["flag"] = True
+        interrupted["signum"] = signum
 
     old_nice = os.getpriority(os.PRIO_PROCESS, 0)
     old_affinity = os.sched_getaffinity(0)
@@ -209,20 +219,25 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         clock = router.subscribe("sim/clock", SimClock, maxsize=16)
         stats = router.subscribe("companion/stats", CompanionStats, maxsize=256)
         mon = router.subscribe("monitor/*", ProcessStats, maxsize=256)
+        beats = router.subscribe("*/heartbeat", Heartbeat, maxsize=256)
         time.sleep(0.2)  # let the subscriptions reach the router before the go
         start_pub = router.publisher("ctl", RunControl)
         start_pub.put(RunControl(command="start"))
         say("all nodes ready; running")
         events = router.publisher("rig/event", Event)
 
+        dog = Watchdog(stall_limits(profile, tuple(procs)), time.monotonic())
+
         def restart(name: str) -> NodeProc:
             p = _start_node(name, ns, dial, run_dir, opts, zcfg, folder)
             procs[name] = p
             result.pids[name] = p.proc.pid
+            dog.restarted(name)
             return p
 
         _supervise(profile, procs, opts, result, interrupted, clock, stats, mon, say, t_start,
-                   events=events, restart=restart, journal=run_dir / "logs" / "rig.log")
+                   events=events, restart=restart, journal=run_dir / "logs" / "rig.log",
+                   beats=beats, dog=dog)
         return result
     finally:
         stop_nodes(procs, opts.grace_s)
@@ -290,7 +305,7 @@ def _wait_ready(router: Bus, procs: dict[str, NodeProc], opts: LaunchOptions,
     present: set[str] = set()
     while time.monotonic() < deadline:
         if interrupted["flag"]:
-            result.exit_code, result.reason = EXIT_NODE_FAILED, "interrupted before start"
+            _stopped(result, interrupted["signum"], "before start")
             return
         for name, p in procs.items():
             if p.proc.poll() is not None:
@@ -305,6 +320,13 @@ def _wait_ready(router: Bus, procs: dict[str, NodeProc], opts: LaunchOptions,
     p = procs[missing[0]]
     _fail(result, missing[0], f"timeout after {opts.ready_timeout_s:g} s waiting for "
           f"{', '.join(missing)} to come up", p, None)
+
+
+def _stopped(result: LaunchResult, signum: int, when: str) -> None:
+    """SIGINT / SIGTERM: a clean stop by the user, exit 128 + signal (130, 143)."""
+    result.exit_code = 128 + signum
+    result.reason = f"stopped by the user ({signal.Signals(signum).name}) {when}"
+    result.stopped_by_user = True
 
 
 def _fail(result: LaunchResult, name: str, reason: str, p: NodeProc, at_s: float | None) -> None:
@@ -328,11 +350,14 @@ def _journal(path: Path | None, line: str) -> None:
 
 def _supervise(profile: Profile, procs: dict[str, NodeProc], opts: LaunchOptions, result: LaunchResult,
                interrupted: dict[str, bool], clock, stats, mon, say, t_start: float,
-               events=None, restart=None, journal: Path | None = None) -> None:
+               events=None, restart=None, journal: Path | None = None, beats=None,
+               dog: Watchdog | None = None) -> None:
     """Watch the run. A node's death is seen within one loop (50 ms) and handled by the
     profile's `supervise` policy: restart (on-failure), continue, or (default) end the run
     with exit 3 -- for the companion only after the fc's offboard timeout + 0.5 s, so that
-    the failsafe it triggers is recorded."""
+    the failsafe it triggers is recorded. A stall (no progress for the node's watchdog limit)
+    ends the run with exit 3 whatever the policy: the node is alive, so neither a restart nor
+    the fc's failsafe is sure to follow."""
     duration = profile.duration_s
     policy = profile.supervise
     done_ns = round(duration * 1e9) - 2_000_000  # a `done` before this is not the sim's
@@ -347,7 +372,8 @@ def _supervise(profile: Profile, procs: dict[str, NodeProc], opts: LaunchOptions
     last_clock = time.monotonic()
     while True:
         if interrupted["flag"]:
-            result.exit_code, result.reason = EXIT_NODE_FAILED, "interrupted (Ctrl-C)"
+            _stopped(result, interrupted["signum"], f"at sim t={sim_t:.2f} s")
+            _journal(journal, result.reason)
             result.sim_time_s = sim_t
             return
         if linger_until is not None and time.monotonic() >= linger_until:
@@ -401,6 +427,29 @@ def _supervise(profile: Profile, procs: dict[str, NodeProc], opts: LaunchOptions
         for m in mon.drain():
             cpu[m.node] = m.cpu_percent
         now = time.monotonic()
+        if dog is not None and beats is not None:
+            for hb in beats.drain():
+                dog.beat(hb.node, hb.ticks, now)
+            alive = {n for n, p in procs.items() if p.proc.poll() is None}
+            for name, silent in dog.check(now, alive):
+                line = (f"node {name} stalled: no progress for {silent:.2f} s (limit "
+                        f"{dog.limits[name]:g} s) at sim t={sim_t:.2f} s")
+                _journal(journal, line)
+                if events is not None:
+                    events.put(Event(stamp_ns=round(sim_t * 1e9), node="rig", kind="node_stalled",
+                                     detail=line))
+                result.failures.append(line)
+                if result.failed_node is None:
+                    _fail(result, name, line, procs[name], sim_t)
+                if name == "companion" and "fc" in procs and "sim" in procs and linger_until is None:
+                    # as for its death: let the fc's offboard timeout expire, so the failsafe
+                    # is in the record
+                    linger_until = time.monotonic() + profile.nodes.fc.offboard_timeout_s + 0.5
+                    say(f"{line}; stopping after the fc failsafe")
+                    continue
+                time.sleep(0.2)  # let the event reach the recorder before the stop
+                result.sim_time_s = sim_t
+                return
         if "sim" in procs and now - last_clock > 5.0:
             _fail(result, "sim", f"sim stopped publishing its clock at sim t={sim_t:.2f} s "
                   "(hung?)", procs["sim"], sim_t)

@@ -191,10 +191,12 @@ class HostStats(Message, kw_only=True):
 
 
 class Heartbeat(Message, kw_only=True):
-    """`<node>/heartbeat` at 1 Hz: a hung node keeps its token but stops beating."""
+    """`<node>/heartbeat` at 5 Hz: a hung node keeps its token but stops beating, and a
+    node whose loop stops has `ticks` standing still (what `rig up`'s watchdog reads)."""
 
     node: str
     counter: int
+    ticks: int = 0  # times the node's loop has called ctx.beat(): its progress
     pid: int = 0  # OS process id (the monitor samples it)
     host: str = ""  # hostname the node runs on
 

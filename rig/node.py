@@ -37,6 +37,9 @@ from rig.messages import Event, Heartbeat
 from rig.profile import Profile, load_profile
 
 NODE_FAILED = 3
+HEARTBEAT_HZ = 5.0
+"""Heartbeats a second: the watchdog in rig/launch.py sees a stall within 1 / HEARTBEAT_HZ
+of its limit."""
 
 
 @dataclass
@@ -50,18 +53,22 @@ class NodeContext:
     _heartbeat: Publisher[Heartbeat] | None = None
     _events: Publisher[Event] | None = None
     _beats: int = 0
+    _ticks: int = 0
     _last_beat: float = 0.0
     started_ns: int = field(default_factory=time.time_ns)
 
     def beat(self, force: bool = False) -> None:
-        """Publish the 1 Hz heartbeat (call it from the node's own loop, not a thread)."""
+        """Count one tick of the node's loop and publish the heartbeat at HEARTBEAT_HZ (call it
+        from the node's own loop on every pass, never from a thread: it is the node's proof of
+        progress to the launcher's watchdog)."""
+        self._ticks += 1
         now = time.monotonic()
-        if force or now - self._last_beat >= 1.0:
+        if force or now - self._last_beat >= 1.0 / HEARTBEAT_HZ:
             self._last_beat = now
             if self._heartbeat is None:
                 self._heartbeat = self.bus.publisher(f"{self.name}/heartbeat", Heartbeat)
-            self._heartbeat.put(Heartbeat(node=self.name, counter=self._beats, pid=os.getpid(),
-                                          host=socket.gethostname()))
+            self._heartbeat.put(Heartbeat(node=self.name, counter=self._beats, ticks=self._ticks,
+                                          pid=os.getpid(), host=socket.gethostname()))
             self._beats += 1
 
     def event(self, kind: str, detail: str = "", stamp_ns: int = 0) -> None:

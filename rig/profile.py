@@ -1,390 +1,353 @@
 """Profiles: the typed schema of a run, loaded from YAML with clear, key-path errors.
 
-Defaults live here, once, in the dataclasses below. A profile file names only what it
-changes; unknown keys and bad values are errors naming the key path:
+Defaults live here, once, in the msgspec structs below. A profile file names only what it
+changes; unknown keys and bad values are errors naming the key path, what was expected and
+what was given:
 
     >>> load_profile("profiles/step_pid.yaml", overrides=["nodes.companion.ts_s=0.03"])
-    >>> # profiles/x.yaml: nodes.companion.ts_s: expected a number > 0, got "fast"
+    >>> # profiles/x.yaml: nodes.companion.ts_s: expected a number >= 0.005 and <= 1, got "fast"
 
-`profile_schema()` gives the JSON Schema (for editor completion); `to_dict(profile)` the
-resolved profile that is written next to every recording.
+Every number has bounds (finite, and within what the rig can run: no rate can starve the
+machine whatever the controller); lists have their lengths; `name` is a safe path component.
+Adding a key is one line: `key: Annotated[type, Meta(ge=.., le=.., description="...")] = default`.
+
+`--set a.b.c=value` overrides one value (parsed as YAML); a mapping value is merged into
+the mapping at that path (`--set nodes.companion={ts_s: 0.03}` sets ts_s and keeps the
+rest), any other value replaces what was there.
+
+`profile_schema()` gives the JSON Schema (msgspec.json.schema: descriptions, bounds; for
+editor completion); `to_dict(profile)` the resolved profile written next to every recording.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import types
-import typing
-from dataclasses import dataclass, field
+import os
+import re
 from pathlib import Path
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Literal
 
+import msgspec
 import yaml
+from msgspec import Meta, field
 
+from rig.config import apply_overrides, convert, describe, read_yaml
 from rig.errors import ProfileError
 
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9 _.+-]{0,63}$"
+"""A profile name is one safe path component (it names the run folder): no `/`, no `..`,
+no NUL, at most 64 characters."""
 
-def _f(default: Any, doc: str, **rules: Any) -> Any:
-    """A schema field: default, description (with unit) and rules (gt, ge, le, lt)."""
-    meta = {"doc": doc, **rules}
-    if isinstance(default, (list, dict)):
-        return field(default_factory=lambda: type(default)(default), metadata=meta)
-    if dataclasses.is_dataclass(default) and isinstance(default, type):
-        return field(default_factory=default, metadata=meta)
-    return field(default=default, metadata=meta)
+
+class _Cfg(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """Base of every profile section: unknown keys are errors."""
+
+
+Hz = float  # documentation aliases for the annotations below
+Seconds = float
 
 
 # -- the schema ------------------------------------------------------------------------
-@dataclass
-class VehicleCfg:
-    name: Literal["honeybee", "heavy_x"] = _f("honeybee", "airframe (rig/physics/vehicles.py)")
+class VehicleCfg(_Cfg):
+    """vehicle"""
+
+    name: Annotated[Literal["honeybee", "heavy_x"], Meta(description="airframe (rig/physics/vehicles.py)")] = "honeybee"
 
 
-@dataclass
-class PayloadCfg:
-    kind: Literal["none", "single", "double"] = _f("single", "payload variant")
-    mass_kg: float = _f(0.2, "payload (upper) mass, kg", gt=0, le=5)
-    length_m: float = _f(0.5, "cable (upper link) length, m", gt=0, le=5)
-    damping_nms: float = _f(0.003, "cable joint damping, N m s/rad (its reaction torque on the "
-                            "frame feeds the swing through the attitude loop)", ge=0, le=1)
-    mass2_kg: float = _f(0.1, "double pendulum: lower mass, kg", gt=0, le=5)
-    length2_m: float = _f(0.6, "double pendulum: lower link, m", gt=0, le=5)
-    drag_ns_m: float = _f(0.0, "linear air drag on each payload mass, N s/m (against the wind); "
-                          "0.012 on 0.5 m damps as the thesis's joint damping 0.003",
-                          ge=0, le=10)
+class PayloadCfg(_Cfg):
+    """payload"""
+
+    kind: Annotated[Literal["none", "single", "double"], Meta(description="payload variant")] = "single"
+    mass_kg: Annotated[float, Meta(gt=0, le=5, description="payload (upper) mass, kg")] = 0.2
+    length_m: Annotated[float, Meta(gt=0, le=5, description="cable (upper link) length, m")] = 0.5
+    damping_nms: Annotated[float, Meta(ge=0, le=1, description=(
+        "cable joint damping, N m s/rad (its reaction torque on the frame feeds the swing "
+        "through the attitude loop)"))] = 0.003
+    mass2_kg: Annotated[float, Meta(gt=0, le=5, description="double pendulum: lower mass, kg")] = 0.1
+    length2_m: Annotated[float, Meta(gt=0, le=5, description="double pendulum: lower link, m")] = 0.6
+    drag_ns_m: Annotated[float, Meta(ge=0, le=10, description=(
+        "linear air drag on each payload mass, N s/m (against the wind); 0.012 on 0.5 m damps "
+        "as the thesis's joint damping 0.003"))] = 0.0
 
 
-@dataclass
-class WindCfg:
-    mean_ned_mps: list[float] = _f([0.0, 0.0, 0.0], "mean wind, m/s, NED (3 values)", length=3)
-    gust_std_mps: float = _f(0.0, "gust standard deviation, m/s", ge=0, le=20)
-    gust_tau_s: float = _f(2.0, "gust correlation time, s", gt=0)
+WindComponent = Annotated[float, Meta(ge=-50, le=50)]
 
 
-@dataclass
-class NoiseCfg:
-    pos_m: float = _f(0.005, "position noise std, m", ge=0)
-    vel_mps: float = _f(0.01, "velocity noise std, m/s", ge=0)
-    att_rad: float = _f(0.002, "attitude noise std, rad", ge=0)
-    rate_radps: float = _f(0.005, "gyro noise std, rad/s", ge=0)
-    swing_rad: float = _f(0.002, "cable-angle sensor noise std, rad", ge=0)
+class WindCfg(_Cfg):
+    """wind"""
+
+    mean_ned_mps: Annotated[list[WindComponent], Meta(min_length=3, max_length=3, description=(
+        "mean wind, m/s, NED (3 values, each within +-50)"))] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    gust_std_mps: Annotated[float, Meta(ge=0, le=20, description="gust standard deviation, m/s")] = 0.0
+    gust_tau_s: Annotated[Seconds, Meta(ge=0.01, le=600, description="gust correlation time, s")] = 2.0
 
 
-@dataclass
-class ScenarioCfg:
-    kind: Literal["step", "random_steps", "accel_pulse"] = _f(
-        "step", "scenario driven by the companion; accel_pulse: a North acceleration pulse, then "
-        "zero acceleration (a force-driven free swing, for rig estimate-length)")
-    hover_alt_m: float = _f(2.0, "hover altitude above the start, m", gt=0, le=100)
-    step_time_s: float = _f(5.0, "step: time of the North step, s", ge=0)
-    step_velocity_mps: float = _f(1.0, "step: North velocity after the step, m/s", ge=-12, le=12)
-    amplitude_mps: float = _f(1.5, "random_steps: max |velocity|, m/s", gt=0, le=12)
-    hold_min_s: float = _f(2.0, "random_steps: shortest hold, s", gt=0)
-    hold_max_s: float = _f(6.0, "random_steps: longest hold, s", gt=0)
-    dither_mps2: float = _f(0.0, "pid: random North acceleration feed-forward (PRBS) amplitude, "
-                            "m/s^2; excitation independent of the feedback, for identification",
-                            ge=0, le=5)
-    dither_hold_s: float = _f(0.3, "pid: dither switching period, s", gt=0, le=10)
-    pulse_mps2: float = _f(1.0, "accel_pulse: North acceleration of the pulse, m/s^2", ge=-5, le=5)
-    pulse_s: float = _f(0.5, "accel_pulse: pulse length, s", gt=0, le=10)
+class NoiseCfg(_Cfg):
+    """sensor noise on what the fc sees"""
+
+    pos_m: Annotated[float, Meta(ge=0, le=10, description="position noise std, m")] = 0.005
+    vel_mps: Annotated[float, Meta(ge=0, le=10, description="velocity noise std, m/s")] = 0.01
+    att_rad: Annotated[float, Meta(ge=0, le=1, description="attitude noise std, rad")] = 0.002
+    rate_radps: Annotated[float, Meta(ge=0, le=10, description="gyro noise std, rad/s")] = 0.005
+    swing_rad: Annotated[float, Meta(ge=0, le=1, description="cable-angle sensor noise std, rad")] = 0.002
 
 
-@dataclass
-class SimNodeCfg:
-    physics_hz: float = _f(1000.0, "physics rate, Hz", gt=0, le=10000)
-    publish_hz: float = _f(250.0, "state publish rate, Hz (divides physics_hz)", gt=0)
-    time_scale: float = _f(1.0, "sim seconds per wall second (>1: faster than real time; "
-                           "pid pass-through only)", gt=0, le=10)
+class ScenarioCfg(_Cfg):
+    """velocity scenario"""
+
+    kind: Annotated[Literal["step", "random_steps", "accel_pulse"], Meta(description=(
+        "scenario driven by the companion; accel_pulse: a North acceleration pulse, then zero "
+        "acceleration (a force-driven free swing, for rig estimate-length)"))] = "step"
+    hover_alt_m: Annotated[float, Meta(gt=0, le=100, description="hover altitude above the start, m")] = 2.0
+    step_time_s: Annotated[Seconds, Meta(ge=0, le=7200, description="step: time of the North step, s")] = 5.0
+    step_velocity_mps: Annotated[float, Meta(ge=-12, le=12, description="step: North velocity after the step, m/s")] = 1.0
+    amplitude_mps: Annotated[float, Meta(gt=0, le=12, description="random_steps: max |velocity|, m/s")] = 1.5
+    hold_min_s: Annotated[Seconds, Meta(ge=0.05, le=3600, description="random_steps: shortest hold, s")] = 2.0
+    hold_max_s: Annotated[Seconds, Meta(ge=0.05, le=3600, description="random_steps: longest hold, s")] = 6.0
+    dither_mps2: Annotated[float, Meta(ge=0, le=5, description=(
+        "pid: random North acceleration feed-forward (PRBS) amplitude, m/s^2; excitation "
+        "independent of the feedback, for identification"))] = 0.0
+    dither_hold_s: Annotated[Seconds, Meta(ge=0.005, le=10, description="pid: dither switching period, s")] = 0.3
+    pulse_mps2: Annotated[float, Meta(ge=-5, le=5, description="accel_pulse: North acceleration of the pulse, m/s^2")] = 1.0
+    pulse_s: Annotated[Seconds, Meta(gt=0, le=10, description="accel_pulse: pulse length, s")] = 0.5
 
 
-@dataclass
-class FcNodeCfg:
-    velocity_hz: float = _f(50.0, "velocity loop rate, Hz", gt=0, le=1000)
-    offboard_timeout_s: float = _f(1.0, "COM_OF_LOSS_T: setpoint loss -> hold, s", gt=0, le=60)
-    status_hz: float = _f(10.0, "fc/status rate, Hz", gt=0, le=100)
-    odometry_hz: float = _f(125.0, "fc/odometry rate to the companion, Hz (divides publish_hz)",
-                            gt=0, le=1000)
+class SimNodeCfg(_Cfg):
+    """simulator node"""
+
+    physics_hz: Annotated[Hz, Meta(ge=100, le=10000, description="physics rate, Hz")] = 1000.0
+    publish_hz: Annotated[Hz, Meta(ge=10, le=10000, description="state publish rate, Hz (divides physics_hz)")] = 250.0
+    time_scale: Annotated[float, Meta(ge=0.01, le=10, description=(
+        "sim seconds per wall second (>1: faster than real time; pid pass-through only)"))] = 1.0
+    esc_timeout_s: Annotated[Seconds, Meta(ge=0.01, le=10, description=(
+        "ESC signal loss: the last motor command is held this long (sim time), then the motors "
+        "stop until zero throttle re-arms them (AM32: 0.5 s; rig/physics/esc.py)"))] = 0.5
 
 
-@dataclass
-class MpcCfg:
-    model: str = _f("", "model file (rig identify), relative to the repo; empty: "
-                    "models/<method>_q<q>_ts<ms>_<plant>.npz, built from train_pid if absent")
-    q: int = _f(50, "delay-embedding depth of the model (when the model is built here)", ge=1, le=200)
-    method: Literal["dmdc", "havokc"] = _f("dmdc", "identification method (when built here)")
-    formulation: Literal["condensed", "sparse"] = _f("condensed", "QP formulation")
-    solver: Literal["daqp", "osqp"] = _f(
-        "daqp", "QP solver: daqp (exact dual active set; the condensed formulation only) or osqp "
-        "(ADMM; either formulation, the sparse one needs it)")
-    horizon_s: float = _f(8.0, "prediction horizon, s", gt=0, le=60)
-    control_horizon_s: float = _f(4.0, "control horizon, s", gt=0, le=60)
-    w_velocity: float = _f(3.75, "velocity error weight (the thesis: 1.5; see profiles/step_mpc.yaml)",
-                           ge=0)
-    w_swing_rate: float = _f(15.0, "swing rate weight", ge=0)
-    w_swing: float = _f(0.0, "swing angle weight", ge=0)
-    w_input: float = _f(0.1, "input weight", ge=0)
-    w_input_rate: float = _f(10.0, "input rate weight", ge=0)
-    solve_time_frac: float = _f(0.5, "solver time limit as a fraction of Ts", gt=0, le=1)
-    adaptive_rho: bool = _f(False, "OSQP re-tunes rho during solves (a refactorisation: an "
-                            "occasional long solve); off: the same cost every tick", )
-    estimator: Literal["kalman", "history"] = _f(
-        "kalman", "state estimate fed to the MPC: kalman (steady-state Kalman filter on the delay "
-        "model, sensor noise std from `noise`) or history (raw measured outputs)")
-    disturbance_model: Literal["input", "outputs", "velocity"] = _f(
-        "input", "offset-free disturbance: input (bias on the acceleration input, E = B; needs "
-        "kalman), outputs or velocity (on the newest output rows)")
-    dist_std: float = _f(0.003, "kalman: per-step random-walk std of the disturbance "
-                         "(m/s^2 for input): how fast the bias estimate may move", gt=0)
-    proc_std: list[float] = _f([0.001, 0.0005], "kalman: model one-step error std per step "
-                               "[v m/s, swing rad] (model mismatch)")
-    disturbance_gain: float = _f(0.1, "history: gain L of the disturbance update", gt=0, le=1)
+class FcNodeCfg(_Cfg):
+    """flight-controller node"""
+
+    velocity_hz: Annotated[Hz, Meta(ge=1, le=1000, description="velocity loop rate, Hz")] = 50.0
+    offboard_timeout_s: Annotated[Seconds, Meta(ge=0.05, le=60, description="COM_OF_LOSS_T: setpoint loss -> hold, s")] = 1.0
+    status_hz: Annotated[Hz, Meta(ge=0.1, le=100, description="fc/status rate, Hz")] = 10.0
+    odometry_hz: Annotated[Hz, Meta(ge=1, le=1000, description="fc/odometry rate to the companion, Hz (divides publish_hz)")] = 125.0
 
 
-@dataclass
-class EmulationCfg:
-    cpu_affinity: list[int] = _f([], "CPUs the companion may run on (empty: any)")
-    isolate: bool = _f(False, "keep every other node (and the router) off the companion's "
-                       "cpu_affinity CPUs, as if the companion were its own computer")
-    cpu_quota_percent: float = _f(0.0, "cgroup CPU quota, % of one core (0: none)", ge=0, le=100)
-    slowdown: float = _f(1.0, "spin (slowdown - 1) x solve CPU time after each solve", ge=1, le=100)
-    basis: Literal["work", "cpu"] = _f(
-        "work", "what slowdown multiplies: work = solver iterations x this machine's low-percentile "
-        "CPU time per iteration (the slow CPU's cost of the same work); cpu = each solve's measured "
-        "CPU time (also multiplies this machine's jitter)")
+Std = Annotated[float, Meta(ge=0, le=10)]
+Weight = Annotated[float, Meta(ge=0, le=1e6)]
 
 
-@dataclass
-class ComputeCfg:
-    model: Literal["auto", "measured", "work", "fixed"] = _f(
-        "auto", "the companion's compute time (rig/control/compute.py): measured = each update's "
-        "wall time; work = slowdown x (base_s + iterations x per_iter_s) + a seeded residual; "
-        "fixed = slowdown x fixed_s; auto = work in lockstep, measured in real time")
-    base_s: float = _f(0.000374, "work: one controller update without the solver's iterations, s "
-                       "(rig calibrate; default: step_mpc with DAQP in real time on the "
-                       "development machine)", ge=0, le=1)
-    per_iter_s: float = _f(3.5e-6, "work: one solver iteration, s (rig calibrate; default: DAQP's "
-                           "on the q = 50 QP, rig bench mpc)", ge=0, le=0.1)
-    residual_quantiles_s: list[float] = _f(
-        [], "work: quantiles 0..1 (evenly spaced) of the residual time per update, s; drawn "
-        "seeded by inverse CDF (rig calibrate); empty: none")
-    fixed_s: float = _f(0.001, "fixed: the time of every update, s", ge=0, le=1)
+class MpcCfg(_Cfg):
+    """MPC settings"""
+
+    model: Annotated[str, Meta(max_length=1024, description=(
+        "model file (rig identify), relative to the repo; empty: "
+        "models/<method>_q<q>_ts<ms>_<plant>.npz, built from train_pid if absent"))] = ""
+    q: Annotated[int, Meta(ge=1, le=200, description="delay-embedding depth of the model (when the model is built here)")] = 50
+    method: Annotated[Literal["dmdc", "havokc"], Meta(description="identification method (when built here)")] = "dmdc"
+    formulation: Annotated[Literal["condensed", "sparse"], Meta(description="QP formulation")] = "condensed"
+    solver: Annotated[Literal["daqp", "osqp"], Meta(description=(
+        "QP solver: daqp (exact dual active set; the condensed formulation only) or osqp (ADMM; "
+        "either formulation, the sparse one needs it)"))] = "daqp"
+    horizon_s: Annotated[Seconds, Meta(ge=0.01, le=60, description="prediction horizon, s")] = 8.0
+    control_horizon_s: Annotated[Seconds, Meta(ge=0.01, le=60, description="control horizon, s")] = 4.0
+    w_velocity: Annotated[Weight, Meta(description="velocity error weight (the thesis: 1.5; see profiles/step_mpc.yaml)")] = 3.75
+    w_swing_rate: Annotated[Weight, Meta(description="swing rate weight")] = 15.0
+    w_swing: Annotated[Weight, Meta(description="swing angle weight")] = 0.0
+    w_input: Annotated[Weight, Meta(description="input weight")] = 0.1
+    w_input_rate: Annotated[Weight, Meta(description="input rate weight")] = 10.0
+    solve_time_frac: Annotated[float, Meta(gt=0, le=1, description="solver time limit as a fraction of Ts")] = 0.5
+    adaptive_rho: Annotated[bool, Meta(description=(
+        "OSQP re-tunes rho during solves (a refactorisation: an occasional long solve); off: "
+        "the same cost every tick"))] = False
+    estimator: Annotated[Literal["kalman", "history"], Meta(description=(
+        "state estimate fed to the MPC: kalman (steady-state Kalman filter on the delay model, "
+        "sensor noise std from `noise`) or history (raw measured outputs)"))] = "kalman"
+    disturbance_model: Annotated[Literal["input", "outputs", "velocity"], Meta(description=(
+        "offset-free disturbance: input (bias on the acceleration input, E = B; needs kalman), "
+        "outputs or velocity (on the newest output rows)"))] = "input"
+    dist_std: Annotated[float, Meta(gt=0, le=10, description=(
+        "kalman: per-step random-walk std of the disturbance (m/s^2 for input): how fast the "
+        "bias estimate may move"))] = 0.003
+    proc_std: Annotated[list[Std], Meta(min_length=2, max_length=2, description=(
+        "kalman: model one-step error std per step [v m/s, swing rad] (model mismatch)"))] = field(
+        default_factory=lambda: [0.001, 0.0005])
+    disturbance_gain: Annotated[float, Meta(gt=0, le=1, description="history: gain L of the disturbance update")] = 0.1
 
 
-@dataclass
-class CompanionNodeCfg:
-    controller: Literal["pid", "mpc"] = _f("pid", "pid: velocity pass-through; mpc: acceleration")
-    ts_s: float = _f(0.02, "controller sample time, s", gt=0, le=1)
-    mpc: MpcCfg = _f(MpcCfg, "MPC settings")
-    emulation: EmulationCfg = _f(EmulationCfg, "slower-companion emulation")
-    compute: ComputeCfg = _f(ComputeCfg, "compute model (lockstep's virtual time)")
+Cpu = Annotated[int, Meta(ge=0, le=4095)]
 
 
-@dataclass
-class MonitorNodeCfg:
-    rate_hz: float = _f(50.0, "sampling rate, Hz", gt=0, le=1000)
+class EmulationCfg(_Cfg):
+    """slower-companion emulation"""
+
+    cpu_affinity: Annotated[list[Cpu], Meta(max_length=4096, description=(
+        "CPUs the companion may run on (empty: any); each must be one this machine lets us use"))] = []
+    isolate: Annotated[bool, Meta(description=(
+        "keep every other node (and the router) off the companion's cpu_affinity CPUs, as if "
+        "the companion were its own computer"))] = False
+    cpu_quota_percent: Annotated[float, Meta(ge=0, le=100, description="cgroup CPU quota, % of one core (0: none)")] = 0.0
+    slowdown: Annotated[float, Meta(ge=1, le=100, description="spin (slowdown - 1) x solve CPU time after each solve")] = 1.0
+    basis: Annotated[Literal["work", "cpu"], Meta(description=(
+        "what slowdown multiplies: work = solver iterations x this machine's low-percentile CPU "
+        "time per iteration (the slow CPU's cost of the same work); cpu = each solve's measured "
+        "CPU time (also multiplies this machine's jitter)"))] = "work"
 
 
-@dataclass
-class RecorderNodeCfg:
-    flush_s: float = _f(1.0, "longest time between chunk flushes, s", gt=0, le=10)
-    chunk_kib: int = _f(1024, "MCAP chunk size, KiB", gt=0)
+class ComputeCfg(_Cfg):
+    """compute model (lockstep's virtual time)"""
+
+    model: Annotated[Literal["auto", "measured", "work", "fixed"], Meta(description=(
+        "the companion's compute time (rig/control/compute.py): measured = each update's wall "
+        "time; work = slowdown x (base_s + iterations x per_iter_s) + a seeded residual; fixed = "
+        "slowdown x fixed_s; auto = work in lockstep, measured in real time"))] = "auto"
+    base_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
+        "work: one controller update without the solver's iterations, s (rig calibrate; default: "
+        "step_mpc with DAQP in real time on the development machine)"))] = 0.000374
+    per_iter_s: Annotated[Seconds, Meta(ge=0, le=0.1, description=(
+        "work: one solver iteration, s (rig calibrate; default: DAQP's on the q = 50 QP, rig bench mpc)"))] = 3.5e-6
+    residual_quantiles_s: Annotated[list[Annotated[float, Meta(ge=-1, le=1)]], Meta(max_length=1001, description=(
+        "work: quantiles 0..1 (evenly spaced) of the residual time per update, s; drawn seeded by "
+        "inverse CDF (rig calibrate); empty: none"))] = []
+    fixed_s: Annotated[Seconds, Meta(ge=0, le=1, description="fixed: the time of every update, s")] = 0.001
 
 
-@dataclass
-class NodesCfg:
-    sim: SimNodeCfg = _f(SimNodeCfg, "simulator node")
-    fc: FcNodeCfg = _f(FcNodeCfg, "flight-controller node")
-    companion: CompanionNodeCfg = _f(CompanionNodeCfg, "companion node")
-    monitor: MonitorNodeCfg = _f(MonitorNodeCfg, "resource monitor node")
-    recorder: RecorderNodeCfg = _f(RecorderNodeCfg, "MCAP recorder node")
+class CompanionNodeCfg(_Cfg):
+    """companion node"""
+
+    controller: Annotated[Literal["pid", "mpc"], Meta(description="pid: velocity pass-through; mpc: acceleration")] = "pid"
+    ts_s: Annotated[Seconds, Meta(ge=0.005, le=1, description="controller sample time, s (whole ms)")] = 0.02
+    mpc: MpcCfg = field(default_factory=MpcCfg)
+    emulation: EmulationCfg = field(default_factory=EmulationCfg)
+    compute: ComputeCfg = field(default_factory=ComputeCfg)
 
 
-@dataclass
-class ZenohCfg:
-    listen: list[str] = _f([], "router endpoints (empty: tcp/127.0.0.1:<free port>)")
-    connect: list[str] = _f([], "connect to another host's router instead of hosting one")
-    config_file: str = _f("", "Zenoh JSON5 config merged under ours (TLS, access control)")
+class MonitorNodeCfg(_Cfg):
+    """resource monitor node"""
+
+    rate_hz: Annotated[Hz, Meta(ge=1, le=1000, description="sampling rate, Hz")] = 50.0
+
+
+class RecorderNodeCfg(_Cfg):
+    """MCAP recorder node"""
+
+    flush_s: Annotated[Seconds, Meta(ge=0.01, le=10, description="longest time between chunk flushes, s")] = 1.0
+    chunk_kib: Annotated[int, Meta(ge=1, le=1048576, description="MCAP chunk size, KiB")] = 1024
+
+
+class NodesCfg(_Cfg):
+    """per-node settings"""
+
+    sim: SimNodeCfg = field(default_factory=SimNodeCfg)
+    fc: FcNodeCfg = field(default_factory=FcNodeCfg)
+    companion: CompanionNodeCfg = field(default_factory=CompanionNodeCfg)
+    monitor: MonitorNodeCfg = field(default_factory=MonitorNodeCfg)
+    recorder: RecorderNodeCfg = field(default_factory=RecorderNodeCfg)
+
+
+Endpoint = Annotated[str, Meta(min_length=1, max_length=256)]
+
+
+class ZenohCfg(_Cfg):
+    """Zenoh endpoints"""
+
+    listen: Annotated[list[Endpoint], Meta(max_length=16, description="router endpoints (empty: tcp/127.0.0.1:<free port>)")] = []
+    connect: Annotated[list[Endpoint], Meta(max_length=16, description="connect to another host's router instead of hosting one")] = []
+    config_file: Annotated[str, Meta(max_length=1024, description="Zenoh JSON5 config merged under ours (TLS, access control)")] = ""
 
 
 RESTARTABLE = Literal["companion", "monitor"]
 
 
-@dataclass
-class SuperviseCfg:
+class SuperviseCfg(_Cfg):
     """What `rig up` does when a node fails (the per-node `restart` / `on_failure` policy).
 
     Default (both lists empty): `restart: never` and the run ends with exit 3. A companion
     failure ends it after the fc's offboard timeout (+0.5 s), so the failsafe is recorded.
     """
 
-    restart: list[RESTARTABLE] = _f([], "nodes restarted when they fail (restart: on-failure); "
-                                    "offboard then re-engages under PX4's rules")
-    continue_on_failure: list[RESTARTABLE] = _f(
-        [], "nodes whose failure is reported but does not end the run (on_failure: continue), "
-        "e.g. companion: observe the fc holding position")
-    max_restarts: int = _f(3, "restarts per node before its failure ends the run", ge=0, le=100)
-    restart_delay_s: float = _f(0.2, "wait before restarting a failed node, s", ge=0, le=60)
+    restart: Annotated[list[RESTARTABLE], Meta(max_length=2, description=(
+        "nodes restarted when they fail (restart: on-failure); offboard then re-engages under PX4's rules"))] = []
+    continue_on_failure: Annotated[list[RESTARTABLE], Meta(max_length=2, description=(
+        "nodes whose failure is reported but does not end the run (on_failure: continue), e.g. "
+        "companion: observe the fc holding position"))] = []
+    max_restarts: Annotated[int, Meta(ge=0, le=100, description="restarts per node before its failure ends the run")] = 3
+    restart_delay_s: Annotated[Seconds, Meta(ge=0, le=60, description="wait before restarting a failed node, s")] = 0.2
 
 
-@dataclass
-class LinkCfg:
+class LinkCfg(_Cfg):
     """How the companion talks to the fc (issue 6; rig/mavlink/). Default: Zenoh topics."""
 
-    mode: Literal["zenoh", "mavlink"] = _f("zenoh", "zenoh: fc/odometry + fc/setpoint topics; "
-                                           "mavlink: PX4 MAVLink (ODOMETRY in, "
-                                           "SET_POSITION_TARGET_LOCAL_NED out)")
-    transport: Literal["udp", "uart"] = _f("udp", "mavlink: udp on 127.0.0.1, or a uart (an "
-                                           "emulated pty pair throttled to baud, or `device`)")
-    baud: int = _f(921600, "uart: baud rate (10 bits a byte: capacity baud/10 bytes/s)",
-                   ge=300, le=20000000)
-    device: str = _f("", "uart: real serial device for the fc (e.g. /dev/ttyUSB0); empty: "
-                     "rig up makes a pseudo-terminal pair")
-    buffer_bytes: int = _f(4096, "uart emulation: per-direction buffer; bytes beyond it are "
-                           "dropped (and counted)", ge=64, le=16777216)
-    fc_url: str = _f("", "udp: the fc's endpoint (pymavlink URL, e.g. udpout:127.0.0.1:14540); "
-                     "empty: a free loopback port")
-    companion_url: str = _f("", "udp: the companion's endpoint; empty: the peer of fc_url")
-    gcs_url: str = _f("", "second fc endpoint for a ground station, e.g. "
-                      "udpout:127.0.0.1:14550 (empty: none)")
-    odometry_hz: float = _f(100.0, "ODOMETRY (and swing DEBUG_VECT) rate the companion "
-                            "requests with SET_MESSAGE_INTERVAL", gt=0, le=250)
-    lockstep_latency_s: float = _f(0.0003, "lockstep: the link's one-way latency, s (a loopback "
-                                   "UDP hop; add a UART adapter's own)", ge=0, le=1)
+    mode: Annotated[Literal["zenoh", "mavlink"], Meta(description=(
+        "zenoh: fc/odometry + fc/setpoint topics; mavlink: PX4 MAVLink (ODOMETRY in, "
+        "SET_POSITION_TARGET_LOCAL_NED out)"))] = "zenoh"
+    transport: Annotated[Literal["udp", "uart"], Meta(description=(
+        "mavlink: udp on 127.0.0.1, or a uart (an emulated pty pair throttled to baud, or `device`)"))] = "udp"
+    baud: Annotated[int, Meta(ge=300, le=20000000, description="uart: baud rate (10 bits a byte: capacity baud/10 bytes/s)")] = 921600
+    device: Annotated[str, Meta(max_length=1024, description=(
+        "uart: real serial device for the fc (e.g. /dev/ttyUSB0); empty: rig up makes a pseudo-terminal pair"))] = ""
+    buffer_bytes: Annotated[int, Meta(ge=64, le=16777216, description=(
+        "uart emulation: per-direction buffer; bytes beyond it are dropped (and counted)"))] = 4096
+    fc_url: Annotated[str, Meta(max_length=256, description=(
+        "udp: the fc's endpoint (pymavlink URL, e.g. udpout:127.0.0.1:14540); empty: a free loopback port"))] = ""
+    companion_url: Annotated[str, Meta(max_length=256, description="udp: the companion's endpoint; empty: the peer of fc_url")] = ""
+    gcs_url: Annotated[str, Meta(max_length=256, description=(
+        "second fc endpoint for a ground station, e.g. udpout:127.0.0.1:14550 (empty: none)"))] = ""
+    odometry_hz: Annotated[Hz, Meta(ge=1, le=250, description=(
+        "ODOMETRY (and swing DEBUG_VECT) rate the companion requests with SET_MESSAGE_INTERVAL"))] = 100.0
+    lockstep_latency_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
+        "lockstep: the link's one-way latency, s (a loopback UDP hop; add a UART adapter's own)"))] = 0.0003
 
 
-@dataclass
-class FoxgloveCfg:
+class FoxgloveCfg(_Cfg):
     """Seeing the flight (rig/viz/): the 3D scene in every recording, and the live view."""
 
-    enabled: bool = _f(False, "serve the run live to Foxglove from a node of its own "
-                       "(rig up --foxglove)")
-    port: int = _f(8765, "live view: WebSocket port on 127.0.0.1 (0: a free port)", ge=0, le=65535)
-    scene_hz: float = _f(30.0, "3D scene rate (sim time) in every recording and the live view, "
-                         "Hz (0: no scene)", ge=0, le=250)
+    enabled: Annotated[bool, Meta(description="serve the run live to Foxglove from a node of its own (rig up --foxglove)")] = False
+    port: Annotated[int, Meta(ge=0, le=65535, description="live view: WebSocket port on 127.0.0.1 (0: a free port)")] = 8765
+    scene_hz: Annotated[Hz, Meta(ge=0, le=250, description=(
+        "3D scene rate (sim time) in every recording and the live view, Hz (0: no scene)"))] = 30.0
 
 
-@dataclass
-class ExpectCfg:
-    verdict: Literal["any", "stable", "marginal", "unstable", "not_stable", "not_unstable"] = _f(
-        "any", "verdict this run is expected to reach (exit 1 if not)")
+VERDICTS = Literal["any", "stable", "marginal", "unstable", "not_stable", "not_unstable"]
 
 
-@dataclass
-class Profile:
-    name: str = _f("run", "profile name (used in the run directory)")
-    duration_s: float = _f(20.0, "sim time to run, s", gt=0, le=7200)
-    seed: int = _f(0, "seed for wind gusts, sensor noise and scenarios", ge=0)
-    vehicle: VehicleCfg = _f(VehicleCfg, "vehicle")
-    payload: PayloadCfg = _f(PayloadCfg, "payload")
-    wind: WindCfg = _f(WindCfg, "wind")
-    noise: NoiseCfg = _f(NoiseCfg, "sensor noise on what the fc sees")
-    scenario: ScenarioCfg = _f(ScenarioCfg, "velocity scenario")
-    nodes: NodesCfg = _f(NodesCfg, "per-node settings")
-    zenoh: ZenohCfg = _f(ZenohCfg, "Zenoh endpoints")
-    link: LinkCfg = _f(LinkCfg, "companion <-> fc link (zenoh or mavlink)")
-    supervise: SuperviseCfg = _f(SuperviseCfg, "node failure policy (restart / continue)")
-    foxglove: FoxgloveCfg = _f(FoxgloveCfg, "Foxglove: 3D scene and live view")
-    expect: ExpectCfg = _f(ExpectCfg, "expected outcome")
+class ExpectCfg(_Cfg):
+    """expected outcome"""
+
+    verdict: Annotated[VERDICTS, Meta(description=(
+        "verdict this run is expected to reach (exit 1 if not); any: any verdict of a flight "
+        "that stayed in the air (a crash is never as expected)"))] = "any"
+
+
+class Profile(_Cfg):
+    """hitl-rig run profile"""
+
+    name: Annotated[str, Meta(pattern=NAME_PATTERN, description=(
+        "profile name (names the run folder: a letter or digit, then letters, digits, space, _ . + -; at most 64)"))] = "run"
+    duration_s: Annotated[Seconds, Meta(gt=0, le=7200, description="sim time to run, s")] = 20.0
+    seed: Annotated[int, Meta(ge=0, le=2**32 - 1, description="seed for wind gusts, sensor noise and scenarios")] = 0
+    vehicle: VehicleCfg = field(default_factory=VehicleCfg)
+    payload: PayloadCfg = field(default_factory=PayloadCfg)
+    wind: WindCfg = field(default_factory=WindCfg)
+    noise: NoiseCfg = field(default_factory=NoiseCfg)
+    scenario: ScenarioCfg = field(default_factory=ScenarioCfg)
+    nodes: NodesCfg = field(default_factory=NodesCfg)
+    zenoh: ZenohCfg = field(default_factory=ZenohCfg)
+    link: LinkCfg = field(default_factory=LinkCfg)
+    supervise: SuperviseCfg = field(default_factory=SuperviseCfg)
+    foxglove: FoxgloveCfg = field(default_factory=FoxgloveCfg)
+    expect: ExpectCfg = field(default_factory=ExpectCfg)
 
 
 # -- loading and validation -------------------------------------------------------------
-def _describe(value: Any) -> str:
-    if isinstance(value, str):
-        return f'"{value}"'
-    if value is None:
-        return "nothing"
-    if isinstance(value, dict):
-        return "a mapping"
-    if isinstance(value, list):
-        return "a list"
-    return repr(value)
-
-
-def _rules_text(meta: dict[str, Any]) -> str:
-    parts = []
-    for rule, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-        if rule in meta:
-            parts.append(f"{sym} {meta[rule]:g}")
-    return " and ".join(parts)
-
-
-def _check_number(path: str, value: Any, is_int: bool, meta: dict[str, Any]) -> float | int:
-    kind = "a whole number" if is_int else "a number"
-    rules = _rules_text(meta)
-    expected = f"expected {kind}{' ' + rules if rules else ''}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ProfileError(f"{path}: {expected}, got {_describe(value)}")
-    if is_int and not (isinstance(value, int) or float(value).is_integer()):
-        raise ProfileError(f"{path}: {expected}, got {value!r}")
-    if not math.isfinite(value):
-        raise ProfileError(f"{path}: {expected}, got {value!r}")
-    ok = all(
-        (
-            ("gt" not in meta or value > meta["gt"]),
-            ("ge" not in meta or value >= meta["ge"]),
-            ("lt" not in meta or value < meta["lt"]),
-            ("le" not in meta or value <= meta["le"]),
-        )
-    )
-    if not ok:
-        raise ProfileError(f"{path}: {expected}, got {value!r}")
-    return int(value) if is_int else float(value)
-
-
-def _convert(path: str, tp: Any, value: Any, meta: dict[str, Any]) -> Any:
-    origin = get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        return _build(tp, value, path)
-    if origin is Literal:
-        choices = get_args(tp)
-        if value not in choices:
-            opts = ", ".join(str(c) for c in choices)
-            raise ProfileError(f"{path}: expected one of {opts}, got {_describe(value)}")
-        return value
-    if tp is float or tp is int:
-        return _check_number(path, value, tp is int, meta)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ProfileError(f"{path}: expected text, got {_describe(value)}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ProfileError(f"{path}: expected true or false, got {_describe(value)}")
-        return value
-    if origin is list:
-        (item_tp,) = get_args(tp)
-        if not isinstance(value, list):
-            raise ProfileError(f"{path}: expected a list, got {_describe(value)}")
-        if "length" in meta and len(value) != meta["length"]:
-            raise ProfileError(f"{path}: expected {meta['length']} values, got {len(value)}")
-        return [_convert(f"{path}[{i}]", item_tp, v, {}) for i, v in enumerate(value)]
-    if origin in (Union, types.UnionType):
-        raise ProfileError(f"{path}: unsupported schema type")  # pragma: no cover
-    raise ProfileError(f"{path}: unsupported schema type {tp!r}")  # pragma: no cover
-
-
-def _build(cls: type, data: Any, path: str) -> Any:
-    where = f"{path}: " if path else ""
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ProfileError(f"{where}expected a mapping, got {_describe(data)}".strip())
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for k in data:
-        if k not in fields:
-            known = ", ".join(fields)
-            raise ProfileError(f"{path + '.' if path else ''}{k}: unknown key (known: {known})")
-    kwargs = {}
-    for name, fld in fields.items():
-        if name in data:
-            sub = f"{path}.{name}" if path else name
-            kwargs[name] = _convert(sub, hints[name], data[name], dict(fld.metadata))
-    return cls(**kwargs)
+def _usable_cpus() -> set[int]:
+    try:
+        return os.sched_getaffinity(0)
+    except (AttributeError, OSError):  # not Linux
+        return set(range(os.cpu_count() or 1))
 
 
 def _check_cross_fields(p: Profile) -> None:
+    """Rules between keys (the per-key bounds are in the schema)."""
     sim = p.nodes.sim
     if not (1e9 / sim.physics_hz).is_integer():
         raise ProfileError(
@@ -418,76 +381,45 @@ def _check_cross_fields(p: Profile) -> None:
     if mpc.solver == "daqp" and mpc.formulation != "condensed":
         raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
                            "set solver: osqp for formulation: sparse")
+    if mpc.solver == "daqp" and mpc.formulation != "condensed":
+        raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
+                           "set solver: osqp for formulation: sparse")
     emu = p.nodes.companion.emulation
     if emu.isolate and not emu.cpu_affinity:
         raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")
-    for i, cpu in enumerate(p.nodes.companion.emulation.cpu_affinity):
-        if cpu < 0:
-            raise ProfileError(f"nodes.companion.emulation.cpu_affinity[{i}]: expected a CPU index >= 0, got {cpu}")
-
-
-def _parse_override(text: str) -> tuple[list[str], Any]:
-    if "=" not in text:
-        raise ProfileError(f"--set {text}: expected key.path=value")
-    path, raw = text.split("=", 1)
-    keys = [k for k in path.strip().split(".") if k]
-    if not keys:
-        raise ProfileError(f"--set {text}: expected key.path=value")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
-        value = raw
-    if isinstance(value, str):  # YAML 1.1 reads 1e-3 as text; a number is what was meant
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    return keys, value
-
-
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Set `a.b.c=value` entries (values parsed as YAML) in a raw profile mapping."""
-    for text in overrides:
-        keys, value = _parse_override(text)
-        node = data
-        for k in keys[:-1]:
-            nxt = node.get(k)
-            if nxt is None:
-                nxt = node[k] = {}
-            if not isinstance(nxt, dict):
-                raise ProfileError(f"--set {text}: {k} is not a mapping")
-            node = nxt
-        node[keys[-1]] = value
-    return data
+    usable = _usable_cpus()
+    for i, cpu in enumerate(emu.cpu_affinity):
+        if cpu not in usable:
+            raise ProfileError(f"nodes.companion.emulation.cpu_affinity[{i}]: expected a CPU this "
+                               f"machine lets us use ({', '.join(map(str, sorted(usable)))}), got {cpu}")
 
 
 def profile_from_dict(data: Any, *, source: str = "profile") -> Profile:
     """Validate a raw mapping into a Profile; errors are prefixed with `source`."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ProfileError(f"{source}: expected a mapping at the top level, got {describe(data)}")
+    prof = convert(data, Profile, source)
     try:
-        prof = _build(Profile, data, "")
         _check_cross_fields(prof)
     except ProfileError as exc:
         raise ProfileError(f"{source}: {exc}") from None
     return prof
 
 
+def safe_name(text: str) -> str:
+    """`text` as a profile name (a safe path component): other characters become `_`."""
+    name = re.sub(r"[^A-Za-z0-9 _.+-]", "_", text)[:64]
+    return name if re.match(NAME_PATTERN, name) else ("p" + name)[:64]
+
+
 def load_profile(path: str | Path, overrides: list[str] | None = None) -> Profile:
-    """Read, override and validate a profile YAML file."""
+    """Read, override and validate a profile YAML file (the check `rig up` makes before
+    anything starts)."""
     p = Path(path)
-    if not p.is_file():
-        raise ProfileError(f"{p}: no such profile file")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise ProfileError(f"{p}: not valid YAML{where}: {problem}") from None
-    except (UnicodeDecodeError, OSError) as exc:
-        raise ProfileError(f"{p}: cannot read: {exc}") from None
-    if not isinstance(data, dict):
-        raise ProfileError(f"{p}: expected a mapping at the top level, got {_describe(data)}")
-    data.setdefault("name", p.stem)
+    data = read_yaml(p, "profile")
+    data.setdefault("name", safe_name(p.stem))
     try:
         data = apply_overrides(data, overrides or [])
     except ProfileError as exc:
@@ -497,50 +429,12 @@ def load_profile(path: str | Path, overrides: list[str] | None = None) -> Profil
 
 def to_dict(obj: Any) -> Any:
     """The resolved profile as plain data (written as `profile.yaml` in the run dir)."""
-    return dataclasses.asdict(obj)
-
-
-# -- JSON Schema -----------------------------------------------------------------------
-def _schema_of(tp: Any, meta: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    if "doc" in meta:
-        out["description"] = meta["doc"]
-    origin = get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        hints = typing.get_type_hints(tp)
-        props = {}
-        for f in dataclasses.fields(tp):
-            sub = _schema_of(hints[f.name], dict(f.metadata))
-            if f.default is not dataclasses.MISSING:
-                sub["default"] = f.default
-            elif f.default_factory is not dataclasses.MISSING and not dataclasses.is_dataclass(
-                    hints[f.name]):
-                sub["default"] = f.default_factory()
-            props[f.name] = sub
-        out.update(type="object", properties=props, additionalProperties=False)
-    elif origin is Literal:
-        out["enum"] = list(get_args(tp))
-    elif tp is float or tp is int:
-        out["type"] = "number" if tp is float else "integer"
-        for rule, key in (("gt", "exclusiveMinimum"), ("ge", "minimum"), ("lt", "exclusiveMaximum"),
-                          ("le", "maximum")):
-            if rule in meta:
-                out[key] = meta[rule]
-    elif tp is str:
-        out["type"] = "string"
-    elif tp is bool:
-        out["type"] = "boolean"
-    elif origin is list:
-        out["type"] = "array"
-        out["items"] = _schema_of(get_args(tp)[0], {})
-        if "length" in meta:
-            out["minItems"] = out["maxItems"] = meta["length"]
-    return out
+    return msgspec.to_builtins(obj)
 
 
 def profile_schema() -> dict[str, Any]:
-    """JSON Schema of a profile file."""
-    schema = _schema_of(Profile, {"doc": "hitl-rig run profile"})
-    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    schema["title"] = "hitl-rig profile"
-    return schema
+    """JSON Schema of a profile file (msgspec.json.schema: descriptions, defaults, bounds)."""
+    defs = msgspec.json.schema(Profile)["$defs"]
+    top = defs.pop("Profile")
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **top,
+            "title": "hitl-rig profile", "$defs": defs}

@@ -269,12 +269,16 @@ class RecoverResult:
     messages: int
     channels: int
     truncated: bool  # the input ended mid-record (what a SIGKILL leaves)
+    damaged: str = ""  # not a truncation: a damaged record mid-file, and what was lost after it
 
 
 def recover(part_path: str | Path, out_path: str | Path | None = None) -> RecoverResult:
     """Rebuild a valid, indexed MCAP from a partial one (e.g. `run.mcap.part`).
 
-    Every complete chunk is kept; the unflushed tail (at most `flush_s` of data) is lost.
+    Every complete chunk is kept; the unflushed tail (at most `flush_s` of data) is lost. A
+    file that ends mid-record is `truncated` (what a SIGKILL leaves); one whose reading fails
+    before its end is `damaged` (a corrupt record mid-file: everything after it is lost, and
+    the message says how much). The output never overwrites a file (nor the input).
     """
     src = Path(part_path)
     if not src.is_file():
@@ -284,11 +288,19 @@ def recover(part_path: str | Path, out_path: str | Path | None = None) -> Recove
     with open(src, "rb") as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise RecordingError(f"{src}: not an MCAP file")
+    if dst.is_dir():
+        raise RecordingError(f"-o {dst}: is a directory; give the output file's name")
+    if dst.exists() or dst.is_symlink():
+        same = dst.exists() and os.path.samefile(dst, src)
+        raise RecordingError(f"-o {dst}: " + ("is the input itself" if same else
+                             "exists; will not overwrite it (remove it or choose another -o)"))
     if not dst.parent.is_dir():
         raise RecordingError(f"{dst.parent}: no such directory")
     tmp = dst.with_name(dst.name + ".tmp")
     messages = 0
     truncated = False
+    damaged = ""
+    size = src.stat().st_size
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     try:
@@ -318,14 +330,21 @@ def recover(part_path: str | Path, out_path: str | Path | None = None) -> Recove
                         writer.add_attachment(create_time=record.create_time, log_time=record.log_time,
                                               name=record.name, media_type=record.media_type,
                                               data=record.data)
-            except Exception:  # noqa: BLE001 - the truncated tail of a killed recorder
-                truncated = True
+            except Exception as exc:  # noqa: BLE001 - the truncated tail of a killed recorder
+                at = fin.tell()
+                if at >= size:
+                    truncated = True
+                else:
+                    damaged = (f"{src} is damaged: a corrupt record ending near byte {at} of {size} (not a "
+                               f"truncated tail: {type(exc).__name__}); the {size - at} bytes after "
+                               "it are not recovered")
             writer.finish()
         os.replace(tmp, dst)
     finally:
         if tmp.exists():
             tmp.unlink()
-    return RecoverResult(out_path=dst, messages=messages, channels=len(channels), truncated=truncated)
+    return RecoverResult(out_path=dst, messages=messages, channels=len(channels), truncated=truncated,
+                         damaged=damaged)
 
 
 def decode_payload(topic: str, data: bytes) -> Message | None:

@@ -14,6 +14,8 @@ solve time and CPU can be compared across machines, q, formulations or emulation
 
 from __future__ import annotations
 
+import math
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -44,19 +46,42 @@ class ReplayStats:
     loops: int
 
 
-def _schedule(path: Path, topics: list[str] | None) -> list[tuple[str, int, bytes]]:
-    msgs = [(topic, m.log_time, bytes(m.data)) for topic, m in iter_raw(path, topics)]
+TOPIC = re.compile(r"^[A-Za-z0-9_-]+(/[A-Za-z0-9_-]+)*$")
+"""A rig topic: key segments under rig/<ns>/, no leading `/`, no wildcard (`*`, `$`)."""
+
+MAX_REPLAY_BYTES = 1 << 30
+"""Most payload bytes held in memory for one replay (the schedule is kept whole to loop)."""
+
+
+def load_schedule(path: str | Path, topics: list[str] | None = None, *,
+                  rig_topics: bool = True) -> list[tuple[str, int, bytes]]:
+    """Every message to replay, (topic, log time ns, payload), checked: a RecordingError names
+    the file and the first topic that cannot be published under rig/<ns>/ (`rig_topics`; a
+    Foxglove stream takes any channel name)."""
+    path = Path(path)
+    msgs, size = [], 0
+    for topic, m in iter_raw(path, topics):
+        if rig_topics and not TOPIC.match(topic):
+            raise RecordingError(f"{path}: topic {topic!r} is not a rig topic (key segments like "
+                                 "fc/odometry); choose others with --topics")
+        size += len(m.data)
+        if size > MAX_REPLAY_BYTES:
+            raise RecordingError(f"{path}: more than {MAX_REPLAY_BYTES >> 20} MiB of messages; "
+                                 "choose fewer with --topics")
+        msgs.append((topic, m.log_time, bytes(m.data)))
     if not msgs:
         raise RecordingError(f"{path}: no messages to replay" + (f" on {', '.join(topics)}" if topics else ""))
     return msgs
 
 
 def replay_bus(path: str | Path, bus: Any, *, speed: float = 1.0, topics: list[str] | None = None,
-               loop: bool = False, max_loops: int = 1000, stop: Any = None) -> ReplayStats:
-    """Publish the recording on `bus` (a rig.bus.Bus) with its original timing / speed."""
-    if speed <= 0:
-        raise RecordingError(f"--speed: expected a number > 0, got {speed:g}")
-    msgs = _schedule(Path(path), topics)
+               loop: bool = False, max_loops: int = 1000, stop: Any = None,
+               schedule: list[tuple[str, int, bytes]] | None = None) -> ReplayStats:
+    """Publish the recording on `bus` (a rig.bus.Bus) with its original timing / speed
+    (`schedule`: what load_schedule gave, if the caller checked the input first)."""
+    if not (math.isfinite(speed) and speed > 0):
+        raise RecordingError(f"--speed: expected a number > 0, got {speed!r}")
+    msgs = schedule if schedule is not None else load_schedule(path, topics)
     t_first = msgs[0][1]
     # Zenoh's threads take the GIL to deliver samples; by default a thread waits up to 5 ms
     # to get it back, which would show up as whole-period send errors. 0.2 ms keeps the
@@ -126,7 +151,7 @@ def replay_foxglove(path: str | Path, *, port: int = 8765, speed: float = 1.0,
     if speed <= 0:
         raise RecordingError(f"--speed: expected a number > 0, got {speed:g}")
     p = Path(path)
-    msgs = [m for m in _schedule(p, topics) if not m[0].startswith("viz/")]
+    msgs = [m for m in load_schedule(p, topics, rig_topics=False) if not m[0].startswith("viz/")]
     prof = read_profile(p)
     fox = prof.get("foxglove", {})
     hz = float(fox.get("scene_hz", 30.0)) or 30.0

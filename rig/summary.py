@@ -49,7 +49,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
     status = rec.get("fc/status")
     stats = rec.get("companion/stats")
     expected = prof.expect.verdict
-    ok = verdict_matches(v.label, expected)
+    ok = verdict_matches(v.label, expected, crashed=v.crashed)
     summary = {
         "recording": str(rec.path),
         "profile": prof.name,
@@ -61,6 +61,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
         "verdict_reasons": v.reasons,
         "expected_verdict": expected,
         "verdict_as_expected": ok,
+        "crashed": v.crashed,
         "step": dataclasses.asdict(v.step) if v.step else None,
         "swing": dataclasses.asdict(v.swing) if v.swing else None,
         "compute": dataclasses.asdict(cm),
@@ -110,7 +111,7 @@ def _f(x: Any, fmt: str = ".2f", unit: str = "") -> str:
 def format_summary(s: dict[str, Any]) -> str:
     lines = [f"== {s['profile']} ({s['controller']}, Ts {s['ts_s'] * 1e3:.0f} ms): "
              f"verdict {s['verdict'].upper()}"
-             + ("" if s["verdict_as_expected"] else f"  (expected {s['expected_verdict']})")]
+             + ("" if s["verdict_as_expected"] in (True, None) else f"  (expected {s['expected_verdict']})")]
     lines += [f"   {r}" for r in s["verdict_reasons"]]
     st, sw = s.get("step"), s.get("swing")
     if st:

@@ -85,6 +85,24 @@ def test_override_creates_missing_mappings() -> None:
     assert p.nodes.fc.status_hz == 20.0 and p.nodes.fc.velocity_hz == 25.0
 
 
+def test_override_mapping_is_merged_not_replaced() -> None:
+    """`--set nodes.companion={ts_s: 0.03}` sets ts_s and keeps the file's controller (it used
+    to replace the whole mapping and silently fly the PID)."""
+    d = apply_overrides({"nodes": {"companion": {"controller": "mpc", "mpc": {"q": 30}}}},
+                        ["nodes.companion={ts_s: 0.03, mpc: {horizon_s: 4}}"])
+    assert d == {"nodes": {"companion": {"controller": "mpc", "ts_s": 0.03,
+                                         "mpc": {"q": 30, "horizon_s": 4}}}}
+    # a non-mapping value still replaces
+    assert apply_overrides({"zenoh": {"listen": ["a"]}}, ["zenoh.listen=[]"]) == {"zenoh": {"listen": []}}
+
+
+def test_yaml_12_exponents_are_numbers(tmp_path: Path) -> None:
+    f = tmp_path / "e.yaml"
+    f.write_text("nodes: {companion: {ts_s: 3e-2}}\nduration_s: 1E1\n")
+    p = load_profile(f)
+    assert p.nodes.companion.ts_s == 0.03 and p.duration_s == 10.0
+
+
 def test_override_value_with_equals_sign() -> None:
     data = apply_overrides({}, ["name=a=b"])
     assert data == {"name": "a=b"}
@@ -138,9 +156,9 @@ BAD: list[tuple[str, str | None, list[str], list[str]]] = [
     ("unknown_deep_key", "nodes: {companion: {mpc: {horizon: 3}}}", [],
      ["nodes.companion.mpc.horizon", "unknown key"]),
     ("negative_rate", "nodes: {sim: {publish_hz: -250}}", [],
-     ["nodes.sim.publish_hz", "expected a number > 0", "-250"]),
+     ["nodes.sim.publish_hz", "expected a number >= 10 and <= 10000", "-250"]),
     ("zero_rate", "nodes: {monitor: {rate_hz: 0}}", [],
-     ["nodes.monitor.rate_hz", "expected a number > 0", "0"]),
+     ["nodes.monitor.rate_hz", "expected a number >= 1 and <= 1000", "0"]),
     ("rate_above_max", "nodes: {sim: {physics_hz: 20000}}", [],
      ["nodes.sim.physics_hz", "<= 10000", "20000"]),
     ("physics_step_not_whole_ns", "nodes: {sim: {physics_hz: 3000, publish_hz: 1000}}", [],
@@ -155,7 +173,7 @@ BAD: list[tuple[str, str | None, list[str], list[str]]] = [
      ["nodes.fc.odometry_hz", "does not divide", "publish_hz"]),
     ("ts_s_not_whole_ms", "nodes: {companion: {ts_s: 0.0255}}", [],
      ["nodes.companion.ts_s", "milliseconds"]),
-    ("bool_for_number", "duration_s: true", [], ["duration_s", "expected a number", "True"]),
+    ("bool_for_number", "duration_s: true", [], ["duration_s", "expected a number", "got true"]),
     ("bool_for_int", "nodes: {recorder: {chunk_kib: yes}}", [],
      ["nodes.recorder.chunk_kib", "expected a whole number"]),
     ("fraction_for_int", "seed: 1.5", [], ["seed", "expected a whole number", "1.5"]),
@@ -167,7 +185,7 @@ BAD: list[tuple[str, str | None, list[str], list[str]]] = [
      ["nodes.companion.controller", "expected one of pid, mpc", '"lqr"']),
     ("enum_expect_verdict", "expect: {verdict: good}", [], ["expect.verdict", "expected one of"]),
     ("wind_mean_two_values", "wind: {mean_ned_mps: [1, 2]}", [],
-     ["wind.mean_ned_mps", "expected 3 values", "got 2"]),
+     ["wind.mean_ned_mps", "expected a list of 3 values", "got a list of 2"]),
     ("wind_mean_item_not_number", "wind: {mean_ned_mps: [0, north, 0]}", [],
      ["wind.mean_ned_mps[1]", "expected a number", '"north"']),
     ("cpu_affinity_negative", "nodes: {companion: {emulation: {cpu_affinity: [0, -1]}}}", [],
@@ -190,6 +208,9 @@ BAD: list[tuple[str, str | None, list[str], list[str]]] = [
     ("set_without_equals", "{}", ["nodes.companion.ts_s"], ["--set nodes.companion.ts_s",
                                                            "expected key.path=value"]),
     ("set_empty_key", "{}", ["=3"], ["--set =3", "expected key.path=value"]),
+    ("set_empty_segment", "{}", ["nodes..companion.ts_s=0.03"],
+     ["--set nodes..companion.ts_s=0.03", "empty segment"]),
+    ("set_bad_segment", "{}", ["nodes.comp anion.ts_s=0.03"], ["comp anion", "key path"]),
     ("set_into_scalar", "duration_s: 5", ["duration_s.max=3"],
      ["--set duration_s.max=3", "duration_s", "not a mapping"]),
     ("set_mapping_over_default_scalar", "{}", ["duration_s.max=3"],
@@ -204,6 +225,26 @@ BAD: list[tuple[str, str | None, list[str], list[str]]] = [
     ("seed_negative", "seed: -1", [], ["seed", "expected a whole number >= 0", "-1"]),
     ("null_for_number", "duration_s:", [], ["duration_s", "expected a number", "nothing"]),
     ("mass_above_max", "payload: {mass_kg: 50}", [], ["payload.mass_kg", "<= 5", "50"]),
+    # issue 15's table
+    ("top_level_empty_list", "[]", [], ["expected a mapping at the top level", "a list"]),
+    ("top_level_false", "false", [], ["expected a mapping at the top level", "got false"]),
+    ("top_level_zero", "0", [], ["expected a mapping at the top level", "got 0"]),
+    ("duplicate_key", "seed: 1\nseed: 2", [], ["duplicate key 'seed'", "line 2"]),
+    ("name_escapes_out", "name: ../../outside", [], ["name: expected text matching", '"../../outside"']),
+    ("name_300_chars", "name: " + "a" * 300, [], ["name: expected text matching"]),
+    ("name_nul", 'name: "a\\0b"', [], ["name: expected text matching", "\\0"]),
+    ("ts_1e-9_pid", "nodes: {companion: {controller: pid, ts_s: 1e-9}}", [],
+     ["nodes.companion.ts_s", ">= 0.005 and <= 1", "1e-09"]),
+    ("monitor_rate_1e-300", "nodes: {monitor: {rate_hz: 1e-300}}", [],
+     ["nodes.monitor.rate_hz", ">= 1 and <= 1000", "1e-300"]),
+    ("proc_std_wrong_length", "nodes: {companion: {mpc: {proc_std: [0.1]}}}", [],
+     ["nodes.companion.mpc.proc_std", "a list of 2 values", "got a list of 1"]),
+    ("cpu_affinity_not_on_machine", "nodes: {companion: {emulation: {cpu_affinity: [999]}}}", [],
+     ["nodes.companion.emulation.cpu_affinity[0]", "a CPU this machine lets us use", "999"]),
+    ("wind_1e300", "wind: {mean_ned_mps: [1e300, 0, 0]}", [],
+     ["wind.mean_ned_mps[0]", ">= -50 and <= 50", "1e+300"]),
+    ("set_empty_segments", "{}", ["nodes..companion.ts_s=0.03"], ["empty segment in the key path"]),
+    ("non_text_key", "nodes: {3: 4}", [], ["nodes: key 3 is not a name"]),
 ]
 
 
@@ -240,7 +281,8 @@ def test_bad_profile_validate(cli, tmp_path: Path, text, overrides, must_contain
 
 UP_CASES = ["string_for_number", "unknown_nested_key", "publish_hz_not_dividing_physics_hz",
             "missing_file", "invalid_yaml_syntax", "set_into_scalar", "non_finite_inf",
-            "enum_controller"]
+            "enum_controller", "top_level_false", "duplicate_key", "name_escapes_out",
+            "monitor_rate_1e-300", "cpu_affinity_not_on_machine", "wind_1e300"]
 
 
 class _Res:
@@ -329,14 +371,20 @@ def test_schema_cli_prints_json_schema(cli) -> None:
     schema = json.loads(res.stdout)
     assert schema["type"] == "object"
     assert schema["additionalProperties"] is False
-    import dataclasses
+    assert set(schema["properties"]) == set(Profile.__struct_fields__)
 
-    top = {f.name for f in dataclasses.fields(Profile)}
-    assert top <= set(schema["properties"]), top - set(schema["properties"])
-    assert set(schema["properties"]) == top
+    def ref(node: dict) -> dict:
+        return schema["$defs"][node["$ref"].rsplit("/", 1)[1]] if "$ref" in node else node
+
     # nested mappings are closed too
-    assert schema["properties"]["nodes"]["additionalProperties"] is False
-    assert schema["properties"]["nodes"]["properties"]["companion"]["additionalProperties"] is False
+    nodes = ref(schema["properties"]["nodes"])
+    assert nodes["additionalProperties"] is False
+    companion = ref(nodes["properties"]["companion"])
+    assert companion["additionalProperties"] is False
+    # descriptions and bounds come from the schema's Meta
+    ts = companion["properties"]["ts_s"]
+    assert ts["minimum"] == 0.005 and ts["maximum"] == 1 and ts["default"] == 0.02
+    assert "sample time" in ts["description"]
     jsonschema.Draft202012Validator.check_schema(schema)
     assert schema == profile_schema()
 

@@ -331,9 +331,9 @@ def test_ctrl_c(tmp_path: Path, proc_reaper) -> None:
     time.sleep(1.0)  # some data
     os.kill(run.tree.root.pid, signal.SIGINT)
     code = run.wait(30.0, "rig up to exit after SIGINT")
-    assert code == 3, (code, run.stderr)
+    assert code == 130, (code, run.stderr)  # 128 + SIGINT: a clean stop by the user
     assert "Traceback" not in run.stderr, run.stderr
-    assert "interrupted" in run.stderr, run.stderr
+    assert "stopped by the user (SIGINT)" in run.stderr, run.stderr
     d = run.run_dir()
     assert (d / "run.mcap").is_file() and not (d / "run.mcap.part").exists()
     topics = _mcap_readable(d / "run.mcap")

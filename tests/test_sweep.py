@@ -58,9 +58,9 @@ def test_retries_fly_a_missed_point_again_and_keep_every_attempt(cli, tmp_path: 
 
 @pytest.mark.parametrize(("body", "message"), [
     ("mode: lockstep\nretries: 1\ngrid: {seed: [1]}\n", "retries: only for realtime sweeps"),
-    ("retries: -1\ngrid: {seed: [1]}\n", "retries: expected a whole number from 0 to 5, got -1"),
-    ("retries: two\ngrid: {seed: [1]}\n", "retries: expected a whole number from 0 to 5, got 'two'"),
-    ("retries: true\ngrid: {seed: [1]}\n", "retries: expected a whole number from 0 to 5, got True"),
+    ("retries: -1\ngrid: {seed: [1]}\n", "retries: expected a whole number >= 0 and <= 5, got -1"),
+    ("retries: two\ngrid: {seed: [1]}\n", "retries: expected a whole number >= 0 and <= 5, got \"two\""),
+    ("retries: true\ngrid: {seed: [1]}\n", "retries: expected a whole number >= 0 and <= 5, got true"),
 ])
 def test_bad_retries_named_in_one_line(tmp_path: Path, body: str, message: str) -> None:
     with pytest.raises(ProfileError, match=message.replace("(", r"\(").replace(")", r"\)")):

@@ -32,23 +32,26 @@ from __future__ import annotations
 
 import copy
 import csv
-import dataclasses
 import functools
 import itertools
 import json
+import math
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
+import msgspec
 import yaml
+from msgspec import Meta
 
 from rig.analysis.verdict import verdict_matches
+from rig.config import check_regular_file, convert, describe, parse_yaml, read_yaml
 from rig.errors import PhysicsError, ProfileError, RigError
 from rig.fly import fly
 from rig.models import ensure_model
-from rig.profile import apply_overrides, load_profile, profile_from_dict
+from rig.profile import NAME_PATTERN, VERDICTS, apply_overrides, load_profile, profile_from_dict, safe_name
 from rig.summary import analyze_recording
 from rig.sysinfo import cpu_model, git_commit
 
@@ -69,68 +72,61 @@ class SweepCfg:
     path: Path = Path(".")
 
 
+MAX_POINTS = 10_000
+"""Most points one sweep file may name (the grid's product)."""
+
+
+class SweepFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    """The schema of a sweep file (see the module docstring); `load_sweep` checks the rest."""
+
+    name: Annotated[str, Meta(pattern=NAME_PATTERN, description="sweep name (names its folder)")] = ""
+    base: Annotated[str, Meta(min_length=1, max_length=1024, description=(
+        "profile every point starts from, relative to the sweep file"))] = ""
+    mode: Literal["realtime", "lockstep"] = "realtime"
+    set: Annotated[list[Annotated[str, Meta(max_length=4096)]], Meta(max_length=256)] = []
+    grid: Annotated[dict[str, Annotated[list[Any], Meta(min_length=1, max_length=MAX_POINTS)]],
+                    Meta(max_length=32)] = {}
+    figures: list[Literal[FIGURES]] = []
+    expect: dict[str, VERDICTS] = {}
+    retries: Annotated[int, Meta(ge=0, le=5, description="realtime: extra flights of a point off its expectation")] = 0
+
+
 def load_sweep(path: Path, grid_override: list[str] | None = None) -> SweepCfg:
-    """The sweep file, validated; `grid_override` (`KEY=[v, ...]`, `rig sweep --grid`) replaces
-    one grid axis's values, e.g. to fly a subset of a large study."""
-    if not path.is_file():
-        raise ProfileError(f"{path}: no such sweep file")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ProfileError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
-    if not isinstance(data, dict):
-        raise ProfileError(f"{path}: expected a mapping at the top level")
-    known = {f.name for f in dataclasses.fields(SweepCfg)}
-    for k in data:
-        if k not in known:
-            raise ProfileError(f"{path}: {k}: unknown key (known: {', '.join(sorted(known))})")
-    grid_in = data.get("grid") or {}
-    if "base" not in data and not (isinstance(grid_in, dict) and "base" in grid_in):
-        raise ProfileError(f"{path}: base: missing (the profile every point starts from)")
-    base = (path.parent / str(data.get("base", grid_in["base"][0] if isinstance(grid_in.get("base"), list) and grid_in["base"] else ""))).resolve()
-    bases = [base] + ([(path.parent / str(b)).resolve() for b in grid_in["base"]] if isinstance(grid_in, dict) and isinstance(grid_in.get("base"), list) else [])
-    for b in bases:
-        if not b.is_file():
-            raise ProfileError(f"{path}: base: {b.name}: no such profile")
-    mode = data.get("mode", "realtime")
-    if mode not in ("realtime", "lockstep"):
-        raise ProfileError(f"{path}: mode: expected realtime or lockstep, got {mode!r}")
-    grid = data.get("grid") or {}
-    if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
-        raise ProfileError(f"{path}: grid: expected a mapping of key.path -> non-empty list")
+    """Read and check a sweep file, and every point's profile, before anything runs;
+    `grid_override` (`KEY=[v, ...]`, `rig sweep --grid`) replaces one grid axis's values, e.g.
+    to fly a subset of a large study."""
+    data = read_yaml(path, "sweep")
+    raw = convert(data, SweepFile, str(path))
     for item in grid_override or []:
         key, eq, text = item.partition("=")
-        if key not in grid:
+        if key not in raw.grid:
             raise ProfileError(f"--grid {item}: {key or '(empty)'}: not an axis of {path.name}'s grid "
-                               f"(axes: {', '.join(map(str, grid)) or 'none'})")
+                               f"(axes: {', '.join(map(str, raw.grid)) or 'none'})")
         try:
-            values = yaml.safe_load(text) if eq else None
-        except yaml.YAMLError:
+            values = parse_yaml(text, f"--grid {key}") if eq else None
+        except ProfileError:
             values = None
         if not isinstance(values, list) or not values:
             raise ProfileError(f"--grid {item}: expected KEY=[value, ...] (a non-empty YAML list)")
-        grid[key] = values
-    figs = data.get("figures") or []
-    for f in figs:
-        if f not in FIGURES:
-            raise ProfileError(f"{path}: figures: unknown figure {f!r} (known: {', '.join(FIGURES)})")
-    sets = data.get("set") or []
-    if not isinstance(sets, list):
-        raise ProfileError(f"{path}: set: expected a list of key.path=value")
-    retries = data.get("retries", 0)
-    if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 5:
-        raise ProfileError(f"{path}: retries: expected a whole number from 0 to 5, got {retries!r}")
-    if retries and mode == "lockstep":
+        raw.grid[key] = values
+    grid_bases = raw.grid.get("base")
+    if not raw.base and not grid_bases:
+        raise ProfileError(f"{path}: base: missing (the profile every point starts from)")
+    for i, b in enumerate(grid_bases or []):
+        if not isinstance(b, str) or not b:
+            raise ProfileError(f"{path}: grid.base[{i}]: expected a profile path, got {describe(b)}")
+    base = (path.parent / (raw.base or grid_bases[0])).resolve()
+    for b in [base] + [(path.parent / b).resolve() for b in grid_bases or []]:
+        check_regular_file(b, "profile")
+    n_points = math.prod(len(v) for v in raw.grid.values())
+    if n_points > MAX_POINTS:
+        raise ProfileError(f"{path}: grid: {n_points} points; a sweep has at most {MAX_POINTS}")
+    if raw.retries and raw.mode == "lockstep":
         raise ProfileError(f"{path}: retries: only for realtime sweeps (a lockstep run is deterministic; "
                            f"flying it again gives the same verdict)")
-    cfg = SweepCfg(name=str(data.get("name", path.stem)), base=base, mode=mode, set=[str(s) for s in sets],
-                   grid={str(k): list(v) for k, v in grid.items()}, figures=list(figs),
-                   expect={str(k): str(v) for k, v in (data.get("expect") or {}).items()},
-                   retries=retries, path=path)
-    for k, v in cfg.expect.items():
-        if v not in ("any", "stable", "marginal", "unstable", "not_stable", "not_unstable"):
-            raise ProfileError(f"{path}: expect.{k}: expected stable, marginal, unstable, not_stable, "
-                               f"not_unstable or any, got {v!r}")
+    cfg = SweepCfg(name=raw.name or safe_name(path.stem), base=base, mode=raw.mode, set=raw.set,
+                   grid=raw.grid, figures=list(raw.figures), expect=dict(raw.expect),
+                   retries=raw.retries, path=path)
     labels = {label(p) for p in points(cfg)}
     for k in cfg.expect:
         if k not in labels:
@@ -207,7 +203,7 @@ def summary_row(s: dict[str, Any]) -> dict[str, Any]:
 @functools.lru_cache(maxsize=32)
 def _base_data(path: Path, _mtime_ns: int) -> dict[str, Any]:
     load_profile(path)  # a bad base profile: load_profile's one-line error
-    return yaml.safe_load(path.read_text()) or {}
+    return read_yaml(path, "profile")
 
 
 def point_profile(cfg: SweepCfg, point: dict[str, Any]) -> Any:
@@ -216,7 +212,7 @@ def point_profile(cfg: SweepCfg, point: dict[str, Any]) -> Any:
     Resolved on the client, where the base profile's path is a path."""
     base = point_base(cfg, point)
     data = copy.deepcopy(_base_data(base, base.stat().st_mtime_ns))
-    data.setdefault("name", base.stem)
+    data.setdefault("name", safe_name(base.stem))
     try:
         data = apply_overrides(data, cfg.set + point_overrides(point))
     except ProfileError as exc:
@@ -266,14 +262,14 @@ def advance(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] |
             return attempt
         s = json.loads((run_dir / "summary.json").read_text())
         verdicts.append(s["verdict"])
-        if not want or verdict_matches(s["verdict"], want) or attempt > cfg.retries:
+        if not want or verdict_matches(s["verdict"], want, s.get("crashed", False)) or attempt > cfg.retries:
             break
     row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name,
            "attempts": len(verdicts), "verdicts": " ".join(verdicts),
            "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
     if want:
         row["expected"] = want
-        row["as_expected"] = verdict_matches(s["verdict"], want)
+        row["as_expected"] = verdict_matches(s["verdict"], want, s.get("crashed", False))
     return row
 
 

@@ -120,12 +120,17 @@ class Verdict:
     """1/s, growth rate of the swing oscillation after the step (NaN: none)."""
     unstable_reasons: list[str] = field(default_factory=list)
     marginal_reasons: list[str] = field(default_factory=list)
+    crashed: bool = False
+    """The vehicle hit the ground or tipped over (altitude / tilt limits): never as `expect: any`."""
 
 
-def verdict_matches(label: str, expected: str) -> bool:
+def verdict_matches(label: str, expected: str, crashed: bool = False) -> bool:
     """Whether a verdict label meets a profile's `expect.verdict` (any, a label, not_stable,
-    not_unstable)."""
-    return (expected == "any" or label == expected or (expected == "not_stable" and label != "stable")
+    not_unstable). `any` means any verdict of a flight that stayed in the air: a crash never
+    meets it (so a crash is never exit 0)."""
+    if expected == "any":
+        return not crashed
+    return (label == expected or (expected == "not_stable" and label != "stable")
             or (expected == "not_unstable" and label != "unstable"))
 
 
@@ -139,9 +144,10 @@ def verdict(trace: Trace, *, compute: ComputeMetrics | None = None) -> Verdict:
 
     unstable: list[str] = []
     finite = _check_finite(trace, unstable)
-    unstable += _check_crash(trace)
+    crash = _check_crash(trace)
+    unstable += crash
     unstable += _check_stale(trace)
-    out = Verdict("unstable", [], compute=compute)
+    out = Verdict("unstable", [], compute=compute, crashed=bool(crash))
     if finite:
         unstable += _check_growth(trace, out)
         unstable += _check_lost_control(trace)

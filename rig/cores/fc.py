@@ -17,7 +17,6 @@ samples on the bus; `rig/lockstep.py` drives it in sim-time order. Both publish 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -36,7 +35,7 @@ from rig.messages import (
     VehicleOdometry,
 )
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
-from rig.profile import Profile
+from rig.profile import Profile, to_dict
 
 NAN = math.nan
 MAX_STAMP_STEP_NS = 1_000_000_000
@@ -46,7 +45,7 @@ MAX_STAMP_STEP_NS = 1_000_000_000
 def fc_params(p: Profile) -> FcParams:
     """PX4 defaults fitted to the profile's vehicle and payload (hover thrust, torque scale)."""
     v = VEHICLES[p.vehicle.name]
-    payload = Payload(**dataclasses.asdict(p.payload))  # PayloadCfg's fields are Payload's
+    payload = Payload(**to_dict(p.payload))  # PayloadCfg's fields are Payload's
     return FcParams.for_vehicle(hover_thrust(v, payload), v.inertia_kgm2, v.arm_length_m,
                                 v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
                                 of_loss_t_s=p.nodes.fc.offboard_timeout_s,

@@ -9,28 +9,29 @@
 
 Motor commands are checked before they reach the plant (`ActuatorGate`): a bad one is
 dropped and counted by reason in `core.gate.rejected`, and the last good command stays
-applied. The core has no bus, no clock and no process: `nodes/sim.py` paces it on the wall
+applied -- for the ESCs' signal-loss timeout, after which they cut the motors (AM32's rule,
+rig/physics/esc.py; `out.events` says so). The core has no bus, no clock and no process: `nodes/sim.py` paces it on the wall
 clock, `rig/lockstep.py` in sim-time order.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.messages import ActuatorMotors, PayloadState, SimClock, SimState
+from rig.messages import ActuatorMotors, Event, PayloadState, SimClock, SimState
 from rig.physics import VEHICLES, Payload, Plant, PlantState, Wind
-from rig.profile import Profile
+from rig.physics.esc import Esc
+from rig.profile import Profile, to_dict
 
 CLOCK_HZ = 10
 
 
 def build_plant(p: Profile) -> Plant:
     """The plant a profile describes (also used by tests and benchmarks)."""
-    payload = Payload(**dataclasses.asdict(p.payload))  # PayloadCfg's fields are Payload's
+    payload = Payload(**to_dict(p.payload))  # PayloadCfg's fields are Payload's
     wind = Wind(tuple(p.wind.mean_ned_mps), p.wind.gust_std_mps, p.wind.gust_tau_s, seed=p.seed)
     return Plant(VEHICLES[p.vehicle.name], payload, physics_dt_s=1.0 / p.nodes.sim.physics_hz,
                  wind=wind, initial_pos_ned=(0.0, 0.0, -p.scenario.hover_alt_m), seed=p.seed)
@@ -84,6 +85,7 @@ class SimOutputs:
     payload: PayloadState | None = None
     clock: SimClock | None = None
     done: bool = False
+    events: list[Event] = field(default_factory=list)  # `sim/event`: the ESCs' cut / re-arm
 
 
 class SimCore:
@@ -98,6 +100,8 @@ class SimCore:
         sim = profile.nodes.sim
         self.plant = build_plant(profile)
         self.gate = ActuatorGate()
+        self._events: list[Event] = []
+        self.esc = Esc(sim.esc_timeout_s, 1.0 / sim.physics_hz, on_event=self._esc_event)
         self.n_steps = round(profile.duration_s * sim.physics_hz)
         self._publish_every = round(sim.physics_hz / sim.publish_hz)
         self._clock_every = round(sim.physics_hz / CLOCK_HZ)
@@ -118,12 +122,13 @@ class SimCore:
         """The state (and clock) at t = 0, before the first physics step."""
         return self._observe(clock=True)
 
-    def step(self, actuators: Iterable[ActuatorMotors] = ()) -> SimOutputs:
-        """Apply the newest acceptable command (oldest first: the last one wins), one physics step."""
+    def step(self, actuators: Iterable[ActuatorMotors] = (), late_s: float = 0.0) -> SimOutputs:
+        """Apply the newest acceptable command (oldest first: the last one wins), one physics
+        step; `late_s`: how late the driver ran this step (its own catch-up; rig/physics/esc.py)."""
         for msg in actuators:
             if self.gate.check(msg, self._states - 1):
                 self._cmd[:] = msg.control
-        self.plant.step(self._cmd)
+        self.plant.step(self.esc.update(self._cmd, self.gate.last_state_seq, late_s))
         self._k += 1
         k = self._k
         if k % self._publish_every == 0:
@@ -131,6 +136,8 @@ class SimCore:
         else:
             out = SimOutputs(clock=self._clock() if k % self._clock_every == 0 else None)
         out.done = k >= self.n_steps
+        if self._events:
+            out.events, self._events = self._events, []
         if out.clock is not None:
             out.clock.done = out.done
         return out
@@ -139,6 +146,9 @@ class SimCore:
         state, payload = state_msgs(self.plant.state())
         self._states += 1
         return SimOutputs(state=state, payload=payload, clock=self._clock() if clock else None)
+
+    def _esc_event(self, kind: str, detail: str) -> None:
+        self._events.append(Event(stamp_ns=self.plant.t_ns, node="sim", kind=kind, detail=detail))
 
     def _clock(self) -> SimClock:
         return SimClock(stamp_ns=self.plant.t_ns, realtime_factor=0.0, overruns=0)

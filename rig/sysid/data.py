@@ -77,6 +77,10 @@ def _one(path: Path, ts_s: float, axes: str, skip_s: float) -> tuple[np.ndarray,
         raise RecordingError(f"{path}: no fc/odometry or fc/acc_setpoint to identify from")
     t_o = np.array([m.stamp_ns for m in odom]) / 1e9
     t_a = np.array([m.stamp_ns for m in acc]) / 1e9
+    dt = float(np.median(np.diff(t_o)))
+    if ts_s < 0.999 * dt:  # a finer grid adds no information, only memory
+        raise RecordingError(f"{path}: --ts {ts_s:g} s is finer than the recorded odometry "
+                             f"({dt * 1e3:.1f} ms a sample)")
     t0 = max(t_o[0], t_a[0]) + skip_s
     t1 = min(t_o[-1], t_a[-1])
     grid = t0 + ts_s * np.arange(int(np.floor((t1 - t0) / ts_s)) + 1)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import psutil
 
 from rig import __version__
 from rig.analysis.extract import recorded_profile
@@ -85,6 +86,7 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
         raise RigError(f"--q: expected a whole number >= 1, got {q}")
     data = load_id_data(list(paths), ts_s=ts_s, axes=axes)
     train, test = data.split(test_s)
+    check_fit_memory(train, q)
     t0 = time.perf_counter()
     try:
         model = fit(method, train, q, p)
@@ -110,19 +112,43 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
     return IdentifyResult(model, out, plot_path, fit_time, f_sw, growth)
 
 
+MAX_DEPTH = 1000
+"""Largest q or p a command line may ask for (the profile allows q <= 200)."""
+
+MAX_FIT_FRACTION = 0.5
+"""A fit may plan to use at most this fraction of the memory available now."""
+
+
+def check_fit_memory(train: IdData, q: int) -> None:
+    """Refuse a fit whose delay embedding would not fit in memory, before allocating it: the
+    Hankel matrix (rows x q (ny + nu)), the SVD's copies of it and its factors."""
+    rows = max(0, len(train.t) - q)
+    width = q * (train.y.shape[1] + train.u.shape[1])
+    need = 8 * (4 * rows * width + 2 * width * width)
+    avail = psutil.virtual_memory().available
+    if need > MAX_FIT_FRACTION * avail:
+        raise RigError(f"identify: q={q} on {len(train.t)} samples would need ~{need / 2**30:.1f} GiB "
+                       f"(available {avail / 2**30:.1f} GiB): use a larger --ts or a smaller --q")
+
+
 def parse_range(text: str, name: str) -> list[int]:
-    """`10:80:10` (start:stop:step, stop included), `10,20,50` or `50`."""
+    """`10:80:10` (start:stop:step, stop included), `10,20,50` or `50`; each 1..MAX_DEPTH."""
+    bad = f"{name}: expected start:stop:step or a comma list of whole numbers 1..{MAX_DEPTH}, got {text!r}"
     try:
         if ":" in text:
             parts = [int(x) for x in text.split(":")]
             start, stop = parts[0], parts[1]
             step = parts[2] if len(parts) > 2 else 1
-            if step <= 0:
+            if step <= 0 or len(parts) > 3 or not 1 <= start <= stop <= MAX_DEPTH:
                 raise ValueError
-            return list(range(start, stop + 1, step))
-        return [int(x) for x in text.split(",") if x]
+            out = list(range(start, stop + 1, step))
+        else:
+            out = [int(x) for x in text.split(",") if x]
     except ValueError:
-        raise RigError(f"{name}: expected start:stop:step or a comma list of whole numbers, got {text!r}") from None
+        raise RigError(bad) from None
+    if not out or not all(1 <= v <= MAX_DEPTH for v in out):
+        raise RigError(bad)
+    return out
 
 
 @dataclass
@@ -138,6 +164,7 @@ def pareto(paths: list[Path], *, method: str, qs: list[int], ps: list[int] | Non
            out_dir: Path, test_s: float = 50.0, progress: Any = None) -> ParetoResult:
     data = load_id_data(list(paths), ts_s=ts_s)
     train, test = data.split(test_s)
+    check_fit_memory(train, max(qs))
     ps_arg: Any = ps if ps else (lambda q: sorted({max(2, q // 2), q, min(2 * q, 4 * q)}))
     points = pareto_search(train.y, train.u, test.y, test.u, qs, ps_arg, method, ts_s=ts_s,
                            progress=progress)
