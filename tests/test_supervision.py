@@ -145,8 +145,9 @@ def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path,
     _wait_running(run)
     time.sleep(1.0)
     order = ("monitor", "recorder", "companion", "sim", "fc")
+    stops = {}
     for node in order:
-        _stop(run, node, SHORT_S)
+        stops[node] = _stop(run, node, SHORT_S)
         time.sleep(0.4)
         assert run.tree.root.poll() is None, f"rig up ended after a {SHORT_S} s stop of {node}:\n{run.stderr}"
     assert set(run.node_procs()) == set(order), run.tree.cmdlines
@@ -163,7 +164,9 @@ def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path,
     _mcap_readable(d / "run.mcap")
     rec = load_recording(d)
     for kind in ("node_stalled", "node_failed", "failsafe_hold", "esc_cut"):
-        assert not _events(rec, kind), (kind, [e.detail for e in _events(rec, kind)])
+        evs = _events(rec, kind)  # wall time of each event against the stops, if it fails
+        assert not evs, (kind, [(e.node, e.detail, {n: round(e.sent_ns / 1e9 - t, 2)
+                                                    for n, t in stops.items()}) for e in evs])
     assert not any(st.failsafe for st in rec.get("fc/status"))
     alt = -np.array([m.position[2] for m in rec.get("sim/state")])
     assert alt.min() > 1.0, f"the vehicle came down to {alt.min():.2f} m"
