@@ -112,8 +112,10 @@ def _up(proc_reaper, args: list[str], profile: Path = OK) -> tuple[_Res, list[st
     (["--lockstep", "--connect", "tcp/127.0.0.1:7447"], "--connect does not apply"),
     (["--set", "nodes..companion.ts_s=0.03"], "an empty segment in the key path"),
     (["--set", "nodes.companion.ts_s=1e-9"], "nodes.companion.ts_s: expected a number >= 0.005"),
+    (["--set", "payload.mass_kg=5"], "payload.mass_kg: the honeybee cannot hover with a 5 kg payload"),
 ], ids=["out_regular_file", "out_read_only", "listen_garbage", "connect_bad_port", "ns_wildcard",
-        "ns_slash", "lockstep_only", "lockstep_connect", "set_empty_segment", "ts_1e-9"])
+        "ns_slash", "lockstep_only", "lockstep_connect", "set_empty_segment", "ts_1e-9",
+        "payload_too_heavy"])
 def test_up_flag_refused_nothing_started(args: list[str], needle: str, tmp_path: Path,
                                          proc_reaper) -> None:
     afile = tmp_path / "afile"

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rig.analysis.verdict import verdict_matches
 from rig.physics.esc import Esc
 from rig.record import load_recording
 from rig.watchdog import STALL_LIMIT_S, Watchdog
@@ -220,3 +221,10 @@ def test_launcher_sigkill_leaves_no_orphan(tmp_path: Path, proc_reaper) -> None:
     # the recorder stopped on its SIGTERM and finished its file (no launcher to recover it)
     d = run.run_dir()
     assert (d / "run.mcap").is_file(), sorted(p.name for p in d.iterdir())
+
+
+def test_a_crash_never_meets_expect_any() -> None:
+    assert verdict_matches("unstable", "any") and verdict_matches("marginal", "any")
+    assert not verdict_matches("unstable", "any", crashed=True)
+    assert verdict_matches("unstable", "unstable", crashed=True)  # a point meant to fail
+    assert verdict_matches("unstable", "not_stable", crashed=True)

@@ -35,6 +35,7 @@ from rig.messages import (
     VehicleOdometry,
 )
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
+from rig.errors import ProfileError
 from rig.profile import Profile, to_dict
 
 NAN = math.nan
@@ -46,7 +47,12 @@ def fc_params(p: Profile) -> FcParams:
     """PX4 defaults fitted to the profile's vehicle and payload (hover thrust, torque scale)."""
     v = VEHICLES[p.vehicle.name]
     payload = Payload(**to_dict(p.payload))  # PayloadCfg's fields are Payload's
-    return FcParams.for_vehicle(hover_thrust(v, payload), v.inertia_kgm2, v.arm_length_m,
+    hover = hover_thrust(v, payload)
+    if not 0.0 < hover < 1.0:  # bad input, refused before anything starts (rig/fly.py)
+        raise ProfileError(f"payload.mass_kg: the {p.vehicle.name} cannot hover with a "
+                           f"{payload.total_mass_kg:g} kg payload (it needs {hover * 100:.0f} % of "
+                           "its full thrust)")
+    return FcParams.for_vehicle(hover, v.inertia_kgm2, v.arm_length_m,
                                 v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
                                 of_loss_t_s=p.nodes.fc.offboard_timeout_s,
                                 rate_loop_hz=p.nodes.sim.publish_hz)
