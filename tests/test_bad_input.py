@@ -90,14 +90,14 @@ def _up(proc_reaper, args: list[str], profile: Path = OK) -> tuple[_Res, list[st
                              text=True)
     seen: list[str] = []
     while tree.root.poll() is None:
-        seen += [c for c in tree.cmdlines.values() if "nodes." in c]
+        seen += [c for c in tree.cmdlines.values() if "-m nodes." in c]
         tree.snapshot()
         time.sleep(0.01)
     try:
         stdout, stderr = tree.root.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         pytest.fail("rig up with bad input did not exit within 60 s")
-    seen += [c for c in tree.cmdlines.values() if "nodes." in c]
+    seen += [c for c in tree.cmdlines.values() if "-m nodes." in c]
     return _Res(tree.root.returncode, stdout, stderr), seen
 
 
