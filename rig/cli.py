@@ -23,7 +23,6 @@ User mistakes print one line (`error: ...`), never a traceback.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -525,7 +524,7 @@ def cmd_params(args: argparse.Namespace) -> int:
         raise RigError("params: --set needs --profile")
     prof = load_profile(args.profile, args.set) if args.profile else Profile()
     fc = prof.nodes.fc
-    params = vehicle_params(VEHICLES[args.vehicle], Payload(**dataclasses.asdict(prof.payload)),
+    params = vehicle_params(VEHICLES[args.vehicle], Payload(**to_dict(prof.payload)),
                             velocity_dt_s=1.0 / fc.velocity_hz, of_loss_t_s=fc.offboard_timeout_s,
                             rate_loop_hz=prof.nodes.sim.publish_hz)
     print(airframe_text(args.vehicle, params, VEHICLES[args.vehicle]))
