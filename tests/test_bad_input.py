@@ -205,9 +205,14 @@ def test_recover_never_overwrites(recording: Path, cli, tmp_path: Path) -> None:
 
 def test_recover_mid_file_corruption_is_not_called_truncation(recording: Path, cli,
                                                               tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    with open(recording, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 2, "the recording needs two chunks to damage one mid-file"
     data = bytearray(recording.read_bytes())
-    mid = len(data) // 2
-    data[mid:mid + 40] = b"\xff" * 40
+    at = chunks[len(chunks) // 2].chunk_start_offset  # a middle chunk's record: opcode, length
+    data[at + 1:at + 9] = b"\xff" * 8  # an absurd record length: a damaged record, not an EOF
     part = tmp_path / "run.mcap.part"
     part.write_bytes(bytes(data))
     res = cli(["recover", part], timeout=30)
