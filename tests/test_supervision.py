@@ -10,9 +10,10 @@ What must happen (the README's fault matrix names these tests):
   exactly on the cut, decided by a millisecond of scheduling; the cut itself is asserted in
   the 2 s case). The run is then ended with SIGTERM: exit 143, "stopped by the user", a
   finished recording, a summary with verdict "stopped" and no "unstable".
-- SIGSTOP of a node for 2 s: a stall. `node_stalled` naming it in the recording (rig/event)
-  and in the journal within the limit + 0.5 s of the stop, exit 3 naming it (expect: any),
-  nothing left running. fc: the ESCs cut first (esc_cut at ~0.5 s, before the stall
+- SIGSTOP of a node for 2 s: a stall. `node_stalled` naming it in the recording (rig/event;
+  for the recorder itself only in the journal and summary.json: the bus drops what a stopped
+  recorder cannot take, so that it never stalls control) and in the journal within the limit
+  + 0.5 s of the stop, exit 3 naming it (expect: any), nothing left running. fc: the ESCs cut first (esc_cut at ~0.5 s, before the stall
   event). companion: as for its death, the run lingers past the fc's offboard timeout so
   the failsafe is recorded.
 - SIGKILL of `rig up` itself: every node gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and
@@ -195,7 +196,10 @@ def test_long_stop_is_a_stall_exit_3_naming_the_node(node: str, tmp_path: Path, 
     assert s["expected_verdict"] == "any"  # exit 3 whatever `expect` says
     _mcap_readable(d / "run.mcap")
     rec = load_recording(d)
+    assert any(f"node {node} stalled" in f for f in s["launch"]["failures"]), s["launch"]
     stalls = _events(rec, "node_stalled")
+    if node == "recorder":  # stopped, it cannot take the event: the bus drops what a stalled
+        return _assert_no_survivors(run)  # recorder cannot take (it must not stall control)
     assert stalls and f"node {node} stalled" in stalls[0].detail, [e.detail for e in rec.get("rig/event")]
     if node == "fc":  # the ESCs cut at their 0.5 s timeout, before the watchdog's 1 s
         cuts = _events(rec, "esc_cut")
