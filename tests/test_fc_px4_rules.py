@@ -195,8 +195,8 @@ def _tilt(q: np.ndarray) -> float:
 
 
 @pytest.mark.parametrize("start_ms, recover_s, alt_band_m", [
-    (2100, 1.0, 0.1),   # 0.1 s into the velocity step: tipped to ~20 deg during the stall
-    (2004, 4.0, None),  # at the step itself: the held command keeps pitching, ~116 deg
+    (2100, 1.0, 0.1),   # 0.1 s into the velocity step: tipped to ~15 deg during the stall
+    (2004, 5.0, None),  # at the step itself: the held command keeps pitching, ~150 deg
 ])
 def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: float,
                                                     alt_band_m: float | None) -> None:
@@ -204,10 +204,11 @@ def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: fl
     pass-through's setpoints at 50 Hz, a 1 m/s North velocity step at 2 s; at start_ms the fc
     stalls for 0.5 s (the plant keeps the last motor command, as the sim node does, and no
     setpoint is delivered). After resumption the attitude recovers (tilt < 5 deg for good
-    within recover_s) and no motor is pinned at 1.0. Measured (this plant, seed 1): at
-    2.1 s the tilt peaks at ~20 deg and is back below 5 deg in 0.23 s, altitude within 2 cm;
-    a stall at the step itself tips the vehicle to ~116 deg and it is level again after
-    ~3.5 s but ~5 m lower (it would have hit the ground from 2 m). The earlier mixer (thrust
+    within recover_s) and no motor is pinned at 1.0. Measured (the default cable payload, seed 1):
+    at 2.1 s the tilt peaks at ~15 deg and is back below 5 deg in 0.19 s, altitude within 2 cm;
+    a stall at the step itself tips the vehicle to ~150 deg and it is level again 4.5 s after
+    resuming but ~17 m lower (it would have hit the ground from 2 m; on the joint-damped payload
+    it was ~116 deg and 3.5 s). The earlier mixer (thrust
     kept, roll/pitch scaled to the headroom) held all motors at 1.0 for 6.5 s and flipped."""
     prof = load_profile(PROFILES / "step_pid.yaml", [])
     plant = build_plant(prof)
