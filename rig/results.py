@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from rig.cli import SECTIONS as CLI_SECTIONS
 from rig.sysinfo import cpu_model, git_commit
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -53,6 +54,19 @@ SECTIONS = (
             (*PY, "benchmarks/lockstep_agreement.py", "--runs", "3"),
             "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
             timeout_s=3600.0),
+    Section("sweep_speedup", "Parallel sweeps: 2 workers against serial",
+            (*PY, "benchmarks/sweep_speedup.py", "--seeds", "10"),
+            "The same lockstep sweep (PID, 20 points) serial and on an embedded 2-worker Dask "
+            "cluster: identical results.csv, and the speed-up, whole commands timed."),
+    Section("viewer", "The live view's cost to the control loop",
+            (*RIG, "bench", "viewer", "--duration", "20"),
+            "state -> actuator latency, real-time factor and %CPU with no viewer, a fast one "
+            "and a slow one, back to back."),
+    Section("payload", "The payload's damping, both ways",
+            (*PY, "benchmarks/payload_damping.py"),
+            "Hovering swing growth after a kick (small-amplitude rate and the limit-cycle "
+            "average) for the cable, the joint-damped payload and hooks, and the PID step's "
+            "damping ratio."),
 )
 
 
@@ -77,8 +91,15 @@ def _block(sec: Section) -> str:
         "```", *lines, "```", f"<!-- end:{sec.name} -->", ""])
 
 
+def _check_names() -> None:
+    from_cli = set(CLI_SECTIONS)
+    here = {s.name for s in SECTIONS}
+    assert from_cli == here, f"rig/cli.py SECTIONS {sorted(from_cli)} != rig/results.py {sorted(here)}"
+
+
 def write_results(only: list[str] | None = None, path: Path = RESULTS,
                   say=print) -> Path:  # type: ignore[no-untyped-def]
+    _check_names()
     names = [s.name for s in SECTIONS]
     for n in only or []:
         if n not in names:
