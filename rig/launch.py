@@ -88,6 +88,10 @@ class LaunchResult:
     stopped_by_user: bool = False  # SIGINT / SIGTERM: a clean stop, no verdict
 
 
+_RUN_CPUS: set[int] = set()
+"""The launcher's CPUs before `isolate` pins it (and the other nodes) to the rest."""
+
+
 def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: LaunchOptions,
                 zenoh_config: str, secrets: Path | None = None) -> NodeProc:
     log_path = run_dir / "logs" / f"{name}.log"
@@ -104,6 +108,8 @@ def _start_node(name: str, ns: str, endpoint: list[str], run_dir: Path, opts: La
         env[CREDENTIALS_ENV] = str(secrets / f"{role_of(name)}.json")
     # One BLAS thread per node: a node's compute is its own, not spread over the other core.
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # the CPUs the run may use, for the profile check in nodes this launcher pins to fewer
+    env.setdefault("RIG_CPUS", ",".join(map(str, sorted(_RUN_CPUS or os.sched_getaffinity(0)))))
     env.setdefault("OMP_NUM_THREADS", "1")
     # Pin glibc's mmap threshold. By default it grows each time a large block is freed, after
     # which blocks of that size come from the heap and stay resident: a one-time RSS step of
@@ -164,6 +170,8 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
 
     old_nice = os.getpriority(os.PRIO_PROCESS, 0)
     old_affinity = os.sched_getaffinity(0)
+    _RUN_CPUS.clear()
+    _RUN_CPUS.update(old_affinity)
     # Ctrl-C/SIGTERM end the run cleanly; only the main thread may set handlers (a sweep's
     # point on a Dask worker runs in a worker thread: the worker's own handling applies).
     main = threading.current_thread() is threading.main_thread()
@@ -226,13 +234,17 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         say("all nodes ready; running")
         events = router.publisher("rig/event", Event)
 
-        dog = Watchdog(stall_limits(profile, tuple(procs)), time.monotonic())
+        # A launcher connected to another host's router hears its nodes only through that
+        # link: when the link is cut (the multi-host test cuts it) every node falls silent,
+        # and a stall cannot be told from the cut, so it watches liveness only.
+        dog = None if connect else Watchdog(stall_limits(profile, tuple(procs)), time.monotonic())
 
         def restart(name: str) -> NodeProc:
             p = _start_node(name, ns, dial, run_dir, opts, zcfg, folder)
             procs[name] = p
             result.pids[name] = p.proc.pid
-            dog.restarted(name)
+            if dog is not None:
+                dog.restarted(name)
             return p
 
         _supervise(profile, procs, opts, result, interrupted, clock, stats, mon, say, t_start,

@@ -342,6 +342,11 @@ class Profile(_Cfg):
 
 # -- loading and validation -------------------------------------------------------------
 def _usable_cpus() -> set[int]:
+    """The CPUs the run may use: the launcher's (RIG_CPUS, set for its nodes, which it may have
+    pinned to fewer: `isolate`), else this process's."""
+    given = os.environ.get("RIG_CPUS", "")
+    if given:
+        return {int(c) for c in given.split(",") if c.strip().isdigit()}
     try:
         return os.sched_getaffinity(0)
     except (AttributeError, OSError):  # not Linux

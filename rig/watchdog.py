@@ -24,6 +24,11 @@ STALL_LIMIT_S = 1.0
 PERIODS = 5
 """A node with a period longer than STALL_LIMIT_S / PERIODS gets PERIODS of its own periods."""
 
+RECORDER_LIMIT_S = 3.0
+"""The recorder is off the control path: the router drops what a stopped recorder cannot
+take, and it counts what it missed as seq gaps (rig/access.py). Its stall is a failure only
+past the Zenoh lease (3 s), after which its link would be closed anyway."""
+
 SELF_LATE_S = 0.25
 """A gap this long between the launcher's own checks means the launcher was stalled."""
 
@@ -38,7 +43,8 @@ def stall_limits(profile: Any, nodes: tuple[str, ...] | list[str]) -> dict[str, 
         "monitor": 1.0 / n.monitor.rate_hz,
         "recorder": 0.02,
     }
-    return {name: max(STALL_LIMIT_S, PERIODS * period.get(name, 0.0)) for name in nodes}
+    floor = {"recorder": RECORDER_LIMIT_S}
+    return {name: max(floor.get(name, STALL_LIMIT_S), PERIODS * period.get(name, 0.0)) for name in nodes}
 
 
 class Watchdog:

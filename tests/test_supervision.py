@@ -36,7 +36,7 @@ import pytest
 from rig.analysis.verdict import verdict_matches
 from rig.physics.esc import Esc
 from rig.record import load_recording
-from rig.watchdog import STALL_LIMIT_S, Watchdog
+from rig.watchdog import RECORDER_LIMIT_S, STALL_LIMIT_S, Watchdog
 
 from conftest import wait_until
 from test_rig_up import Run, _assert_no_survivors, _mcap_readable, _wait_running, start
@@ -181,16 +181,22 @@ def test_long_stop_is_a_stall_exit_3_naming_the_node(node: str, tmp_path: Path, 
     run = start(proc_reaper, tmp_path, 30)
     _wait_running(run)
     time.sleep(0.5)
-    t_stop = _stop(run, node, LONG_S)
-    code = run.wait(30.0, f"rig up to exit after a {LONG_S} s stop of {node}")
+    # the recorder's limit is the Zenoh lease (rig/watchdog.py): a 2 s stop of it is ridden
+    # through with its gaps counted (tests/test_hijack.py), so its stall needs a longer stop
+    limit = RECORDER_LIMIT_S if node == "recorder" else STALL_LIMIT_S
+    stop_s = limit + 1.0 if node == "recorder" else LONG_S
+    t_stop = _stop(run, node, stop_s)
+    code = run.wait(30.0, f"rig up to exit after a {stop_s} s stop of {node}")
     assert code == 3, (code, run.stderr)
     assert "Traceback" not in run.stderr
     assert f"node {node} stalled: no progress for" in run.stderr, run.stderr
     d = run.run_dir()
     hits = [t for t, line in _journal(d) if line.startswith(f"node {node} stalled")]
     assert hits, _journal(d)
-    # progress is seen at heartbeats (every 0.2 s): the last one came up to 0.2 s before the stop
-    assert STALL_LIMIT_S - 0.2 - 0.05 <= hits[0] - t_stop < STALL_LIMIT_S + DETECT_SLACK_S, hits[0] - t_stop
+    # progress is seen at heartbeats (every 0.2 s), counted where a node calls beat(): the sim
+    # on its 10 Hz clock, so its last counted tick came up to 0.2 + 0.1 s before the stop
+    # (measured 0.737 s after a sim stop, against a 1.0 s limit)
+    assert limit - 0.3 - 0.05 <= hits[0] - t_stop < limit + DETECT_SLACK_S, hits[0] - t_stop
     s = json.loads((d / "summary.json").read_text())
     assert s["launch"]["failed_node"] == node and s["launch"]["exit_code"] == 3
     assert s["expected_verdict"] == "any"  # exit 3 whatever `expect` says

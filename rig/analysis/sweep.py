@@ -11,14 +11,10 @@ A sweep file::
     figures: [cpu_vs_q, ram_vs_q]           # see FIGURES
     expect:                                 # optional: point label -> verdict (CI checks it)
       q=50: stable
-    retries: 1                              # optional, realtime only: fly a point whose
-                                            # verdict misses `expect` again, up to 1 more time
 
-`retries` is for real-time sweeps on a shared machine, where one run in several can draw a
-host stall at the wrong moment. Every attempt keeps its folder (`<point>`, `<point>_try2`,
-...), and the row records how many were flown and every verdict, so a point that needed a
-second flight says so; the row's figures are those of the last attempt. A point that misses
-its expectation on every attempt is not as expected.
+Every point is flown once: a verdict is never retried. Asserted verdicts belong in lockstep
+sweeps, where a rerun gives the same bytes; a real-time sweep measures compute and transport.
+(Dask flies a point again only when the worker flying it died: rig/analysis/sweep_exec.py.)
 
 The grid may also vary the base profile itself: `base: [step_pid.yaml, step_mpc.yaml]`
 (paths relative to the sweep file), e.g. to overlay MPC and PID.
@@ -43,7 +39,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
-import yaml
 from msgspec import Meta
 
 from rig.analysis.verdict import verdict_matches
@@ -68,7 +63,6 @@ class SweepCfg:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     figures: list[str] = field(default_factory=list)
     expect: dict[str, str] = field(default_factory=dict)  # point label -> verdict (CI)
-    retries: int = 0  # realtime: extra flights of a point whose verdict misses `expect`
     path: Path = Path(".")
 
 
@@ -88,7 +82,6 @@ class SweepFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
                     Meta(max_length=32)] = {}
     figures: list[Literal[FIGURES]] = []
     expect: dict[str, VERDICTS] = {}
-    retries: Annotated[int, Meta(ge=0, le=5, description="realtime: extra flights of a point off its expectation")] = 0
 
 
 def load_sweep(path: Path, grid_override: list[str] | None = None) -> SweepCfg:
@@ -96,6 +89,9 @@ def load_sweep(path: Path, grid_override: list[str] | None = None) -> SweepCfg:
     `grid_override` (`KEY=[v, ...]`, `rig sweep --grid`) replaces one grid axis's values, e.g.
     to fly a subset of a large study."""
     data = read_yaml(path, "sweep")
+    if isinstance(data, dict) and "retries" in data:
+        raise ProfileError(f"{path}: retries: not supported: a verdict is never retried (judge "
+                           f"verdicts in a lockstep sweep, where a rerun gives the same result)")
     raw = convert(data, SweepFile, str(path))
     for item in grid_override or []:
         key, eq, text = item.partition("=")
@@ -121,12 +117,9 @@ def load_sweep(path: Path, grid_override: list[str] | None = None) -> SweepCfg:
     n_points = math.prod(len(v) for v in raw.grid.values())
     if n_points > MAX_POINTS:
         raise ProfileError(f"{path}: grid: {n_points} points; a sweep has at most {MAX_POINTS}")
-    if raw.retries and raw.mode == "lockstep":
-        raise ProfileError(f"{path}: retries: only for realtime sweeps (a lockstep run is deterministic; "
-                           f"flying it again gives the same verdict)")
     cfg = SweepCfg(name=raw.name or safe_name(path.stem), base=base, mode=raw.mode, set=raw.set,
                    grid=raw.grid, figures=list(raw.figures), expect=dict(raw.expect),
-                   retries=raw.retries, path=path)
+                   path=path)
     labels = {label(p) for p in points(cfg)}
     for k in cfg.expect:
         if k not in labels:
@@ -255,15 +248,11 @@ def attempt_dir(out: Path, point: dict[str, Any], attempt: int) -> Path:
 def advance(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] | int:
     """A point's row if its flights are done (read from its folders), else the attempt to fly."""
     want = cfg.expect.get(label(point))
-    verdicts: list[str] = []
-    for attempt in range(1, cfg.retries + 2):
-        run_dir = attempt_dir(out, point, attempt)
-        if not (run_dir / "summary.json").is_file():
-            return attempt
-        s = json.loads((run_dir / "summary.json").read_text())
-        verdicts.append(s["verdict"])
-        if not want or verdict_matches(s["verdict"], want, s.get("crashed", False)) or attempt > cfg.retries:
-            break
+    run_dir = attempt_dir(out, point, 1)
+    if not (run_dir / "summary.json").is_file():
+        return 1
+    s = json.loads((run_dir / "summary.json").read_text())
+    verdicts = [s["verdict"]]
     row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name,
            "attempts": len(verdicts), "verdicts": " ".join(verdicts),
            "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
@@ -321,7 +310,6 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
     text = [f"# Sweep {cfg.name}", "",
             f"Base profile `{cfg.base.name}`, mode {cfg.mode}, overrides {cfg.set or 'none'}; "
             f"grid {json.dumps(cfg.grid)}"
-            + (f"; retries {cfg.retries} (a point off its expectation is flown again)" if cfg.retries else "")
             + ".", "",
             f"Host: {cpu_model()}; rig commit {git_commit()}; {len(rows)} points, "
             f"{sum(r['attempts'] for r in rows)} runs in {wall_s / 60:.1f} min.", "",

@@ -111,15 +111,9 @@ def fly_points(cfg: SweepCfg, out: Path, *, workers: int | None, scheduler: str 
                 s = res["summary"]
                 step = advance(cfg, out, point)
                 where = "" if res["worker"] == LOCAL else f" ({res['worker']}, {res['wall_s']:.1f} s)"
-                if isinstance(step, dict):
-                    rows[i] = step
-                    progress.finished(i, a, f"    {label(point)} -> {s['verdict']}{where}")
-                else:
-                    progress.finished(i, a, f"    {label(point)} -> {s['verdict']}{where}", point_done=False)
-                    why = "; ".join(s.get("verdict_reasons") or []) or "no reason given"
-                    progress.say(f"    not as expected ({cfg.expect[label(point)]}): {why}\n    flying it again "
-                                 f"(attempt {step} of {cfg.retries + 1}, retries: {cfg.retries})")
-                    submit(i, step)
+                assert isinstance(step, dict)  # flown once: its summary is there now
+                rows[i] = step
+                progress.finished(i, a, f"    {label(point)} -> {s['verdict']}{where}")
                 publish()
             _record_starts(executor.starts(), out, pts, flown)
     finally:
