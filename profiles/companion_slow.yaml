@@ -21,6 +21,7 @@ nodes:
     mpc: {q: 50, method: dmdc, formulation: condensed, solver: osqp, solve_time_frac: 1.0}
     emulation: {slowdown: 40, basis: work, cpu_affinity: [1], isolate: true}
     # lockstep's compute model, per unit slowdown (x 40 here): `rig calibrate` of a real-time
-    # run of this profile (see the README's results file for the run and its date)
+    # run of this profile with OSQP (run 20261216T154249Z_companion_slow_02f790, 645 ticks,
+    # on the shared 2-core development machine; coefficients fitted on its quietest 90 %)
     compute: {model: work, base_s: 5.706e-05, per_iter_s: 2.401e-05}
 expect: {verdict: stable}

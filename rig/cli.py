@@ -32,7 +32,8 @@ from rig.errors import RigError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
-SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "agreement", "sweep_speedup", "viewer", "payload")
+SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
+            "payload")
 """rig/results.py's sections (checked there too), named here so `--help` needs no import."""
 
 COMMANDS = {

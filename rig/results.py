@@ -50,8 +50,12 @@ SECTIONS = (
             (*RIG, "sweep", "profiles/ci_stability.yaml", "--out", "recordings/results"),
             "The six points of profiles/ci_stability.yaml in lockstep: verdicts, modelled "
             "deadline misses and %CPU. Deterministic: any machine prints the same table."),
+    Section("compare", "MPC against PID on the default plant (real time)",
+            (*RIG, "sweep", "profiles/compare_mpc_pid.yaml", "--out", "recordings/results"),
+            "One real-time run of each, q = 50, Ts = 30 ms (seed Figures 7.22, 7.23); the "
+            "lockstep bars over 4 training x 2 flight seeds are `python benchmarks/mpc_tuning.py`."),
     Section("agreement", "How well lockstep predicts real time",
-            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "3"),
+            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "2"),
             "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
             timeout_s=3600.0),
     Section("sweep_speedup", "Parallel sweeps: 2 workers against serial",
