@@ -156,6 +156,8 @@ def parse_yaml(text: str, source: str) -> Any:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
+        if "maximum nesting depth" in problem:  # PyYAML >= 6.0.5 refuses before our loader does
+            problem = f"nested deeper than {MAX_DEPTH} levels"
         raise ProfileError(f"{source}: not valid YAML{where}: {problem}") from None
     except RecursionError:  # pragma: no cover - MAX_DEPTH stops it first
         raise ProfileError(f"{source}: nested too deep") from None
