@@ -105,6 +105,8 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
                 m = await asyncio.wait_for(ws.recv(), timeout=0.5)
             except asyncio.TimeoutError:
                 continue
+            except websockets.exceptions.ConnectionClosed:
+                break  # the run ended: the caller's assertion names what did not arrive
             if isinstance(m, str):
                 d = json.loads(m)
                 if d["op"] == "advertise":
@@ -124,7 +126,10 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
 @pytest.mark.integration
 def test_live_view_serves_scene_and_state(tmp_path: Path, proc_reaper) -> None:
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "rig.cli", "up", PROFILE, "--set", "duration_s=2",
+    # 6 s: a channel is advertised with its first message and subscribed after that, so the
+    # 1 Hz vehicle model needs a few seconds of flight to reach a client (2 s was short in
+    # one clean-clone run: the run ended before every topic had come through)
+    cmd = [sys.executable, "-m", "rig.cli", "up", PROFILE, "--set", "duration_s=6",
            "--set", "scenario.step_time_s=0.5", "--foxglove", "--foxglove-port", "0",
            "--out", out, "--no-plots"]
     with open(tmp_path / "stdout.txt", "wb") as fo, open(tmp_path / "stderr.txt", "wb") as fe:
