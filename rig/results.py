@@ -35,6 +35,7 @@ class Section:
     argv: tuple[str, ...]
     about: str
     timeout_s: float = 1800.0
+    report: str = ""  # a file the command writes (a sweep's report.md), shown after its output
 
 
 SECTIONS = (
@@ -49,11 +50,13 @@ SECTIONS = (
     Section("ci_stability", "The CI stability test (lockstep)",
             (*RIG, "sweep", "profiles/ci_stability.yaml", "--out", "recordings/results"),
             "The six points of profiles/ci_stability.yaml in lockstep: verdicts, modelled "
-            "deadline misses and %CPU. Deterministic: any machine prints the same table."),
+            "deadline misses and %CPU. Deterministic: any machine prints the same table.",
+            report="recordings/results/ci_stability/report.md"),
     Section("compare", "MPC against PID on the default plant (real time)",
             (*RIG, "sweep", "profiles/compare_mpc_pid.yaml", "--out", "recordings/results"),
             "One real-time run of each, q = 50, Ts = 30 ms (seed Figures 7.22, 7.23); the "
-            "lockstep bars over 4 training x 2 flight seeds are `python benchmarks/mpc_tuning.py`."),
+            "lockstep bars over 4 training x 2 flight seeds are `python benchmarks/mpc_tuning.py`.",
+            report="recordings/results/compare_mpc_pid/report.md"),
     Section("agreement", "How well lockstep predicts real time",
             (*PY, "benchmarks/lockstep_agreement.py", "--runs", "2"),
             "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
@@ -88,11 +91,15 @@ def _block(sec: Section) -> str:
         text, code = f"timed out after {sec.timeout_s:.0f} s", -1
     text = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", text).strip()
     lines = text.splitlines()[-120:]
+    report = REPO_ROOT / sec.report if sec.report else None
+    extra = []
+    if report is not None and report.is_file():  # its figures stay in recordings/ (not in git)
+        extra = ["", re.sub(r"^!\[.*\]\(.*\)\n?", "", report.read_text(), flags=re.M).strip()]
     cmd = " ".join(["rig" if a == "rig.cli" else a for a in sec.argv[len(PY):] if a not in ("-m",)])
     return "\n".join([
         f"<!-- section:{sec.name} -->", f"## {sec.title}", "", sec.about, "",
         f"`{cmd}` ({_stamp()}; {time.monotonic() - t0:.0f} s, exit {code})", "",
-        "```", *lines, "```", f"<!-- end:{sec.name} -->", ""])
+        "```", *lines, "```", *extra, f"<!-- end:{sec.name} -->", ""])
 
 
 def _check_names() -> None:
