@@ -62,8 +62,8 @@ SECTIONS = (
             "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
             timeout_s=3600.0),
     Section("sweep_speedup", "Parallel sweeps: 2 workers against serial",
-            (*PY, "benchmarks/sweep_speedup.py", "--seeds", "10"),
-            "The same lockstep sweep (PID, 20 points) serial and on an embedded 2-worker Dask "
+            (*PY, "benchmarks/sweep_speedup.py", "--seeds", "40"),
+            "The same lockstep sweep (PID, 80 points) serial and on an embedded 2-worker Dask "
             "cluster: identical results.csv, and the speed-up, whole commands timed."),
     Section("viewer", "The live view's cost to the control loop",
             (*RIG, "bench", "viewer", "--duration", "20"),
