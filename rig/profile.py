@@ -199,9 +199,10 @@ class ComputeCfg(_Cfg):
     """compute model (lockstep's virtual time)"""
 
     model: Annotated[Literal["auto", "measured", "work", "fixed"], Meta(description=(
-        "the companion's compute time (rig/control/compute.py): measured = each update's wall "
-        "time; work = slowdown x (base_s + iterations x per_iter_s) + a seeded residual; fixed = "
-        "slowdown x fixed_s; auto = work in lockstep, measured in real time"))] = "auto"
+        "the companion's compute time in lockstep (rig/control/compute.py): measured = each "
+        "update's wall time; work = slowdown x (base_s + iterations x per_iter_s) + a seeded "
+        "residual; fixed = slowdown x fixed_s; auto = work. In real time the compute is real "
+        "(measured, slowed by `emulation`)"))] = "auto"
     base_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
         "work: one controller update without the solver's iterations, s (rig calibrate; default: "
         "step_mpc with DAQP in real time on the development machine)"))] = 0.000374

@@ -41,9 +41,14 @@ class ComputeModel:
 
     @classmethod
     def from_profile(cls, profile: Profile, *, lockstep: bool) -> ComputeModel:
-        """The profile's model; `auto` is `work` in lockstep and `measured` in real time."""
+        """The profile's model in lockstep (`auto`: `work`). In real time the compute is real:
+        always `measured`, with the profile's emulation (slowdown, affinity, quota) doing the
+        slowing; the model there is what `rig calibrate` fits from such a run."""
         c: ComputeCfg = profile.nodes.companion.compute
-        kind = c.model if c.model != "auto" else ("work" if lockstep else "measured")
+        if not lockstep:
+            kind = "measured"
+        else:
+            kind = c.model if c.model != "auto" else "work"
         return cls(kind=kind, base_s=c.base_s, per_iter_s=c.per_iter_s, fixed_s=c.fixed_s,
                    slowdown=profile.nodes.companion.emulation.slowdown,
                    residual_quantiles_s=tuple(c.residual_quantiles_s), seed=profile.seed + 7)
