@@ -389,9 +389,6 @@ def _check_cross_fields(p: Profile) -> None:
     if mpc.solver == "daqp" and mpc.formulation != "condensed":
         raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
                            "set solver: osqp for formulation: sparse")
-    if mpc.solver == "daqp" and mpc.formulation != "condensed":
-        raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
-                           "set solver: osqp for formulation: sparse")
     emu = p.nodes.companion.emulation
     if emu.isolate and not emu.cpu_affinity:
         raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")
