@@ -1,6 +1,7 @@
 """Foxglove: the live view, the 3D scene in every recording, the layout, valid MCAP summaries.
 
-- A real `rig up --foxglove` (3 s, real time, every node) with a WebSocket client speaking
+- A real `rig up --foxglove` (real time, every node; stopped with Ctrl-C once the client has
+  every wanted topic) with a WebSocket client speaking
   Foxglove's protocol (`foxglove.sdk.v1`): it subscribes to every advertised channel and
   every message it receives (rig topics and the scene) validates against the JSON Schema
   the server advertised for its channel.
@@ -17,6 +18,7 @@ import asyncio
 import io
 import json
 import queue
+import signal
 import socket
 import struct
 import sys
@@ -126,10 +128,11 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
 @pytest.mark.integration
 def test_live_view_serves_scene_and_state(tmp_path: Path, proc_reaper) -> None:
     out = tmp_path / "out"
-    # 6 s: a channel is advertised with its first message and subscribed after that, so the
-    # 1 Hz vehicle model needs a few seconds of flight to reach a client (2 s was short in
-    # one clean-clone run: the run ended before every topic had come through)
-    cmd = [sys.executable, "-m", "rig.cli", "up", PROFILE, "--set", "duration_s=6",
+    # the run lasts until the client has seen every wanted topic, then the test stops it as a
+    # user would (Ctrl-C: exit 130, a clean stop). A fixed short flight raced the client: a
+    # channel is advertised with its first message and subscribed after that, so on a loaded
+    # machine a 6 s run once ended before viz/scene had reached the client.
+    cmd = [sys.executable, "-m", "rig.cli", "up", PROFILE, "--set", "duration_s=60",
            "--set", "scenario.step_time_s=0.5", "--foxglove", "--foxglove-port", "0",
            "--out", out, "--no-plots"]
     with open(tmp_path / "stdout.txt", "wb") as fo, open(tmp_path / "stderr.txt", "wb") as fe:
@@ -145,12 +148,16 @@ def test_live_view_serves_scene_and_state(tmp_path: Path, proc_reaper) -> None:
     assert url_file is not None, (tmp_path / "stderr.txt").read_text()[-2000:]
     url = json.loads(url_file.read_text())["url"]
     assert url.startswith("ws://127.0.0.1:")
-    channels, got = asyncio.run(_collect(url, WANT_LIVE, timeout_s=30))
+    channels, got = asyncio.run(_collect(url, WANT_LIVE, timeout_s=40))
+    running = tree.root.poll() is None
+    tree.root.send_signal(signal.SIGINT)
     code = tree.root.wait(timeout=60)
     stdout = (tmp_path / "stdout.txt").read_text()
-    assert code == 0, stdout[-2000:] + (tmp_path / "stderr.txt").read_text()[-2000:]
+    assert running, "the run ended before the client had every topic\n" + stdout[-2000:]
+    assert WANT_LIVE <= set(got), (f"received {sorted(got)}; advertised {sorted(channels)}\n"
+                                   + (tmp_path / "stderr.txt").read_text()[-2000:])
+    assert code == 130, stdout[-2000:] + (tmp_path / "stderr.txt").read_text()[-2000:]
     assert f"foxglove: open {url}" in stdout
-    assert WANT_LIVE <= set(got), f"received {sorted(got)}"
     for topic, msgs in got.items():
         ch = channels[topic]
         assert ch["encoding"] == "json" and ch["schemaEncoding"] == "jsonschema", ch

@@ -82,6 +82,9 @@ class MpcCompanion:
         wall = time.perf_counter() - w0  # the whole controller update, emulation included
         if self.compute.modelled:
             wall = cpu = self.compute.update_time_s(out.iterations, wall, solve_s=out.solve_wall_s)
+        # a solve cut by its time limit delivered no fresh plan in time: a miss in both modes
+        # (lockstep cuts on the modelled time, real time on the solver's own wall clock)
+        deadline_met = wall <= self.budget_s and out.deadline_met
         # PX4 needs x and y in pairs and every axis: North acceleration, East acceleration 0,
         # altitude by position (as the thesis's MAVROS node would send)
         sp = TrajectorySetpoint(position=[None, None, self.alt_z], acceleration=[out.u, 0.0, None])
@@ -89,7 +92,7 @@ class MpcCompanion:
         plan = self.mpc.plan  # (Nc, nu), absolute: for the 3D scene's planned trajectory
         stride = 1 if plan is None else -(-len(plan) // PLAN_POINTS)
         return CompanionOutput(setpoint=sp, u=[out.u], status=out.status, iterations=out.iterations,
-                               solve_wall_s=wall, solve_cpu_s=cpu, deadline_met=wall <= self.budget_s,
+                               solve_wall_s=wall, solve_cpu_s=cpu, deadline_met=deadline_met,
                                fallbacks=self.mpc.stats.fallbacks, objective=obj,
                                plan=[] if plan is None else plan[::stride, 0].tolist(),
                                plan_dt_s=0.0 if plan is None else stride * self.config.ts_s)
