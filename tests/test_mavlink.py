@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -387,12 +388,17 @@ def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: Pr
         assert 0.3 <= moved <= 1.6, f"moved {moved:.2f} m North (1 m/s^2 for 1 s then -1 m/s^2)"
     finally:
         gcs.close()
+    # the clients are done: stop the run as its user would (Ctrl-C, a clean stop, exit 130)
+    # rather than wait out the 40 s the flight was given so that no client could outlast it
+    running = tree.root.poll() is None
+    tree.root.send_signal(signal.SIGINT)
     try:
-        tree.root.wait(timeout=60)
+        code = tree.root.wait(timeout=60)
     except subprocess.TimeoutExpired:
-        pytest.fail("rig up did not finish within 60 s after the clients were done")
+        pytest.fail("rig up did not stop within 60 s of Ctrl-C")
     finally:
         log.close()
+    assert running and code == 130, (code, (out.parent / "sdk.log").read_text()[-2000:])
     rec = load_recording(_run_dir(out) / "run.mcap")
     ls = link_summary(rec)
     fc_end, gcs_end = ls["ends"]["fc"], ls["ends"]["gcs"]
