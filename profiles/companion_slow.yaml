@@ -1,11 +1,15 @@
 # The MPC step on an emulated slower companion (thesis: a Jetson Nano at 82.8 % CPU for
-# q = 50, Ts = 30 ms). Each solve is made `slowdown` times as costly: the companion spins
-# after the solve until it has used slowdown x (iterations x this machine's low-percentile
-# CPU per iteration) (`basis: work`), and the solver's time limit is divided by the factor,
-# so it gives up when the slow CPU would. The companion runs alone on CPU 1 (`isolate`),
-# everything else on CPU 0, as if it were its own computer. slowdown 40 makes the q = 50
-# solve ~20 ms (median, measured in companion/stats on the 2-core development machine);
-# the companion then uses ~64 % of its core at Ts = 30 ms and ~95 % at Ts = 20 ms.
+# q = 50, Ts = 30 ms). Each solve costs what the compute model below says the slow companion
+# needs for its iterations (`basis: model`): slowdown x (base_s + iterations x per_iter_s).
+# In real time the companion spins until its update has used that much CPU, and the solver's
+# time limit cuts on that modelled time; in lockstep the same model is the virtual time. So
+# the emulated companion is equally slow on any machine, and real time adds only what real
+# time has: the solver's iterations on real-time data, preemption, jitter, transport. The
+# companion runs alone on CPU 1 (`isolate`), everything else on CPU 0, as if it were its own
+# computer. The model is this machine's whole update (fixed part and OSQP iterations, fitted
+# by `rig calibrate`) made 37 times slower, a uniformly slower CPU; 37 puts the update at the
+# thesis's Jetson load, 82.8 % of Ts = 30 ms (~25 ms; here 22 ms at 10 iterations, 28 ms at
+# 20): it misses every 20 ms deadline and fits 30 ms (lockstep: 75 % of its core at 30 ms).
 name: companion_slow
 duration_s: 20
 seed: 1
@@ -19,9 +23,10 @@ nodes:
     # with OSQP's ~10-20 ADMM iterations per solve (a warm DAQP solve is ~1 active-set
     # iteration, ~1/20 of the CPU: the same slowdown would leave the deadline far away)
     mpc: {q: 50, method: dmdc, formulation: condensed, solver: osqp, solve_time_frac: 1.0}
-    emulation: {slowdown: 40, basis: work, cpu_affinity: [1], isolate: true}
-    # lockstep's compute model, per unit slowdown (x 40 here): `rig calibrate` of a real-time
-    # run of this profile with OSQP (run 20261216T154249Z_companion_slow_02f790, 645 ticks,
-    # on the shared 2-core development machine; coefficients fitted on its quietest 90 %)
-    compute: {model: work, base_s: 5.706e-05, per_iter_s: 2.401e-05}
+    emulation: {slowdown: 37, basis: model, cpu_affinity: [1], isolate: true}
+    # the compute model, per unit slowdown (x 37 here): `rig calibrate` of a real-time run of
+    # step_mpc with OSQP at Ts 30 ms and slowdown 1 (run 20261216T184354Z_step_mpc_c3ee55, 669
+    # ticks, iterations 10..20; on the 2-core development machine shared with other work, so
+    # the fixed part may be high; the fit is on its quietest 90 %)
+    compute: {model: work, base_s: 4.495e-04, per_iter_s: 1.487e-05}
 expect: {verdict: stable}

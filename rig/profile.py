@@ -189,10 +189,12 @@ class EmulationCfg(_Cfg):
         "the companion were its own computer"))] = False
     cpu_quota_percent: Annotated[float, Meta(ge=0, le=100, description="cgroup CPU quota, % of one core (0: none)")] = 0.0
     slowdown: Annotated[float, Meta(ge=1, le=100, description="spin (slowdown - 1) x solve CPU time after each solve")] = 1.0
-    basis: Annotated[Literal["work", "cpu"], Meta(description=(
+    basis: Annotated[Literal["work", "cpu", "model"], Meta(description=(
         "what slowdown multiplies: work = solver iterations x this machine's low-percentile CPU "
         "time per iteration (the slow CPU's cost of the same work); cpu = each solve's measured "
-        "CPU time (also multiplies this machine's jitter)"))] = "work"
+        "CPU time (also multiplies this machine's jitter); model = the profile's compute model "
+        "(nodes.companion.compute: base_s + iterations x per_iter_s), so the emulated companion "
+        "is as fast on any machine, and its time limit cuts on the modelled time as in lockstep"))] = "work"
 
 
 class ComputeCfg(_Cfg):

@@ -172,3 +172,41 @@ def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
             return True
         time.sleep(interval)
     return bool(predicate())
+
+
+# -- two halves on two cores ----------------------------------------------------------------
+# The suite runs on pytest-xdist workers (pyproject: `-n auto --dist loadgroup`). Tests marked
+# `realtime` assert what only the wall clock shows (latency, %CPU, deadline misses, failsafe
+# timing, supervision): they all run in one xdist group, so on one worker and one after
+# another, never two real-time flights at once. Every other test (pure cores, lockstep flights,
+# analysis, bad input) runs on the other workers at the lowest CPU priority (nice 19), so the
+# real-time flight beside it sees an almost idle machine: its control path (sim and fc at
+# nice -10, rig.node.NICENESS) preempts a nice-19 test whenever it wakes up.
+REALTIME_GROUP = "realtime"
+BACKGROUND_NICE = 19
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The real-time tests first (the longest unit of work starts first), each kept in its
+    module's order; every other test grouped by module, so a module-scoped fixture (a lockstep
+    sweep several tests read) is made once, on one worker."""
+    items.sort(key=lambda it: it.get_closest_marker("realtime") is None)  # stable
+    for item in items:
+        realtime = item.get_closest_marker("realtime") is not None
+        item.add_marker(pytest.mark.xdist_group(REALTIME_GROUP if realtime else item.nodeid.split("::")[0]))
+
+
+def _set_nice(value: int) -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, value)
+    except (OSError, PermissionError):
+        pass  # not root: lowering the niceness again is refused; the priority stays as it is
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """A real-time test at normal priority, everything else at nice 19; before any fixture,
+    module-scoped ones included (only under xdist: a plain serial `pytest` leaves it alone)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        _set_nice(0 if item.get_closest_marker("realtime") is not None else BACKGROUND_NICE)

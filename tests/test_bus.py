@@ -279,6 +279,7 @@ def test_bus_refuses_remote_endpoint_before_opening() -> None:
         Bus("x", "n", connect=["tcp/10.1.2.3:7447"])
 
 
+@pytest.mark.realtime
 def test_bus_hop_floor_probe_receives_every_message() -> None:
     """`rig bench rig`'s bus floor (rig/bench.bus_hop): a real publisher process, a router and
     this process's subscription; every message of the 2 s at 250 Hz after the first 10 % arrives
@@ -290,6 +291,7 @@ def test_bus_hop_floor_probe_receives_every_message() -> None:
     assert 0 < r["hop_p50_ms"] <= r["hop_p99_ms"], r
 
 
+@pytest.mark.realtime
 def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     """`rig bench replay` end to end, short: a 3 s lockstep recording replayed over a real
     router in real time, then the machine and bus floors. Every replayed sim/state arrives
@@ -318,6 +320,7 @@ while True:
 """
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("drop_to_recorder", [True, False], ids=["recorder_drops", "all_block"])
 def test_stalled_recorder_and_the_control_path(drop_to_recorder: bool, tmp_path: Path) -> None:
     """A recorder process (the recorder's credentials and fixed zenoh id) is SIGSTOPped while a

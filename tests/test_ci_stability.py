@@ -42,7 +42,7 @@ def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyp
 
 @pytest.fixture(scope="module")
 def realtime(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    # four 8 s flights, ~6 s start and stop each
+    # four 5 s flights, ~4 s start and stop each
     return _sweep(REALTIME, tmp_path_factory.mktemp("ci_realtime"), timeout_s=150)
 
 
@@ -65,8 +65,9 @@ def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignor
 
 @pytest.mark.integration
 def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: ignore[no-untyped-def]
-    """The slow companion's modelled update (~21 ms) misses nearly every 20 ms deadline and
-    none at 30 ms; its modelled %CPU falls with Ts (seed Figure 7.21). The fast one has
+    """The slow companion's modelled update (profiles/companion_slow.yaml: 22-28 ms for OSQP's
+    10-20 iterations) misses every 20 ms deadline and none at 30 or 40 ms; its modelled %CPU
+    falls with Ts (seed Figure 7.21; the thesis's Jetson: 82.8 % at 30 ms). The fast one has
     room to spare everywhere."""
     _, rows = lockstep
     slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
@@ -74,19 +75,20 @@ def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: i
     assert float(slow[0.03]["deadline_miss_frac"]) == 0.0, slow[0.03]
     assert float(slow[0.04]["deadline_miss_frac"]) == 0.0, slow[0.04]
     cpu = [float(slow[ts]["companion_cpu_mean"]) for ts in (0.02, 0.03, 0.04)]
-    # busy time / Ts from the model: measured 82.9, 42.9, 32.3 % (the misses at 20 ms skip ticks)
-    assert cpu[0] > 75 > 50 > cpu[1] > cpu[2] > 20, cpu
+    # busy time / Ts from the model: measured 98.2, 75.4, 56.7 %
+    assert cpu[0] > 90 > cpu[1] > 65 > cpu[2] > 40, cpu
     assert all(float(fast[ts]["deadline_miss_frac"]) == 0.0 for ts in fast), fast
     assert all(float(fast[ts]["companion_cpu_mean"]) < 10 for ts in fast), fast
 
 
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_realtime_compute_and_transport_facts(realtime) -> None:  # type: ignore[no-untyped-def]
     r, rows = realtime
     assert len(rows) == 4, f"{rows}\n{r.stderr[-2000:]}"
     slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
-    # deadline misses: the slow companion's update does not fit 20 ms and fits 30 ms with room
-    # (measured on a quiet 2-core VM: ~0.95 and ~0.01; the bars are the issue's)
+    # deadline misses: the slow companion's update (22-28 ms, its profile's compute model spun
+    # on the wall clock) does not fit 20 ms and fits 30 ms; the bars are the issue's
     assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
     assert float(slow[0.03]["deadline_miss_frac"]) < 0.1, slow[0.03]
     # %CPU falls with Ts, on either companion (busy time per tick over Ts)

@@ -63,6 +63,7 @@ def _quat_tilt_deg(q: list[float]) -> float:
     return float(np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1, 1))))
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("node", NODES)
 def test_sigkill_each_node_detected_and_reported(node: str, tmp_path: Path, proc_reaper) -> None:
     run = start(proc_reaper, tmp_path, 40)
@@ -99,18 +100,20 @@ def test_sigkill_each_node_detected_and_reported(node: str, tmp_path: Path, proc
     _assert_no_survivors(run)
 
 
+@pytest.mark.realtime
 def test_companion_death_fc_holds_position(tmp_path: Path, proc_reaper) -> None:
     """on_failure: continue -- the fc holds position for seconds after the companion dies."""
-    run = start(proc_reaper, tmp_path, 13, "--set", "supervise.continue_on_failure=[companion]")
+    run = start(proc_reaper, tmp_path, 9, "--set", "supervise.continue_on_failure=[companion]",
+                "--set", "scenario.step_time_s=1.0")
     _wait_running(run)
-    time.sleep(6.0)  # after the North step at 5 s: the vehicle is moving
+    time.sleep(2.0)  # after the North step at 1 s: the vehicle is moving
     _kill(run, "companion")
     code = run.wait(60.0, "rig up to finish the run")
     assert code == 3, (code, run.stderr)
     assert "run continued" in run.stderr, run.stderr
     d = run.run_dir()
     s = json.loads((d / "summary.json").read_text())
-    assert s["sim_time_s"] == pytest.approx(13.0, abs=0.1), "the run did not go on to the end"
+    assert s["sim_time_s"] == pytest.approx(9.0, abs=0.1), "the run did not go on to the end"
     rec = load_recording(d)
     kill_ns = next(e.stamp_ns for e in rec.get("rig/event") if e.kind == "node_failed")
     status = [st for st in rec.get("fc/status") if st.stamp_ns > kill_ns]
@@ -131,10 +134,11 @@ def test_companion_death_fc_holds_position(tmp_path: Path, proc_reaper) -> None:
     _assert_no_survivors(run)
 
 
+@pytest.mark.realtime
 def test_companion_restart_on_failure_reengages_offboard(tmp_path: Path, proc_reaper) -> None:
-    run = start(proc_reaper, tmp_path, 12, "--set", "supervise.restart=[companion]")
+    run = start(proc_reaper, tmp_path, 10, "--set", "supervise.restart=[companion]")
     _wait_running(run)
-    time.sleep(3.0)
+    time.sleep(2.0)
     t_kill = _kill(run, "companion")
     code = run.wait(60.0, "rig up to finish the run")
     assert code in (0, 1), (code, run.stderr)  # a restarted node is not a failed run
@@ -161,7 +165,7 @@ def test_companion_restart_on_failure_reengages_offboard(tmp_path: Path, proc_re
 # -- bad input on the bus ------------------------------------------------------------------
 FUZZ_N = 10_000
 FUZZ_RATE = 1100.0
-FUZZ_S = 13
+FUZZ_S = 11  # the 10,000 messages at 1100/s take ~9 s of it
 # keys whose subscribers gate their input today (sim, recorder, monitor, rig up)
 GATED_KEYS = ("fc/actuators", "ctl", *(f"{n}/heartbeat" for n in NODES),
               *(f"monitor/{n}" for n in NODES), "monitor/host")
@@ -176,7 +180,7 @@ def _fuzzed_run(reaper, tmp: Path, keys: tuple[str, ...] | None):
 
     from conftest import REPO_ROOT
 
-    run = start(reaper, tmp, FUZZ_S)
+    run = start(reaper, tmp, FUZZ_S, "--set", "scenario.step_time_s=2.0")
     _wait_running(run)
     fuzz = None
     if keys is not None:
@@ -228,11 +232,13 @@ def _assert_flew_the_step(s: dict) -> None:
     timing, and control quality is asserted in lockstep (tests/test_ci_stability.py,
     tests/test_mpc_closed_loop.py). That the fuzz reached nothing is asserted directly: every
     bad message counted and dropped, every recorded motor command in range."""
-    crash = [r for r in s["verdict_reasons"] if "tilt" in r or "altitude" in r or "gap" in r]
+    crash = [r for r in s["verdict_reasons"] if not r.startswith("no crash")  # the all-clear line
+             and ("tilt" in r or "altitude" in r or "gap" in r)]
     assert not crash, s["verdict_reasons"]
     assert s["step"]["rise_time_s"] is not None, s["step"]
 
 
+@pytest.mark.realtime
 def test_bus_fuzz_gated_keys(tmp_path: Path, proc_reaper) -> None:
     """>= 10,000 bad messages on every key whose subscriber gates input: no node exits, the
     step is flown, nothing invalid reaches the plant."""
@@ -255,6 +261,7 @@ def test_bus_fuzz_gated_keys(tmp_path: Path, proc_reaper) -> None:
     _assert_no_survivors(run)
 
 
+@pytest.mark.realtime
 def test_bus_fuzz_fc_and_companion_keys(tmp_path: Path, proc_reaper) -> None:
     run, code, res = _fuzzed_run(proc_reaper, tmp_path, UNGATED_KEYS)
     s = _check_fuzzed(run, code, res, UNGATED_KEYS)

@@ -125,6 +125,7 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
 
 
 # -- (a) the live view of a real run ----------------------------------------------------------
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_live_view_serves_scene_and_state(tmp_path: Path, proc_reaper) -> None:
     out = tmp_path / "out"

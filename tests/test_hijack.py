@@ -40,6 +40,7 @@ def _client(run_dir: Path, role: str) -> Bus:
     return Bus(ns, f"test_{role}", connect=[ep], credentials=str(run_dir / "secrets" / f"{role}.json"))
 
 
+@pytest.mark.realtime
 def test_hijack_refused_and_forged_seq_does_not_take_control(tmp_path: Path, proc_reaper) -> None:
     import zenoh
 
@@ -118,6 +119,7 @@ of the run: 10.5 and 18.9 ms); with the recorder's drop path: 7.8 and 2.9 ms (re
 3.8 ms), the recording 577 messages short on sim/state, exactly its seq gaps."""
 
 
+@pytest.mark.realtime
 def test_stalled_recorder_does_not_stall_control(tmp_path: Path, proc_reaper) -> None:
     run = start(proc_reaper, tmp_path, 8)
     _wait_running(run)

@@ -262,6 +262,7 @@ def _run_dir(out: Path) -> Path:
 
 
 # ------------------------------------------------------------------------ integration: clients
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: ProcReaper) -> None:
     """MAVSDK (not written here) on the companion endpoint sees a PX4 quadrotor, reads position
@@ -412,6 +413,7 @@ def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: Pr
 
 
 # ------------------------------------------------------------------------ integration: companion
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_pid_step_over_mavlink_uart_921600_transport(tmp_path: Path, proc_reaper: ProcReaper) -> None:
     """The PID step over the emulated 921600-baud UART, in real time: PX4's velocity type mask
@@ -465,6 +467,7 @@ def test_uart_9600_baud_loses_the_flight_in_lockstep(tmp_path: Path) -> None:
     assert m["verdict"] == "unstable" and m["rise"] is None, m
 
 
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_uart_9600_baud_is_reported_saturated(tmp_path: Path, proc_reaper: ProcReaper) -> None:
     out = tmp_path / "slow"

@@ -29,7 +29,7 @@ from rig.record import load_recording
 
 from conftest import REPO_ROOT, wait_until
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.realtime]
 
 DESKTOP_IP, COMPANION_IP = "10.200.0.1", "10.200.0.2"
 

@@ -25,7 +25,7 @@ from rig.record import load_recording
 
 from conftest import REPO_ROOT, ProcessTree, ProcReaper, wait_until
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.realtime]
 
 NODES = ("recorder", "monitor", "sim", "fc", "companion")
 PROFILE = "profiles/step_pid.yaml"

@@ -141,6 +141,7 @@ def _events(rec, kind: str) -> list:
             if e.kind == kind]
 
 
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path, proc_reaper) -> None:
     run = start(proc_reaper, tmp_path, 30, "--set", "nodes.sim.esc_timeout_s=1.0")
@@ -175,6 +176,7 @@ def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path,
     _assert_no_survivors(run)
 
 
+@pytest.mark.realtime
 @pytest.mark.integration
 @pytest.mark.parametrize("node", ["sim", "fc", "companion", "monitor", "recorder"])
 def test_long_stop_is_a_stall_exit_3_naming_the_node(node: str, tmp_path: Path, proc_reaper) -> None:
@@ -215,6 +217,7 @@ def test_long_stop_is_a_stall_exit_3_naming_the_node(node: str, tmp_path: Path, 
     _assert_no_survivors(run)
 
 
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_launcher_sigkill_leaves_no_orphan(tmp_path: Path, proc_reaper) -> None:
     run = start(proc_reaper, tmp_path, 30)

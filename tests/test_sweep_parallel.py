@@ -129,6 +129,7 @@ def test_cluster_on_loopback_reflies_the_point_of_a_killed_worker(proc_reaper, t
     assert time.monotonic() - t0 < 60
 
 
+@pytest.mark.realtime
 @pytest.mark.integration
 def test_realtime_points_run_only_on_the_worker_offering_realtime(cli, proc_reaper, tmp_path: Path) -> None:
     address, _procs = _cluster(proc_reaper, tmp_path, {"rt": ["--resources", "realtime=1"], "plain": []})

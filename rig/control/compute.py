@@ -53,6 +53,15 @@ class ComputeModel:
                    slowdown=profile.nodes.companion.emulation.slowdown,
                    residual_quantiles_s=tuple(c.residual_quantiles_s), seed=profile.seed + 7)
 
+    @classmethod
+    def emulated(cls, profile: Profile) -> ComputeModel:
+        """The real-time companion's speed under `emulation.basis: model`: the profile's work
+        model (base_s, per_iter_s) times the slowdown, without the residual (real time has
+        its own jitter)."""
+        c: ComputeCfg = profile.nodes.companion.compute
+        return cls(kind="work", base_s=c.base_s, per_iter_s=c.per_iter_s,
+                   slowdown=profile.nodes.companion.emulation.slowdown, seed=profile.seed + 7)
+
     @property
     def modelled(self) -> bool:
         return self.kind != "measured"

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from rig.control.companion import CompanionOutput
 from rig.control.compute import ComputeModel
-from rig.control.emulation import Emulation, apply_emulation
+from rig.control.emulation import Emulation, apply_emulation, spin_cpu
 from rig.control.mpc import MpcConfig, MpcController
 from rig.control.px4 import FcParams
 from rig.messages import TrajectorySetpoint, VehicleOdometry
@@ -66,19 +66,29 @@ class MpcCompanion:
                  emulation_name: str = "hitl-rig") -> None:
         self.model = check_model(profile, model_file)
         self.compute = compute
-        self.config = mpc_config(profile, modelled=compute.modelled)
+        emu = profile.nodes.companion.emulation
+        # basis "model" (real time): the emulated companion spins to the profile's compute model,
+        # and its time limit cuts on that modelled time, as lockstep's does
+        self.emulated = (ComputeModel.emulated(profile)
+                         if not compute.modelled and emu.basis == "model" and emu.slowdown > 1.0 else None)
+        timed = compute if compute.modelled else self.emulated
+        self.config = mpc_config(profile, modelled=timed is not None)
         self.mpc = MpcController(self.model, self.config,
-                                 solve_time=compute.solve_time_s if compute.modelled else None)
+                                 solve_time=timed.solve_time_s if timed is not None else None)
         self.emulation = (Emulation() if compute.modelled
-                          else apply_emulation(profile.nodes.companion.emulation, emulation_name,
-                                               solver=self.config.solver))
+                          else apply_emulation(emu, emulation_name, solver=self.config.solver))
         self.budget_s = profile.nodes.companion.mpc.solve_time_frac * profile.nodes.companion.ts_s
         self.alt_z = -profile.scenario.hover_alt_m
 
     def update(self, odom: VehicleOdometry, r_mps: float, t_s: float) -> CompanionOutput:
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         out = self.mpc.update(int(t_s * 1e9), [odom.velocity[0], odom.swing_n], r_mps)
-        cpu = self.emulation.after_solve(out.solve_cpu_s, out.iterations)
+        if self.emulated is not None:  # the modelled solve (cut at the limit) plus the fixed part
+            solve = out.solve_cpu_s if math.isfinite(out.solve_cpu_s) else 0.0
+            spin_cpu(solve + self.emulated.slowdown * self.emulated.base_s - (time.thread_time() - c0))
+            cpu = time.thread_time() - c0
+        else:
+            cpu = self.emulation.after_solve(out.solve_cpu_s, out.iterations)
         wall = time.perf_counter() - w0  # the whole controller update, emulation included
         if self.compute.modelled:
             wall = cpu = self.compute.update_time_s(out.iterations, wall, solve_s=out.solve_wall_s)
