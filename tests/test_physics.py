@@ -85,7 +85,9 @@ def test_mjcf_has_no_collisions_and_right_masses() -> None:
         model = mujoco.MjModel.from_xml_string(build_mjcf(HONEYBEE, Payload(kind), 0.001))
         assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
         assert model.opt.timestep == 0.001
-        assert model.nu == 7  # four motors, three body-axis drag actuators
+        n_masses = {"none": 0, "single": 1, "double": 2}[kind]
+        # four motors, three body-axis drag actuators, three world-axis drag actuators per mass
+        assert model.nu == 7 + 3 * n_masses
         assert model.na == 4  # the motors' lag filters: the actual thrusts
         total = HONEYBEE.mass_kg + Payload(kind).total_mass_kg
         assert float(model.body_mass.sum()) == pytest.approx(total, rel=1e-12)
@@ -440,9 +442,9 @@ def test_steady_wind_held_over_nstep_is_close_to_single_steps() -> None:
 def test_payload_drag_damps_a_fixed_pivot_swing() -> None:
     # Point mass m on a welded frame with linear air drag b and no joint damping:
     # theta'' = -(g / l) theta - (b / m) theta', so the envelope decays at sigma = -b / (2 m).
-    # A joint damping c = b l^2 gives the same sigma. Tolerance 0.5 % (measured: 0.012 % for
-    # the drag, 0.003 % for the joint): the drag uses the mass's velocity one physics step
-    # (1 ms) late, and the point mass has a tiny rotational inertia (1e-6 m l^2).
+    # A joint damping c = b l^2 gives the same sigma. Tolerance 0.5 % (measured: 0.003 % for
+    # both; the drag is an actuator MuJoCo evaluates at every RK4 stage, and the point mass
+    # has a tiny rotational inertia, 1e-5 m l^2).
     m, l, b = 0.2, 0.5, 0.04
     plant = Plant(HONEYBEE, Payload("single", m, l, damping_nms=0.0, drag_ns_m=b), fixed_frame=True)
     plant.reset(swing_n_rad=AMP)

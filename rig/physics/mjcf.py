@@ -20,6 +20,9 @@ Model contents
   + (nose right) for CCW motors 1, 2, which is -z in FLU.
 - site "com" at the frame CoM and actuators "drag_x/y/z": linear drag along the body axes,
   force c_i (ctrl_i - v_i) with ctrl = the wind in body axes (see DRAG_AXES).
+- with `payload.drag_ns_m` > 0, a site "massK" at every payload mass and actuators
+  "pdragK_x/y/z": linear air drag along the world ENU axes (against the world site "ref"),
+  force c (ctrl - v) with ctrl = the wind in world ENU (see PAYLOAD_DRAG_AXES).
 - payload: the cable pivot (the hook) is `payload.hook_below_m` below the frame origin (its
   CoM) on the body's down axis (FLU -z; 0: at the CoM). Each link is a body at its pivot
   with two hinges (a universal joint: no twist dof, so a tiny point-mass inertia never makes
@@ -51,6 +54,9 @@ ROTOR_XY_FRD: tuple[tuple[float, float], ...] = ((1, 1), (-1, -1), (1, -1), (-1,
 ROTOR_YAW_SIGN_FRD: tuple[int, ...] = (1, 1, -1, -1)
 # Drag actuators after the four motors: ctrl[4:7] is the wind along body FLU x, y, z (m/s).
 DRAG_AXES: tuple[str, ...] = ("drag_x", "drag_y", "drag_z")
+# Then, with payload drag, three per payload mass ("pdrag1_x" ...): ctrl is the wind along
+# world ENU x, y, z (m/s), the same for every mass.
+PAYLOAD_DRAG_AXES: tuple[str, ...] = ("x", "y", "z")
 
 
 def _f(x: float) -> str:
@@ -77,6 +83,7 @@ def _link_xml(index: int, mass: float, length: float, damping: float, inner: str
         f'rgba="0.2 0.2 0.2 1"/>\n'
         f'{indent}  <geom name="mass{index}" type="sphere" pos="0 0 {_f(-length)}" size="{_f(r_ball)}" '
         f'rgba="0.9 0.4 0.1 1"/>\n'
+        f'{indent}  <site name="mass{index}" pos="0 0 {_f(-length)}" size="0.002"/>\n'
         f"{inner}"
         f"{indent}</body>\n"
     )
@@ -148,6 +155,21 @@ def build_mjcf(
             f'biastype="affine" biasprm="0 0 {_f(-c)}"/>\n'
         )
 
+    # Linear air drag on every payload mass in C, F = -drag (v - wind), world axes: a site at
+    # the mass and one actuator per world ENU axis, measured against the world site "ref" (a
+    # site transmission with a refsite acts and measures along the refsite's axes), force =
+    # c (ctrl - v_axis) with ctrl the wind. MuJoCo evaluates it at every RK4 stage.
+    n_masses = {"none": 0, "single": 1, "double": 2}[payload.kind] if payload.drag_ns_m > 0 else 0
+    for k in range(1, n_masses + 1):
+        c = payload.drag_ns_m
+        for axis, name in enumerate(PAYLOAD_DRAG_AXES):
+            gear = [0.0] * 6
+            gear[axis] = 1.0
+            actuators.append(
+                f'    <general name="pdrag{k}_{name}" site="mass{k}" refsite="ref" gear="{_vec(*gear)}" '
+                f'gainprm="{_f(c)}" biastype="affine" biasprm="0 0 {_f(-c)}"/>\n'
+            )
+
     payload_xml = ""
     hook_z = -payload.hook_below_m  # the hook, below the CoM on the body's down axis
     if payload.kind == "single":
@@ -174,6 +196,7 @@ def build_mjcf(
         '  </default>\n'
         '  <worldbody>\n'
         '    <light pos="0 0 10" dir="0 0 -1"/>\n'
+        '    <site name="ref" pos="0 0 0" size="0.001"/>\n'
         f'    <body name="frame" pos="{_vec(*pos_enu)}" quat="{_vec(*quat_enu)}">\n'
         f"{joint_xml}"
         f'      <inertial pos="0 0 0" mass="{_f(vehicle.mass_kg)}" diaginertia="{_vec(ixx, iyy, izz)}"/>\n'

@@ -18,12 +18,13 @@ Physics (dt = physics_dt_s, RK4), all inside MuJoCo (rig/physics/mjcf.py):
    the body (continuous time; the thrust in `PlantState` is the filter state);
 3. linear drag on the frame, F_body = -drag_coeff * (v_body - wind_body), by three body-axis
    actuators evaluated at every RK4 stage; plus any external force (`set_external_force`) at
-   the frame CoM (xfrc_applied).
+   the frame CoM (xfrc_applied);
+4. linear air drag on every payload mass, F = -payload.drag_ns_m * (v - wind), by three
+   world-axis actuators per mass (a site transmission against a world reference site),
+   evaluated at every RK4 stage like the frame's.
 `step(cmd, n)` runs the n steps as one `mj_step(nstep=n)` in C, with the wind in body axes set
-once per call (exact without wind, and for n = 1). Two things still need Python on every
-physics step, and then step() loops: gusts (the wind is advanced by dt every step), and
-`payload.drag_ns_m` > 0 (linear drag on every payload mass, F = -drag (v - wind), at the mass,
-its velocity from the last step's kinematics: one physics step, 1 ms, late).
+once per call (exact without wind, and for n = 1). Only gusts still need Python on every
+physics step (the wind is advanced by dt every step), and then step() loops.
 A MuJoCo warning (NaN/inf/huge qpos, qvel, qacc, bad ctrl, ...) or a non-finite / absurd
 state raises `rig.errors.PhysicsError`. MuJoCo resets its data on such a warning, so the plant
 must be `reset()` before further use.
@@ -42,7 +43,7 @@ import numpy as np
 
 from rig.errors import PhysicsError
 from rig.physics.frames import enu_to_ned, ned_to_enu, quat_mujoco_to_ned
-from rig.physics.mjcf import DRAG_AXES, build_mjcf
+from rig.physics.mjcf import DRAG_AXES, PAYLOAD_DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
 from rig.physics.wind import Wind
 
@@ -127,27 +128,29 @@ class Plant:
         motors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{k}") for k in range(1, 5)]
         drags = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in DRAG_AXES]
         assert motors == [0, 1, 2, 3] and drags == [4, 5, 6], "actuator order (see mjcf.py)"
+        n_pdrag = len(self._link_ids) if payload.drag_ns_m > 0 else 0
+        pdrags = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"pdrag{k}_{a}")
+                  for k in range(1, n_pdrag + 1) for a in PAYLOAD_DRAG_AXES]
+        assert pdrags == list(range(7, 7 + 3 * n_pdrag)), "actuator order (see mjcf.py)"
+        # the payload drag actuators' ctrl, one row per mass: the wind in world ENU
+        self._wind_masses = d.ctrl[7:7 + 3 * n_pdrag].reshape(n_pdrag, 3)
         self._ctrl = d.ctrl[0:4]  # commanded thrust, N
         self._thrust = d.act[0:4]  # actual (lagged) thrust, N: the motors' filter state
         self._wind_body = d.ctrl[4:7]  # the wind along body FLU x, y, z (the drag actuators)
         self._qpos = d.qpos
         self._qvel = d.qvel
         self._xfrc = d.xfrc_applied[self._frame_id]
-        self._pl_drag = float(payload.drag_ns_m)
         self._hook = payload.kind != "none" and payload.hook_below_m > 0
-        # (body id, its applied-force row) of every payload mass that feels air drag
-        self._drag_links = [(i, d.xfrc_applied[i]) for i in self._link_ids] if self._pl_drag > 0 else []
         self._warn = d.warning.number
         self._lin_vel = d.qvel[0:3]  # frame linear velocity (free / slide joint), world ENU
         self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
         self._xmat = d.xmat[self._frame_id].reshape(3, 3)  # body FLU -> world ENU (after kinematics)
         self._gusty = False  # set by reset(): whether the wind must be advanced every step
-        self._per_step = False  # set by reset(): gusts or payload drag need Python every step
+        self._per_step = False  # set by reset(): gusts need Python every step
         self._windy = False  # set by reset(): a wind that the drag actuators must see
         self._cmd = np.zeros(4)
         self._rot9 = np.zeros(9)
         self._rot = self._rot9.reshape(3, 3)
-        self._v3 = np.zeros(3)
         self._wind_enu = np.zeros(3)
         self._ext_enu = np.zeros(3)
         self._vel6 = np.zeros(6)
@@ -188,7 +191,7 @@ class Plant:
         self._xfrc[:] = 0.0
         self._wind_enu[:] = 0.0
         self._gusty = self.wind is not None and self.wind.has_gusts
-        self._per_step = self._gusty or bool(self._drag_links)
+        self._per_step = self._gusty
         if self.wind is not None:
             self.wind.reset()
             w = self.wind.current()
@@ -205,6 +208,7 @@ class Plant:
         elif swing_n_rad or swing_e_rad:
             raise ValueError("plant: initial swing given but the payload kind is 'none'")
         self._set_wind_body()
+        self._wind_masses[:] = self._wind_enu
         mujoco.mj_forward(m, d)
 
     def _set_link_angles(self, link: int, swing_n: float, swing_e: float) -> None:
@@ -246,7 +250,7 @@ class Plant:
     def step(self, motor_cmd: np.ndarray | list[float] | tuple[float, ...], n: int = 1) -> None:
         """Advance `n` physics steps holding `motor_cmd` (4 values in [0, 1], PX4 order).
 
-        One `mj_step(nstep=n)` in C unless gusts or payload drag need Python every step."""
+        One `mj_step(nstep=n)` in C unless gusts need Python every step."""
         cmd = self._cmd
         try:
             cmd[:] = motor_cmd
@@ -263,7 +267,7 @@ class Plant:
         k0 = self._k
         if self._per_step:
             for _ in range(n):
-                self._per_step_forces(advance_wind=True)
+                self._advance_gusts()
                 mujoco.mj_step(m, d)
                 self._k += 1
                 if self._warn.any():
@@ -287,17 +291,12 @@ class Plant:
             w = self._wind_enu
             self._wind_body[0], self._wind_body[1], self._wind_body[2] = w[1], -w[0], w[2]
 
-    def _per_step_forces(self, advance_wind: bool) -> None:
-        """Gusts: advance the wind by dt. Payload drag: F = -drag (v - wind) on every mass."""
-        if advance_wind and self._gusty:
-            w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
-            self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
+    def _advance_gusts(self) -> None:
+        """Gusts: advance the wind by dt; give it to the frame's and the masses' drag."""
+        w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
+        self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
         self._set_wind_body()
-        for body_id, xfrc in self._drag_links:
-            # Linear velocity of the link's CoM (the point mass), world ENU.
-            mujoco.mj_objectVelocity(self.model, self.data, _BODY, body_id, self._vel6, 0)
-            np.subtract(self._vel6[3:6], self._wind_enu, out=self._v3)
-            np.multiply(self._v3, -self._pl_drag, out=xfrc[0:3])
+        self._wind_masses[:] = self._wind_enu
 
     def _raise_warning(self, k0: int, n: int) -> None:
         names = []
@@ -330,15 +329,12 @@ class Plant:
     def state(self) -> PlantState:
         """Ground-truth state now (fresh arrays, NED/FRD).
 
-        Runs mj_forward (with the payload drag, if any, for the current velocity and the wind
-        of the last step), so positions, velocities, the acceleration and the drag are
-        consistent with the current qpos/qvel and motor thrust. This does not change the
-        trajectory: step() rewrites every Python-applied force before it steps.
+        Runs mj_forward (with the wind of the last step), so positions, velocities, the
+        acceleration and the drag are consistent with the current qpos/qvel and motor thrust.
+        This does not change the trajectory: step() sets the wind in body axes before it steps.
         """
         m, d = self.model, self.data
-        if self._per_step:
-            self._per_step_forces(advance_wind=False)
-        elif self._rotates and self._windy:
+        if self._rotates and self._windy:
             self._set_wind_body()
         mujoco.mj_forward(m, d)
         # Scalars through a few tolist() calls: cheaper than many tiny numpy operations.
