@@ -422,10 +422,9 @@ def test_wind_drag_force_sign() -> None:
     assert f[1] == pytest.approx(-HONEYBEE.drag_coeff[1] * v_e, rel=1e-9) and abs(f[0]) < 1e-12
 
 
-def test_steady_wind_held_over_nstep_is_close_to_single_steps() -> None:
-    # step(cmd, n) sets the wind in body axes once per call: with a steady 3.6 m/s wind and a
-    # vehicle yawing at ~0.2 rad/s, 250 calls of step(cmd, 4) depart from 1000 single steps by
-    # 6e-5 m/s (measured; velocity 0.4 m/s after 1 s) -- tolerance 2e-4 m/s, 1e-4 m.
+def test_nstep_is_single_steps_in_a_steady_wind() -> None:
+    # step(cmd, n) is n calls of step(cmd), bit for bit, also where the wind in body axes
+    # turns with the attitude: a steady 3.6 m/s wind and a vehicle yawing at ~0.2 rad/s.
     a = Plant(HONEYBEE, Payload("single"), wind=Wind((3.0, -2.0, 0.0)))
     b = Plant(HONEYBEE, Payload("single"), wind=Wind((3.0, -2.0, 0.0)))
     u = np.full(4, a.hover_cmd) + [0.001, 0.001, -0.001, -0.001]  # a yaw torque: the heading turns
@@ -435,8 +434,8 @@ def test_steady_wind_held_over_nstep_is_close_to_single_steps() -> None:
             b.step(u)
     sa, sb = a.state(), b.state()
     assert abs(sa.omega_frd[2]) > 0.1 and np.linalg.norm(sa.vel_ned) > 0.3
-    assert np.abs(sa.vel_ned - sb.vel_ned).max() < 2e-4
-    assert np.abs(sa.pos_ned - sb.pos_ned).max() < 1e-4
+    assert np.array_equal(sa.vel_ned, sb.vel_ned) and np.array_equal(sa.pos_ned, sb.pos_ned)
+    assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
 
 
 def test_payload_drag_damps_a_fixed_pivot_swing() -> None:

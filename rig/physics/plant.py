@@ -22,9 +22,10 @@ Physics (dt = physics_dt_s, RK4), all inside MuJoCo (rig/physics/mjcf.py):
 4. linear air drag on every payload mass, F = -payload.drag_ns_m * (v - wind), by three
    world-axis actuators per mass (a site transmission against a world reference site),
    evaluated at every RK4 stage like the frame's.
-`step(cmd, n)` runs the n steps as one `mj_step(nstep=n)` in C, with the wind in body axes set
-once per call (exact without wind, and for n = 1). Only gusts still need Python on every
-physics step (the wind is advanced by dt every step), and then step() loops.
+`step(cmd, n)` is exactly n calls of `step(cmd)` (the same bits). It runs them as one
+`mj_step(nstep=n)` in C unless a wind needs Python on every physics step, and then it loops:
+gusts (the wind is advanced by dt every step), or any wind on a rotating frame (the frame's
+drag actuators take the wind in body axes, which turn with the attitude).
 A MuJoCo warning (NaN/inf/huge qpos, qvel, qacc, bad ctrl, ...) or a non-finite / absurd
 state raises `rig.errors.PhysicsError`. MuJoCo resets its data on such a warning, so the plant
 must be `reset()` before further use.
@@ -146,7 +147,7 @@ class Plant:
         self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
         self._xmat = d.xmat[self._frame_id].reshape(3, 3)  # body FLU -> world ENU (after kinematics)
         self._gusty = False  # set by reset(): whether the wind must be advanced every step
-        self._per_step = False  # set by reset(): gusts need Python every step
+        self._per_step = False  # set by reset(): the wind needs Python every step
         self._windy = False  # set by reset(): a wind that the drag actuators must see
         self._cmd = np.zeros(4)
         self._rot9 = np.zeros(9)
@@ -191,12 +192,12 @@ class Plant:
         self._xfrc[:] = 0.0
         self._wind_enu[:] = 0.0
         self._gusty = self.wind is not None and self.wind.has_gusts
-        self._per_step = self._gusty
         if self.wind is not None:
             self.wind.reset()
             w = self.wind.current()
             self._wind_enu[:] = (w[1], w[0], -w[2])
         self._windy = self._gusty or bool(np.any(self._wind_enu))
+        self._per_step = self._gusty or (self._windy and self._rotates)
         if self._link_ids:
             self._set_link_angles(0, swing_n_rad, swing_e_rad)
             if len(self._link_ids) == 2:
@@ -250,7 +251,7 @@ class Plant:
     def step(self, motor_cmd: np.ndarray | list[float] | tuple[float, ...], n: int = 1) -> None:
         """Advance `n` physics steps holding `motor_cmd` (4 values in [0, 1], PX4 order).
 
-        One `mj_step(nstep=n)` in C unless gusts need Python every step."""
+        One `mj_step(nstep=n)` in C unless the wind needs Python every step (module doc)."""
         cmd = self._cmd
         try:
             cmd[:] = motor_cmd
@@ -267,14 +268,15 @@ class Plant:
         k0 = self._k
         if self._per_step:
             for _ in range(n):
-                self._advance_gusts()
+                if self._gusty:
+                    self._advance_gusts()
+                else:
+                    self._set_wind_body()  # the attitude moved since the last step
                 mujoco.mj_step(m, d)
                 self._k += 1
                 if self._warn.any():
                     self._raise_warning(self._k - 1, 1)
-        else:
-            if self._rotates and self._windy:
-                self._set_wind_body()  # the attitude moved since the last call
+        else:  # no wind, or a frame that does not rotate: the actuators' ctrl stays valid
             mujoco.mj_step(m, d, n)
             self._k += n
             if self._warn.any():
