@@ -5,7 +5,9 @@
 A scheduler, not a second implementation: it steps the same cores the processes run
 (rig/cores: `SimCore`, `FcCore`, `CompanionCore`) in sim-time order, and writes every message
 they return to the MCAP, stamped as the bus would stamp it (seq per topic; `sent_ns` is sim
-time). One physics step at a time:
+time). From event to event: the physics runs in one C call (`SimCore.step(n=...)`) up to the
+next physics step where anything happens (a state or clock sample, the companion's tick, the
+monitor's sample), the same bits as stepping one physics step at a time:
 - when the sim emits a state, the fc core steps on it, with the setpoints that have reached
   it by then, and its motor command goes into the next physics step;
 - the companion core ticks on its own deadlines (a `Ticker` on virtual time: overruns and
@@ -107,6 +109,11 @@ class _CpuWindow:
         return 100.0 * used / MONITOR_WINDOW_NS
 
 
+def _steps_until(when_ns: int, t_ns: int, dt_ns: int) -> int:
+    """Physics steps from `t_ns` to the first step at or after `when_ns` (at least 1)."""
+    return max(1, -((t_ns - when_ns) // dt_ns))
+
+
 def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None, *,
                  metadata: dict[str, Any] | None = None, compute_delay: bool = True,
                  progress: Any = None) -> LockstepResult:
@@ -124,6 +131,7 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
     companion = CompanionCore(prof, model_file, compute)
     ticker = Ticker(prof.nodes.companion.ts_s, t0_ns=0)
     monitor_every_ns = round(1e9 / prof.nodes.monitor.rate_hz)
+    dt_ns = round(1e9 / prof.nodes.sim.physics_hz)
     cpu = _CpuWindow()
     wall0 = time.monotonic()
     with McapRecorder(run_dir / "run.mcap", metadata=metadata or {}) as rec:
@@ -202,6 +210,13 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
                     progress(t_ns / 1e9)
             if s.done:
                 break
-            s = sim.step(actuators)
+            n = sim.steps_to_output()
+            if mav is not None and not seen_odom:
+                n = 1  # the companion polls its link on every physics step until odometry comes
+            elif seen_odom:
+                n = min(n, _steps_until(next_tick_ns, t_ns, dt_ns))
+            if compute.modelled:
+                n = min(n, _steps_until(next_monitor_ns, t_ns, dt_ns))
+            s = sim.step(actuators, n=n)
         companion.close()
     return LockstepResult(run_dir / "run.mcap", wall_s=time.monotonic() - wall0, sim_s=sim.t_ns / 1e9)

@@ -12,6 +12,7 @@ real-time run, and the layering that keeps it so.
 from __future__ import annotations
 
 import ast
+import math
 import subprocess
 import sys
 import time
@@ -23,6 +24,7 @@ import pytest
 
 from rig.bus import Bus, free_port, open_router
 from rig.cores.fc import FcCore, FcInputs
+from rig.cores.sim import SimCore
 from rig.fly import fly
 from rig.messages import (AccSetpoint, ActuatorMotors, PayloadState, SimState, TrajectorySetpoint,
                           VehicleOdometry)
@@ -137,6 +139,51 @@ def test_lockstep_is_bit_identical(name: str, tmp_path: Path) -> None:
     prof = load_profile(PROFILES / f"{name}.yaml", ["duration_s=6", "scenario.step_time_s=2.0"])
     hashes = [payload_hash(fly(prof, tmp_path / f"r{i}", "lockstep", analyze=False).mcap) for i in (1, 2)]
     assert hashes[0] == hashes[1] and hashes[0][1] > 5000, hashes
+
+
+@pytest.mark.parametrize("sets", [["duration_s=4"], ["duration_s=3", "link.mode=mavlink",
+                                  "wind.mean_ned_mps=[2.0,1.0,0.0]", "wind.gust_std_mps=0.3"]])
+def test_lockstep_event_to_event_is_step_by_step(sets: list[str], tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """The scheduler's physics in one C call per event: the same bytes as one physics step
+    per iteration (over MAVLink the companion polls its link every step until odometry comes;
+    a wind on a rotating frame makes the plant loop)."""
+    prof = load_profile(PROFILES / "step_mpc.yaml", sets)
+    fast = payload_hash(fly(prof, tmp_path / "fast", "lockstep", analyze=False).mcap)
+    monkeypatch.setattr(SimCore, "steps_to_output", lambda self: 1)
+    slow = payload_hash(fly(prof, tmp_path / "slow", "lockstep", analyze=False).mcap)
+    assert fast == slow and fast[1] > 2000, (fast, slow)
+
+
+def test_sim_core_steps_to_its_next_output_as_single_steps() -> None:
+    """`SimCore.step(n=steps_to_output())` is n single steps, bit for bit, ESC cut included:
+    commands for 1 s, then silence (AM32 cuts after 0.5 s), then zero throttle (it re-arms)."""
+    prof = load_profile(PROFILES / "step_pid.yaml", ["duration_s=2.5"])
+    batched, single = SimCore(prof), SimCore(prof)
+    outs: dict[str, list] = {"batched": [], "single": []}
+    events: dict[str, list] = {"batched": [], "single": []}
+    for name, core in (("batched", batched), ("single", single)):
+        out, states = core.start(), 0
+        while not out.done:
+            acts = []
+            if out.state is not None:
+                states += 1
+                t = core.t_ns / 1e9
+                u = [0.0] * 4 if t > 1.8 else [core.plant.hover_cmd + 0.01 * math.sin(states)] * 4
+                if t < 1.0 or t > 1.8:
+                    acts = [ActuatorMotors(stamp_ns=core.t_ns, control=u, state_seq=states - 1)]
+            n = core.steps_to_output() if name == "batched" else 1
+            out = core.step(acts, n=n)
+            events[name] += [(e.stamp_ns, e.kind, e.detail) for e in out.events]
+            if out.state is not None or out.clock is not None:
+                outs[name].append((core.t_ns, msgspec.to_builtins(out.state), msgspec.to_builtins(out.payload),
+                                   msgspec.to_builtins(out.clock)))
+    assert batched.k == single.k == 2500 and len(outs["single"]) == 625
+    assert [e[1] for e in events["single"]] == ["esc_cut", "esc_armed"], events
+    assert events["batched"] == events["single"]  # stamped at their physics step
+    assert outs["batched"] == outs["single"]
+    with pytest.raises(ValueError, match="passes an output"):
+        SimCore(prof).step(n=5)  # a state is due after 4 steps (1 kHz physics, 250 Hz states)
 
 
 # -- the import graph ------------------------------------------------------------------------

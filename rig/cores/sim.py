@@ -3,6 +3,7 @@
     core = SimCore(profile)
     out = core.start()                  # the state at t = 0
     out = core.step(actuator_messages)  # one physics step (1/physics_hz)
+    out = core.step(msgs, n=core.steps_to_output())   # up to the next publish: one C call
     out.state, out.payload              # when a publish is due (publish_hz), else None
     out.clock                           # 10 Hz `sim/clock` (its wall fields are the driver's)
     out.done                            # duration_s reached
@@ -122,14 +123,31 @@ class SimCore:
         """The state (and clock) at t = 0, before the first physics step."""
         return self._observe(clock=True)
 
-    def step(self, actuators: Iterable[ActuatorMotors] = (), late_s: float = 0.0) -> SimOutputs:
+    def steps_to_output(self) -> int:
+        """Physics steps until the next one that publishes a state or a clock, or the last."""
+        k = self._k
+        return min(self._publish_every - k % self._publish_every,
+                   self._clock_every - k % self._clock_every, max(1, self.n_steps - k))
+
+    def step(self, actuators: Iterable[ActuatorMotors] = (), late_s: float = 0.0, n: int = 1
+             ) -> SimOutputs:
         """Apply the newest acceptable command (oldest first: the last one wins), one physics
-        step; `late_s`: how late the driver ran this step (its own catch-up; rig/physics/esc.py)."""
+        step; `late_s`: how late the driver ran this step (its own catch-up; rig/physics/esc.py).
+
+        `n` > 1: n steps holding the commands, the same bits as one call and n - 1 calls with
+        no actuators; at most `steps_to_output()`, since only the last step's outputs return."""
+        if not 1 <= n <= self.steps_to_output():
+            raise ValueError(f"sim core: n = {n} steps passes an output (at most {self.steps_to_output()})")
         for msg in actuators:
             if self.gate.check(msg, self._states - 1):
                 self._cmd[:] = msg.control
-        self.plant.step(self.esc.update(self._cmd, self.gate.last_state_seq, late_s))
-        self._k += 1
+        token = self.gate.last_state_seq
+        u = self.esc.update(self._cmd, token, late_s)
+        held = self.esc.hold(n - 1, late_s)  # the ESC's steps with nothing to change: one C call
+        self.plant.step(u, 1 + held)
+        for _ in range(n - 1 - held):
+            self.plant.step(self.esc.update(self._cmd, token, late_s))
+        self._k += n
         k = self._k
         if k % self._publish_every == 0:
             out = self._observe(clock=k % self._clock_every == 0)

@@ -55,6 +55,19 @@ class Esc:
         """Time counted since the last new command, s."""
         return self._silent * self.step_s
 
+    def hold(self, n: int, late_s: float = 0.0) -> int:
+        """Take up to `n` further steps with no new command at once, while `update` would
+        return the same command and raise no event; return how many it took (0..n). The
+        caller applies the command it got last for those steps: the same as n `update` calls
+        with an unchanged token, without the Python per step (rig/lockstep.py)."""
+        if not self.armed:
+            return 0  # counting zero-throttle frames towards re-arming: step by step
+        if late_s > LATE_S:
+            return n  # a late step does not count
+        k = max(0, min(n, self._limit - self._silent))  # the cut comes at silent > limit
+        self._silent += k
+        return k
+
     def update(self, cmd: np.ndarray, token: Any, late_s: float = 0.0) -> np.ndarray:
         """The command the motors get this step. `token` changes when a new command arrived."""
         fresh = token != self._token
