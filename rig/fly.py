@@ -28,7 +28,7 @@ from rig.launch import LaunchOptions, LaunchResult, launch
 from rig.lockstep import run_lockstep
 from rig.models import ensure_model, stage_model
 from rig.profile import Profile, to_dict
-from rig.record import load_recording
+from rig.record import Recording, load_recording
 from rig.summary import summarize, write_plots
 from rig.sysinfo import git_commit, host_facts
 
@@ -88,10 +88,12 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(profile), sort_keys=False))
     model = stage_model(src, run_dir)
+    written = None
     if mode == "lockstep":
         ls = run_lockstep(profile, run_dir, model, metadata=recording_metadata(profile, "lockstep", mode),
-                          compute_delay=compute_delay)
+                          compute_delay=compute_delay, keep=analyze)
         res = RunResult(run_dir, mode, 0, "finished (lockstep)", wall_s=ls.wall_s, sim_time_s=ls.sim_s)
+        written = ls.recording  # the summary's input: what lockstep wrote, not read back
     else:
         ns = ns or run_dir.name.rsplit("_", 1)[-1]
         lr: LaunchResult = launch(profile, run_dir, ns, opts)
@@ -100,14 +102,16 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
                         failed_at_s=lr.failed_at_s, log_tail=lr.log_tail, restarts=lr.restarts,
                         failures=lr.failures, stopped_by_user=lr.stopped_by_user)
     if analyze and (mode == "lockstep" or "recorder" in opts.nodes):
-        res.summary = _summarize(res, profile, plots)
+        res.summary = _summarize(res, profile, plots, written)
     return res
 
 
-def _summarize(res: RunResult, profile: Profile, plots: bool) -> dict[str, Any]:
-    rec = None
+def _summarize(res: RunResult, profile: Profile, plots: bool, written: Recording | None = None
+               ) -> dict[str, Any]:
+    rec = written
     try:
-        rec = load_recording(res.run_dir)  # read once, for the summary and the plots
+        if rec is None:
+            rec = load_recording(res.run_dir)  # read once, for the summary and the plots
         s = summarize(rec, profile)
     except RigError as exc:
         s = {"verdict": "unstable", "verdict_reasons": [f"no analysis: {exc}"],

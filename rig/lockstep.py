@@ -52,7 +52,7 @@ from rig.messages import (
     encode,
 )
 from rig.profile import Profile, to_dict
-from rig.record import McapRecorder
+from rig.record import McapRecorder, Recording
 from rig.viz.recording import scene_for
 from rig.viz.scene import SceneBuilder
 
@@ -84,6 +84,7 @@ class LockstepResult:
     mcap: Path
     wall_s: float  # how long the flight took here
     sim_s: float
+    recording: Recording | None = None  # what was written, decoded (the summary's input)
 
     @property
     def speed(self) -> float:
@@ -116,11 +117,12 @@ def _steps_until(when_ns: int, t_ns: int, dt_ns: int) -> int:
 
 def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None, *,
                  metadata: dict[str, Any] | None = None, compute_delay: bool = True,
-                 progress: Any = None) -> LockstepResult:
+                 progress: Any = None, keep: bool = False) -> LockstepResult:
     """Fly `profile` in lockstep into `run_dir/run.mcap`.
 
     `model_file`: the MPC's model (rig/models.py stages it). `compute_delay=False` delivers
-    setpoints at once (the compute model still gives the times in companion/stats)."""
+    setpoints at once (the compute model still gives the times in companion/stats). `keep`:
+    the result carries the recording decoded from what was written (no reading it back)."""
     prof = profile
     run_dir.mkdir(parents=True, exist_ok=True)
     sim = SimCore(prof)
@@ -134,7 +136,7 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
     dt_ns = round(1e9 / prof.nodes.sim.physics_hz)
     cpu = _CpuWindow()
     wall0 = time.monotonic()
-    with McapRecorder(run_dir / "run.mcap", metadata=metadata or {}) as rec:
+    with McapRecorder(run_dir / "run.mcap", metadata=metadata or {}, keep=keep) as rec:
         if model_file is not None:
             rec.attach("model.npz", model_file.read_bytes())
         rec.attach_profile(yaml.safe_dump(to_dict(prof), sort_keys=False))
@@ -219,4 +221,6 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
                 n = min(n, _steps_until(next_monitor_ns, t_ns, dt_ns))
             s = sim.step(actuators, n=n)
         companion.close()
-    return LockstepResult(run_dir / "run.mcap", wall_s=time.monotonic() - wall0, sim_s=sim.t_ns / 1e9)
+    wall_s = time.monotonic() - wall0
+    return LockstepResult(run_dir / "run.mcap", wall_s=wall_s, sim_s=sim.t_ns / 1e9,
+                          recording=rec.recording() if keep else None)

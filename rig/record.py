@@ -5,6 +5,7 @@ Writing::
     with McapRecorder(run_dir / "run.mcap", metadata={...}) as rec:
         rec.write("sim/state", payload_bytes, log_time_ns=recv_ns, publish_time_ns=sent_ns)
     # run.mcap.part while recording, renamed to run.mcap by finish()/__exit__
+    rec.recording()   # with keep=True: what was written, decoded (= load_recording, unread)
 
 Chunks are zstd-compressed and flushed at least every `flush_s` seconds, so a recorder killed
 with SIGKILL loses at most the last second: `recover()` (`rig recover`) rebuilds a valid,
@@ -56,7 +57,9 @@ class McapRecorder:
         metadata: dict[str, dict[str, str]] | None = None,
         chunk_size: int = 1 << 20,
         flush_s: float = 1.0,
+        keep: bool = False,
     ) -> None:
+        """`keep`: also hold every written payload of the rig's own types for `recording()`."""
         self.path = Path(path)
         self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
         self._file: BinaryIO = open(self.part_path, "wb")
@@ -71,6 +74,10 @@ class McapRecorder:
         self._seq: dict[str, int] = {}
         self.count = 0
         self.finished = False
+        self._metadata = {name: {k: str(v) for k, v in values.items()} for name, values in (metadata or {}).items()}
+        self._attachments: dict[str, bytes] = {}
+        # topic -> ([payload], [log time]) of what was written, for recording(); None: not kept
+        self._kept: dict[str, tuple[list[bytes], list[int]]] | None = {} if keep else None
 
     def __enter__(self) -> McapRecorder:
         return self
@@ -116,7 +123,47 @@ class McapRecorder:
         self._writer.add_message(cid, log_time=log_time_ns, data=data,
                                  publish_time=publish_time_ns, sequence=seq)
         self.count += 1
+        if self._kept is not None:
+            kept = self._kept.get(topic)
+            if kept is None:
+                kept = self._kept[topic] = ([], [])
+            kept[0].append(data)
+            kept[1].append(log_time_ns)
         self.maybe_flush()
+
+    def recording(self) -> Recording:
+        """What was written (keep=True), decoded as `load_recording` decodes the file: the rig's
+        own topics in write order (= log-time order per topic when each topic's log times
+        rise, as in lockstep), metadata and attachments. Saves reading the file back."""
+        if self._kept is None:
+            raise ValueError("McapRecorder: recording() needs keep=True")
+        rec = Recording(path=self.path, metadata={k: dict(v) for k, v in self._metadata.items()},
+                        attachments=dict(self._attachments))
+        for topic, (payloads, times) in self._kept.items():
+            if topic.startswith("_quarantine/"):  # what the recorder set aside as bad input
+                rec.quarantined[topic] = len(payloads)
+                continue
+            msg_type = type_for_topic(topic)
+            if msg_type is None:
+                continue
+            dec = decoder_for(msg_type)
+            try:
+                msgs, kept_times = [dec.decode(d) for d in payloads], times
+            except Exception:  # noqa: BLE001 - a bad message is counted, as load_recording does
+                msgs, kept_times = [], []
+                for d, t in zip(payloads, times):
+                    try:
+                        msgs.append(dec.decode(d))
+                        kept_times.append(t)
+                    except Exception:  # noqa: BLE001
+                        rec.undecodable[topic] = rec.undecodable.get(topic, 0) + 1
+            t = np.asarray(kept_times, dtype=np.int64)
+            if t.size > 1 and np.any(t[1:] < t[:-1]):  # log-time order, as the file is read
+                order = np.argsort(t, kind="stable")
+                msgs, t = [msgs[i] for i in order], t[order]
+            rec.topics[topic] = msgs
+            rec.log_times[topic] = t
+        return rec
 
     def maybe_flush(self) -> None:
         """Close the open chunk if the last flush was `flush_s` ago (call it when idle too)."""
@@ -127,6 +174,7 @@ class McapRecorder:
 
     def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
         now = time.time_ns()
+        self._attachments[name] = bytes(data)
         self._writer.add_attachment(create_time=now, log_time=now, name=name,
                                     media_type=media_type, data=data)
 

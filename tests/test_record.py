@@ -143,6 +143,25 @@ def test_read_back_ours_and_mcap_reader(tmp_path: Path) -> None:
     assert all(v == list(range(len(v))) for v in seqs.values())
 
 
+def test_kept_recording_is_what_load_recording_reads(tmp_path: Path) -> None:
+    """keep=True: `recording()` decodes what was written, as reading the file back would
+    (lockstep's summary input): topics, log times, metadata, attachments, bad payloads."""
+    path = tmp_path / "run.mcap"
+    msgs = _messages(200) + [("fc/actuators", b"{not json", 2_000_000_000),
+                             ("_quarantine/fc/setpoint", b"{}", 2_000_000_001)]
+    with _write(path, msgs, keep=True) as rec:
+        rec.attach("model.npz", b"\x00model")
+    kept, read = rec.recording(), load_recording(path)
+    assert kept.topics == read.topics and set(kept.topics) == {"sim/state", "fc/actuators", "monitor/fc"}
+    assert kept.log_times.keys() == read.log_times.keys()
+    assert all((kept.log_times[t] == read.log_times[t]).all() for t in kept.log_times)
+    assert kept.metadata == read.metadata and kept.attachments == read.attachments
+    assert kept.undecodable == read.undecodable == {"fc/actuators": 1}
+    assert kept.quarantined == read.quarantined == {"_quarantine/fc/setpoint": 1}
+    with pytest.raises(ValueError, match="keep=True"):
+        McapRecorder(tmp_path / "other.mcap").recording()
+
+
 def test_zstd_chunks(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     _write(path, _messages(100), chunk_size=2048).finish()
