@@ -37,7 +37,7 @@ SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "s
 """rig/results.py's sections (checked there too), named here so `--help` needs no import."""
 
 COMMANDS = {
-    "up": "flight", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
+    "up": "up", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
     "results": "flight",
     "analyze": "analysis", "identify": "analysis", "estimate-length": "analysis",
     "compare": "analysis", "calibrate": "analysis", "hash": "analysis", "recover": "analysis",

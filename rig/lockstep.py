@@ -34,7 +34,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -43,7 +43,6 @@ from rig.control.compute import ComputeModel
 from rig.cores.companion import CompanionCore
 from rig.cores.fc import FcCore, FcInputs, event_msg
 from rig.cores.sim import SimCore
-from rig.mavlink.virtual import LockstepMavlink
 from rig.messages import (
     Message,
     ProcessStats,
@@ -55,6 +54,9 @@ from rig.profile import Profile, to_dict
 from rig.record import McapRecorder, Recording
 from rig.viz.recording import scene_for
 from rig.viz.scene import SceneBuilder
+
+if TYPE_CHECKING:
+    from rig.mavlink.virtual import LockstepMavlink
 
 MONITOR_WINDOW_NS = 200_000_000
 """%CPU window, as nodes/monitor.py measures it (0.2 s)."""
@@ -128,7 +130,11 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
     sim = SimCore(prof)
     mavlink_mode = prof.link.mode == "mavlink"
     fc = FcCore(prof, auto_offboard=not mavlink_mode)  # over MAVLink: DO_SET_MODE, as on PX4
-    mav = LockstepMavlink(prof, fc.fc) if mavlink_mode else None
+    mav: LockstepMavlink | None = None
+    if mavlink_mode:
+        from rig.mavlink.virtual import LockstepMavlink  # noqa: PLC0415 - pymavlink only over MAVLink
+
+        mav = LockstepMavlink(prof, fc.fc)
     compute = ComputeModel.from_profile(prof, lockstep=True)
     companion = CompanionCore(prof, model_file, compute)
     ticker = Ticker(prof.nodes.companion.ts_s, t0_ns=0)

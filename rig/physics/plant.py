@@ -37,9 +37,13 @@ stays vertical) and `fixed_frame=True` (frame welded at `initial_pos_ned`: a fix
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
-import mujoco
+# The rig never renders through MuJoCo's OpenGL: without this, `import mujoco` loads GLFW
+# (~0.1 s of every start-up). A MUJOCO_GL the user set is kept.
+os.environ.setdefault("MUJOCO_GL", "disable")
+import mujoco  # noqa: E402 - after MUJOCO_GL
 import numpy as np
 
 from rig.errors import PhysicsError
