@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import resource
 import subprocess
 import sys
 import tempfile
@@ -285,6 +286,12 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
     return result
 
 
+def _children_cpu_s() -> float:
+    """User + system CPU of the finished child processes so far."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "step_mpc") -> dict[str, Any]:
     """Lockstep speed: a 20 s step_mpc flight with recording, beside its limit measured in the
     same run (the plant alone: the same MuJoCo model stepped with no controller, no messages
@@ -293,32 +300,40 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
     tmp = Path(tempfile.mkdtemp(prefix="rig-bench-lockstep-"))
     fly(prof, tmp / "warm", "lockstep", analyze=False)  # builds the model once, warms caches
     plant_s, flight_s, up_s = [], [], []
+    cpu: dict[str, list[float]] = {"plant": [], "flight": [], "up": []}  # CPU s: a shared machine's wall is not
     n = round(prof.duration_s * prof.nodes.sim.physics_hz)
     for i in range(repeats):
         plant = build_plant(prof)
         cmd = np.full(4, plant.hover_cmd)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             plant.step(cmd)
         plant_s.append(time.perf_counter() - t0)
+        cpu["plant"].append(time.process_time() - c0)
+        c0 = time.process_time()
         flight_s.append(fly(prof, tmp / f"f{i}", "lockstep", analyze=False).wall_s)
-        t0 = time.perf_counter()
+        cpu["flight"].append(time.process_time() - c0)  # with its start-up (model load, MPC set-up)
+        t0, c0 = time.perf_counter(), _children_cpu_s()
         subprocess.run([sys.executable, "-m", "rig.cli", "up", str(REPO_ROOT / "profiles" / f"{profile}.yaml"),
                         "--lockstep", "--quiet", "--out", str(tmp / "up")], check=True,
                        capture_output=True, cwd=REPO_ROOT)
         up_s.append(time.perf_counter() - t0)
+        cpu["up"].append(_children_cpu_s() - c0)
     med = {k: float(np.median(v)) for k, v in (("plant", plant_s), ("flight", flight_s), ("up", up_s))}
+    mcpu = {k: float(np.median(v)) for k, v in cpu.items()}
     sim_s = prof.duration_s
     result = {"profile": profile, "sim_s": sim_s, "repeats": repeats,
               "plant_alone_wall_s": plant_s, "flight_wall_s": flight_s, "rig_up_wall_s": up_s,
               "plant_alone_x_realtime": sim_s / med["plant"], "flight_x_realtime": sim_s / med["flight"],
-              "flight_over_plant": med["flight"] / med["plant"], "rig_up_median_s": med["up"]}
+              "flight_over_plant": med["flight"] / med["plant"], "rig_up_median_s": med["up"],
+              "cpu_s": cpu, "cpu_median_s": mcpu}
     _print(result, [
         (f"{profile}, {sim_s:g} s of sim time, median of {repeats}", ""),
-        ("plant alone (MuJoCo model, hover command)", f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time"),
+        ("plant alone (MuJoCo model, hover command)", f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time "
+         f"(CPU {mcpu['plant']:.3f} s)"),
         ("lockstep flight (cores + compute model + MCAP)", f"{med['flight']:.3f} s = {result['flight_x_realtime']:.0f}x real time "
-         f"({result['flight_over_plant']:.1f}x the plant alone)"),
-        ("rig up --lockstep end to end (start, fly, summary)", f"{med['up']:.2f} s"),
+         f"({result['flight_over_plant']:.1f}x the plant alone; CPU {mcpu['flight']:.3f} s with its set-up)"),
+        ("rig up --lockstep end to end (start, fly, summary)", f"{med['up']:.2f} s (CPU {mcpu['up']:.2f} s)"),
     ])
     _write(out, "bench_lockstep.json", result)
     return result
