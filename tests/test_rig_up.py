@@ -319,8 +319,9 @@ def test_loopback_only(tmp_path: Path, proc_reaper) -> None:
     assert all(checked[n] > 0 for n in NODES), f"a node had no inet socket at all: {checked}"
     assert checked["rig up (router)"] > 0
     assert bad == [], "non-loopback sockets:\n" + "\n".join(bad)
+    os.kill(run.tree.root.pid, signal.SIGINT)  # seen enough: a clean stop, not the rest of 10 s
     code = run.wait(RUN_TIMEOUT_S)
-    assert code in (0, 1), run.stderr
+    assert code == 130, run.stderr
     _assert_no_survivors(run)
 
 
@@ -343,23 +344,4 @@ def test_ctrl_c(tmp_path: Path, proc_reaper) -> None:
     _assert_no_survivors(run)
 
 
-# -- a node killed ---------------------------------------------------------------------------
-def test_sigkill_fc(tmp_path: Path, proc_reaper) -> None:
-    run = start(proc_reaper, tmp_path, 40)
-    _wait_running(run)
-    procs = run.node_procs()
-    assert "fc" in procs, run.tree.cmdlines
-    fc = procs["fc"]
-    assert "nodes.fc" in " ".join(fc.cmdline())
-    fc.send_signal(signal.SIGKILL)
-    code = run.wait(20.0, "rig up to exit after its fc was SIGKILLed")
-    assert code == 3, (code, run.stderr)
-    err = run.stderr
-    assert "Traceback" not in err, err
-    assert "fc" in err and "killed by signal 9" in err, err
-    assert "last lines of" in err and "fc.log" in err, err
-    assert "fc started" in err, f"the log tail should be printed:\n{err}"
-    d = run.run_dir()
-    assert (d / "run.mcap").is_file() and not (d / "run.mcap.part").exists()
-    _mcap_readable(d / "run.mcap")
-    _assert_no_survivors(run)
+# A node killed: tests/test_faults.py (every node, SIGKILL: detection, exit 3, the log tail).
