@@ -42,7 +42,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from scipy.linalg import expm  # noqa: E402
 
-from rig.control.mpc import MpcConfig, MpcController  # noqa: E402
+from rig.control.mpc import MpcController  # noqa: E402
+from rig.control.mpc_config import MpcConfig  # noqa: E402
 
 G = 9.81
 TS = 0.03

@@ -18,7 +18,8 @@ import pytest
 from scipy.linalg import expm
 
 from rig.control.emulation import FIXED_WORK_ITERS, Emulation
-from rig.control.mpc import MpcConfig, MpcConfigError, MpcController, horizon_steps
+from rig.control.mpc import MpcController
+from rig.control.mpc_config import MpcConfig, MpcConfigError, horizon_steps
 from rig.errors import RigError
 
 G = 9.81

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rig.control.mpc import MpcConfig, MpcConfigError, MpcController
+from rig.control.mpc import MpcController
+from rig.control.mpc_config import MpcConfig, MpcConfigError
 from rig.control.observer import DelayKalman, ObserverError
 from tests.test_mpc import Plant, fit_delay_model
 

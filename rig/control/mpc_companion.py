@@ -16,7 +16,8 @@ from pathlib import Path
 from rig.control.companion import CompanionOutput
 from rig.control.compute import ComputeModel
 from rig.control.emulation import Emulation, apply_emulation, spin_cpu
-from rig.control.mpc import MpcConfig, MpcController
+from rig.control.mpc import MpcController
+from rig.control.mpc_config import MpcConfig
 from rig.control.px4 import FcParams
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile

@@ -19,7 +19,7 @@ Both minimise ``1/2 x' H x + q' x`` and set up once; a tick changes only vectors
   without a limit, solved once and only then given its limit.
 
 Status strings are the MPC's: ``solved``, ``solved_inaccurate``, ``time_limit``, ``max_iter``,
-``infeasible``, ... (OSQP's own strings are mapped in rig/control/mpc.py).
+``infeasible``, ... (OSQP's own strings are mapped by ``mpc_status``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-__all__ = ["DAQP_STATUS", "DaqpSolver", "OsqpSolver", "SolverRun", "SOLVERS"]
+__all__ = ["DAQP_STATUS", "OSQP_STATUS", "SOLVED", "DaqpSolver", "OsqpSolver", "SolverRun", "SOLVERS",
+           "mpc_status"]
 
 SOLVERS = ("daqp", "osqp")
 
@@ -49,6 +50,28 @@ DAQP_STATUS = {
     -7: "time_limit",
 }
 _DAQP_NO_LIMIT = 0.0  # DAQP: time_limit <= 0 means none
+
+
+OSQP_STATUS = {
+    "solved": "solved",
+    "solved inaccurate": "solved_inaccurate",
+    "run time limit reached": "time_limit",
+    "maximum iterations reached": "max_iter",
+    "primal infeasible": "infeasible",
+    "primal infeasible inaccurate": "infeasible",
+    "dual infeasible": "infeasible",
+    "dual infeasible inaccurate": "infeasible",
+    "problem non convex": "non_convex",
+    "interrupted": "interrupted",
+    "unsolved": "unsolved",
+}
+SOLVED = {"solved", "solved_inaccurate"}
+"""The statuses whose solution the MPC applies."""
+
+
+def mpc_status(osqp_status: str) -> str:
+    """A solver's status string as the MPC's (OSQP's "run time limit reached" -> "time_limit")."""
+    return OSQP_STATUS.get(osqp_status.strip().lower(), osqp_status.strip().lower().replace(" ", "_"))
 
 
 @dataclass
