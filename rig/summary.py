@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator_latency_s, trace_from_recording
-from rig.analysis.metrics import compute_metrics, resource_metrics, topic_metrics
+from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.verdict import verdict, verdict_matches
 from rig.mavlink.summary import link_summary
 from rig.profile import Profile

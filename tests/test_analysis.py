@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rig.analysis.metrics import (
-    compute_metrics,
-    growth_rate,
-    resource_metrics,
-    step_metrics,
-    swing_metrics,
-    topic_metrics,
-)
+from rig.analysis.metrics import growth_rate, step_metrics, swing_metrics
+from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.plots import plot_overlay, plot_run
 from rig.analysis.trace import Trace
 from rig.analysis.verdict import verdict

@@ -43,15 +43,14 @@ from typing import Literal
 import numpy as np
 
 from rig.analysis.metrics import (
-    ComputeMetrics,
     StepMetrics,
     SwingMetrics,
-    compute_metrics,
     find_extrema,
     growth_rate,
     step_metrics,
     swing_metrics,
 )
+from rig.analysis.runtime_metrics import ComputeMetrics, compute_metrics
 from rig.analysis.trace import Trace
 from rig.errors import RigError
 
