@@ -241,20 +241,19 @@ def prepare_point(prof: Any, say: Callable[[str], None]) -> None:
     ensure_model(prof, fly, say)
 
 
-def attempt_dir(out: Path, point: dict[str, Any], attempt: int) -> Path:
-    return out / (_dirname(point) + (f"_try{attempt}" if attempt > 1 else ""))
+def point_dir(out: Path, point: dict[str, Any]) -> Path:
+    """The point's folder under the sweep's out dir."""
+    return out / _dirname(point)
 
 
-def advance(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] | int:
-    """A point's row if its flights are done (read from its folders), else the attempt to fly."""
+def done_row(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] | None:
+    """A point's row if its flight is done (read from its folder), else None (to fly)."""
     want = cfg.expect.get(label(point))
-    run_dir = attempt_dir(out, point, 1)
+    run_dir = point_dir(out, point)
     if not (run_dir / "summary.json").is_file():
-        return 1
+        return None
     s = json.loads((run_dir / "summary.json").read_text())
-    verdicts = [s["verdict"]]
-    row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name,
-           "attempts": len(verdicts), "verdicts": " ".join(verdicts),
+    row = {"point": label(point), **point, **summary_row(s), "run_dir": run_dir.name, "attempts": 1,
            "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
     if want:
         row["expected"] = want
@@ -263,8 +262,7 @@ def advance(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] |
 
 
 def failed_row(cfg: SweepCfg, point: dict[str, Any], error: str) -> dict[str, Any]:
-    row = {"point": label(point), **point, "verdict": "failed", "attempts": 0, "verdicts": "",
-           "verdict_reasons": error}
+    row = {"point": label(point), **point, "verdict": "failed", "attempts": 0, "verdict_reasons": error}
     if cfg.expect.get(label(point)):
         row["expected"] = cfg.expect[label(point)]
         row["as_expected"] = False
@@ -305,8 +303,6 @@ def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Pat
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
     if any("expected" in r for r in rows):
         cols[2:2] = ["expected", "as_expected"]
-    if any(r["attempts"] > 1 for r in rows):
-        cols[2:2] = ["verdicts"]  # every attempt's verdict, first to last
     text = [f"# Sweep {cfg.name}", "",
             f"Base profile `{cfg.base.name}`, mode {cfg.mode}, overrides {cfg.set or 'none'}; "
             f"grid {json.dumps(cfg.grid)}"

@@ -55,7 +55,6 @@ thread's stack every 10 ms and its event loop ticks every 20 ms, which cost a lo
 @dataclass
 class Task:
     index: int
-    attempt: int
     dirname: str  # the point's folder name under the sweep's out dir
     profile: Any  # rig.profile.Profile, resolved on the client
     mode: str  # lockstep | realtime
@@ -88,7 +87,7 @@ def fly_task(task: Task, topic: str, fly: Callable[..., dict[str, Any]],
     """Fly one point here (a Dask worker, or this process) and return its folder as tar bytes.
     `prepare(profile, say)` runs first, one task of this machine at a time (it builds models)."""
     address = _worker_address()
-    start = {"index": task.index, "attempt": task.attempt, "worker": address,
+    start = {"index": task.index, "worker": address,
              "host": socket.gethostname(), "pid": os.getpid()}
     if address != LOCAL:
         from distributed import get_worker  # noqa: PLC0415 - only inside a Dask worker
@@ -146,13 +145,13 @@ class SerialExecutor:
     def outcomes(self) -> Iterator[Outcome]:
         while self.queue:
             task = self.queue.pop(0)
-            self.on_start({"index": task.index, "attempt": task.attempt, "worker": LOCAL}, [LOCAL])
+            self.on_start({"index": task.index, "worker": LOCAL}, [LOCAL])
             try:
                 yield Outcome(task, fly_task(task, "", self.fly, self.prepare))
             except Exception as exc:  # noqa: BLE001 - a point that cannot fly fails alone, as on Dask
                 yield Outcome(task, error=f"{type(exc).__name__}: {exc}", detail=traceback.format_exc())
 
-    def starts(self) -> dict[tuple[int, int], list[str]]:
+    def starts(self) -> dict[int, list[str]]:
         return {}
 
     def close(self) -> None:
@@ -173,7 +172,7 @@ class DaskExecutor:
         self.cluster = None
         self.notes: list[str] = []
         self.on_start: Callable[[dict[str, Any], list[str]], None] = lambda _e, _s: None
-        self._starts: dict[tuple[int, int], list[str]] = defaultdict(list)
+        self._starts: dict[int, list[str]] = defaultdict(list)  # point index -> its workers
         if scheduler:
             try:
                 self.client = Client(scheduler, timeout=15)
@@ -217,13 +216,13 @@ class DaskExecutor:
 
     def _event(self, event: Any) -> None:
         msg = event[1] if isinstance(event, tuple) else event
-        starts = self._starts[(msg["index"], msg["attempt"])]
+        starts = self._starts[msg["index"]]
         starts.append(msg["worker"])
         self.on_start(msg, list(starts))
 
     def submit(self, task: Task) -> None:
         fut = self.client.submit(fly_task, task, self.topic, self.fly, self.prepare, pure=False,
-                                 key=f"rig-point-{task.index}-try{task.attempt}-{uuid.uuid4().hex[:6]}",
+                                 key=f"rig-point-{task.index}-{uuid.uuid4().hex[:6]}",
                                  resources={"realtime": 1} if self.realtime else None)
         self.futures[fut] = task
         self.ac.add(fut)
@@ -242,11 +241,11 @@ class DaskExecutor:
                               detail="".join(traceback.format_exception(type(exc), exc, tb)))
             fut.release()
 
-    def starts(self) -> dict[tuple[int, int], list[str]]:
-        """Every start seen so far, from the scheduler's event log (the source of truth)."""
-        out: dict[tuple[int, int], list[str]] = defaultdict(list)
+    def starts(self) -> dict[int, list[str]]:
+        """Every start seen so far, per point, from the scheduler's event log (the source of truth)."""
+        out: dict[int, list[str]] = defaultdict(list)
         for _t, msg in self.client.get_events(self.topic):
-            out[(msg["index"], msg["attempt"])].append(msg["worker"])
+            out[msg["index"]].append(msg["worker"])
         return out
 
     def close(self) -> None:

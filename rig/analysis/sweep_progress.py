@@ -19,8 +19,8 @@ class SweepProgress:
     def __init__(self, total: int, *, live: bool, quiet: bool, say: Callable[[str], None]) -> None:
         self.total = total
         self.done = self.failed = self.reflown = 0
-        self.running: set[tuple[int, int]] = set()
-        self._ended: set[tuple[int, int]] = set()  # a start event may arrive after its result
+        self.running: set[int] = set()  # point indices
+        self._ended: set[int] = set()  # a start event may arrive after its result
         self.live = live and not quiet
         self.quiet = quiet
         self._say = say
@@ -70,25 +70,23 @@ class SweepProgress:
         per = (time.monotonic() - self.t0) / self.flown
         return f", ETA {per * left / 60:.1f} min" if left else ""
 
-    def started(self, index: int, attempt: int, text: str) -> None:
-        if (index, attempt) not in self._ended:
-            self.running.add((index, attempt))
+    def started(self, index: int, text: str) -> None:
+        if index not in self._ended:
+            self.running.add(index)
         self.log(text)
         self._update()
 
-    def finished(self, index: int, attempt: int, text: str, *, skipped: bool = False, failed: bool = False,
-                 point_done: bool = True) -> None:
-        self.running.discard((index, attempt))
-        self._ended.add((index, attempt))
-        if point_done:
-            self.done += 1
-            if not skipped:
-                self.flown += 1
+    def finished(self, index: int, text: str, *, skipped: bool = False, failed: bool = False) -> None:
+        self.running.discard(index)
+        self._ended.add(index)
+        self.done += 1
+        if not skipped:
+            self.flown += 1
         if failed:
             self.failed += 1
             self.say(text)
         else:
-            self.log(text + (self.eta() if point_done and not skipped else ""))
+            self.log(text + ("" if skipped else self.eta()))
         self._update()
 
     def reflight(self, text: str) -> None:

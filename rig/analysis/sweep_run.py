@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from rig.analysis.study_figures import make_figures
-from rig.analysis.sweep import (REPO_ROOT, SweepCfg, SweepResult, advance, attempt_dir, failed_row, fly_point,
-                                label, load_sweep, point_profile, points, prepare_point, write_csv,
+from rig.analysis.sweep import (REPO_ROOT, SweepCfg, SweepResult, done_row, failed_row, fly_point, label,
+                                load_sweep, point_dir, point_profile, points, prepare_point, write_csv,
                                 write_sweep_report)
 from rig.analysis.sweep_exec import LOCAL, Task, make_executor, unpack
 from rig.analysis.sweep_progress import SweepProgress
@@ -52,7 +52,7 @@ def fly_points(cfg: SweepCfg, out: Path, *, workers: int | None, scheduler: str 
     pts = points(cfg)
     n = len(pts)
     rows: dict[int, dict[str, Any]] = {}
-    flown: list[tuple[int, int]] = []
+    flown: list[int] = []
     failed: dict[str, str] = {}
     skipped = 0
     progress = SweepProgress(n, live=live, quiet=quiet, say=say)
@@ -60,16 +60,15 @@ def fly_points(cfg: SweepCfg, out: Path, *, workers: int | None, scheduler: str 
                              realtime=cfg.mode == "realtime")
 
     def on_start(msg: dict[str, Any], starts: list[str]) -> None:
-        i, a = msg["index"], msg["attempt"]
+        i = msg["index"]
         where = "" if msg["worker"] == LOCAL else f" on {msg['worker']}"
-        progress.started(i, a, f"{i + 1}/{n} {label(pts[i])}: running{where}")
+        progress.started(i, f"{i + 1}/{n} {label(pts[i])}: running{where}")
         if len(starts) > 1:
             progress.reflight(f"{label(pts[i])}: its worker {starts[-2]} was lost mid-point; "
                               f"flying it again on {starts[-1]}")
 
-    def submit(i: int, attempt: int) -> None:
-        executor.submit(Task(i, attempt, attempt_dir(out, pts[i], attempt).name, point_profile(cfg, pts[i]),
-                             cfg.mode))
+    def submit(i: int) -> None:
+        executor.submit(Task(i, point_dir(out, pts[i]).name, point_profile(cfg, pts[i]), cfg.mode))
 
     def publish() -> None:
         write_csv(out / "results.csv", [rows[i] for i in sorted(rows)])
@@ -81,39 +80,39 @@ def fly_points(cfg: SweepCfg, out: Path, *, workers: int | None, scheduler: str 
     try:
         with progress:
             for i, point in enumerate(pts):
-                step = advance(cfg, out, point)
-                if isinstance(step, dict):
-                    rows[i] = step
+                row = done_row(cfg, out, point)
+                if row is not None:
+                    rows[i] = row
                     skipped += 1
-                    progress.finished(i, 1, f"{i + 1}/{n} {label(point)}: done before, skipped", skipped=True)
+                    progress.finished(i, f"{i + 1}/{n} {label(point)}: done before, skipped", skipped=True)
                 else:
-                    submit(i, step)
+                    submit(i)
             publish()
             for oc in executor.outcomes():
-                i, a = oc.task.index, oc.task.attempt
+                i = oc.task.index
                 point = pts[i]
-                failure = out / (attempt_dir(out, point, a).name + ".failed.txt")
+                run_dir = point_dir(out, point)
+                failure = out / (run_dir.name + ".failed.txt")
                 if oc.error:
                     failure.write_text(oc.detail or oc.error)
                     failed[label(point)] = oc.error
                     rows[i] = failed_row(cfg, point, oc.error)
-                    progress.finished(i, a, f"{label(point)}: FAILED: {oc.error} (traceback: {failure.name})", failed=True)
+                    progress.finished(i, f"{label(point)}: FAILED: {oc.error} (traceback: {failure.name})", failed=True)
                     publish()
                     continue
                 res = oc.result or {}
                 failure.unlink(missing_ok=True)  # flown now: the failure of an earlier run is gone
-                run_dir = attempt_dir(out, point, a)
-                unpack(res, run_dir, {k: res[k] for k in ("index", "attempt", "worker", "host", "pid", "wall_s")}
+                unpack(res, run_dir, {k: res[k] for k in ("index", "worker", "host", "pid", "wall_s")}
                        | {"starts": [res["worker"]]})
-                flown.append((i, a))
+                flown.append(i)
                 for line in res.get("log", []):
                     progress.log(f"    {label(point)}: {line}")
                 s = res["summary"]
-                step = advance(cfg, out, point)
+                row = done_row(cfg, out, point)
                 where = "" if res["worker"] == LOCAL else f" ({res['worker']}, {res['wall_s']:.1f} s)"
-                assert isinstance(step, dict)  # flown once: its summary is there now
-                rows[i] = step
-                progress.finished(i, a, f"    {label(point)} -> {s['verdict']}{where}")
+                assert row is not None  # flown: its summary is there now
+                rows[i] = row
+                progress.finished(i, f"    {label(point)} -> {s['verdict']}{where}")
                 publish()
             _record_starts(executor.starts(), out, pts, flown)
     finally:
@@ -122,32 +121,29 @@ def fly_points(cfg: SweepCfg, out: Path, *, workers: int | None, scheduler: str 
     return [rows[i] for i in sorted(rows)], execution
 
 
-def _record_starts(starts: dict[tuple[int, int], list[str]], out: Path, pts: list[dict[str, Any]],
-                   flown: list[tuple[int, int]]) -> None:
+def _record_starts(starts: dict[int, list[str]], out: Path, pts: list[dict[str, Any]], flown: list[int]) -> None:
     """Every worker each flight started on, from the scheduler's event log, into execution.json."""
-    for i, a in flown:
-        if not starts.get((i, a)):
+    for i in flown:
+        if not starts.get(i):
             continue
-        path = attempt_dir(out, pts[i], a) / "execution.json"
+        path = point_dir(out, pts[i]) / "execution.json"
         rec = json.loads(path.read_text())
-        if rec["starts"] != starts[(i, a)]:
-            rec["starts"] = starts[(i, a)]
+        if rec["starts"] != starts[i]:
+            rec["starts"] = starts[i]
             path.write_text(json.dumps(rec, indent=2))
 
 
 def _execution(out: Path, pts: list[dict[str, Any]], rows: dict[int, dict[str, Any]], failed: dict[str, str],
                engine: str, flown: int, skipped: int) -> dict[str, Any]:
-    """execution.csv (one row per point, its last flight) and what the report says about it."""
+    """execution.csv (one row per point, its flight) and what the report says about it."""
     table, reflown = [], {}
     for i in sorted(rows):
-        attempts = max(1, int(rows[i].get("attempts") or 1))
-        for a in range(1, attempts + 1):
-            path = attempt_dir(out, pts[i], a) / "execution.json"
-            rec = json.loads(path.read_text()) if path.is_file() else {}
-            if len(rec.get("starts", [])) > 1:
-                reflown[label(pts[i]) + (f" (attempt {a})" if a > 1 else "")] = rec["starts"]
-        table.append({"index": i, "point": label(pts[i]), "attempt": rec.get("attempt", ""),
-                      "worker": rec.get("worker", ""), "host": rec.get("host", ""), "pid": rec.get("pid", ""),
+        path = point_dir(out, pts[i]) / "execution.json"
+        rec = json.loads(path.read_text()) if path.is_file() else {}
+        if len(rec.get("starts", [])) > 1:
+            reflown[label(pts[i])] = rec["starts"]
+        table.append({"index": i, "point": label(pts[i]), "worker": rec.get("worker", ""),
+                      "host": rec.get("host", ""), "pid": rec.get("pid", ""),
                       "wall_s": round(rec["wall_s"], 3) if "wall_s" in rec else "",
                       "starts": len(rec.get("starts", [])), "workers": " ".join(rec.get("starts", []))})
     write_csv(out / "execution.csv", table)

@@ -36,13 +36,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     failed = res.execution.get("failed") or {}
     if failed:
         print("failed: " + "; ".join(f"{p} ({e})" for p, e in failed.items()))
-    missed = [f"{r['point']} ({r['verdict']}, expected {r['expected']}"
-              + (f"; {r['attempts']} attempts: {r['verdicts']}" if r["attempts"] > 1 else "") + ")"
+    missed = [f"{r['point']} ({r['verdict']}, expected {r['expected']})"
               for r in res.rows if r.get("as_expected") is False]
-    again = [f"{r['point']} ({r['verdicts']})" for r in res.rows
-             if r["attempts"] > 1 and r.get("as_expected") is True]
-    if again:
-        print("as expected only on a later attempt: " + "; ".join(again))
     if missed:
         print("not as expected: " + "; ".join(missed))
     return 1 if missed or failed else 0
