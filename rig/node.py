@@ -38,7 +38,7 @@ from rig.profile import Profile, load_profile
 
 NODE_FAILED = 3
 HEARTBEAT_HZ = 5.0
-"""Heartbeats a second: the watchdog in rig/launch.py sees a stall within 1 / HEARTBEAT_HZ
+"""Heartbeats a second: the watchdog in rig/supervise.py sees a stall within 1 / HEARTBEAT_HZ
 of its limit."""
 
 
