@@ -189,7 +189,9 @@ def test_input_bound_holds_on_huge_reference_step() -> None:
     m, _ = fit_delay_model(6)
     m.u_mean = np.array([0.4])  # the bound is on the absolute input u + u_mean
     m.y_mean = np.array([0.2, 0.01])
-    c = MpcController(m, MpcConfig())
+    # no wall-clock limit: this is about the bound (a test at nice 19 beside a real-time one
+    # can be descheduled for longer than the default 15 ms)
+    c = MpcController(m, MpcConfig(solve_time_limit_frac=0.0))
     out = c.update(0, np.array([0.0, 0.0]), 100.0)
     assert out.status == "solved"
     assert out.u <= c.config.u_max
@@ -337,7 +339,7 @@ def test_fallback_applies_shifted_plan_and_counts(fitted: DelayModelT, solver: s
     assert o.u == pytest.approx(float(plan[6, 0]), abs=1e-12)
     assert c.stats.fallbacks == 6 and c.stats.deadline_misses >= 1
     # recovery once the solver may finish again
-    c.update_solver_settings(time_limit=0.015)
+    c.update_solver_settings(time_limit=1.0)  # generous: a descheduled test must not time out
     o = c.update(26, p.y(), 3.0)
     assert not o.used_fallback and o.status in ("solved", "solved_inaccurate")
 
