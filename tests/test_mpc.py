@@ -257,7 +257,7 @@ def test_closed_loop_damps_swing_and_is_offset_free(fitted: DelayModelT) -> None
     k5, k10 = int(round(5 / TS)), int(round(10 / TS))
     # baseline: proportional velocity loop (PX4 MPC_XY_VEL_P_ACC = 1.8), no swing feedback
     Yp, _ = run_closed_loop(lambda k, y, r: 1.8 * (r - y[0]), n)
-    c = MpcController(fitted, MpcConfig())
+    c = MpcController(fitted, MpcConfig(solve_time_limit_frac=0.0))
     Ym, Um = run_closed_loop(lambda k, y, r: c.update(k * 30_000_000, y, r).u, n)
     assert c.stats.fallbacks == 0
     assert np.all(np.abs(Um) <= c.config.u_max)
@@ -284,12 +284,12 @@ def test_offset_free_with_model_mean_mismatch() -> None:
     m, _ = fit_delay_model(6)
     m.u_mean = np.array([0.25])
     m.y_mean = np.array([0.1, 0.004])
-    c = MpcController(m, MpcConfig())
+    c = MpcController(m, MpcConfig(solve_time_limit_frac=0.0))
     n = int(round(30.0 / TS))
     Y, _ = run_closed_loop(lambda k, y, r: c.update(k * 30_000_000, y, r).u, n)
     assert np.max(np.abs(Y[-int(round(3 / TS)) :, 0] - 1.0)) < 0.02
     # without the disturbance estimate the same mismatch leaves an offset
-    c2 = MpcController(m, MpcConfig(offset_free=False))
+    c2 = MpcController(m, MpcConfig(offset_free=False, solve_time_limit_frac=0.0))
     Y2, _ = run_closed_loop(lambda k, y, r: c2.update(k * 30_000_000, y, r).u, n)
     assert abs(Y2[-1, 0] - 1.0) > 0.02
 
