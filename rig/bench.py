@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import queue
 import resource
 import subprocess
 import sys
@@ -245,17 +246,16 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
     ep = f"tcp/127.0.0.1:{free_port()}"
     got: list[int] = []
     with open_router("rb", [ep]) as router, Bus("rb", "probe", connect=[ep]) as probe:
-        sub = probe.subscribe("sim/state", SimState, maxsize=100000)
+        inbox = probe.subscribe_raw("sim/state")  # stamped with the receive time on arrival
         time.sleep(0.5)
         done = threading.Event()
 
         def collect() -> None:
             while not done.is_set():
                 try:
-                    _raw, recv_ns, *_ = sub._queue.get(timeout=0.1)
-                except Exception:  # noqa: BLE001 - queue.Empty
+                    got.append(inbox.get(timeout=0.1).recv_ns)
+                except queue.Empty:
                     continue
-                got.append(recv_ns)
 
         th = threading.Thread(target=collect, daemon=True)
         th.start()

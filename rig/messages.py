@@ -10,6 +10,12 @@ quaternions w-first.
 
 JSON has no NaN: a setpoint field that is "not controlled" (NaN in px4_msgs) is `null` here.
 
+Decoding validates, in msgspec's C decoder and nowhere else: types, required fields, the
+lengths of vectors and quaternions (`Vec3`, `Quat`, `Vec4`) and `seq`, `stamp_ns` >= 0 are
+constraints of the struct, and JSON cannot carry a non-finite number (msgspec refuses `NaN`,
+`Infinity` and out-of-range literals such as `1e999`). So a decoded message is valid, and
+`Message.validate` is for messages built in Python (which may hold NaN).
+
     >>> raw = encode(ActuatorMotors(stamp_ns=4_000_000, control=[0.3, 0.3, 0.3, 0.3]))
     >>> decoder_for(ActuatorMotors).decode(raw).control
     [0.3, 0.3, 0.3, 0.3]
@@ -19,23 +25,28 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Any
+from typing import Annotated, Any
 
 import msgspec
+from msgspec import Meta
 
-Vec3 = list[float]
-OptVec3 = list[float | None]
+Vec3 = Annotated[list[float], Meta(min_length=3, max_length=3)]
+OptVec3 = Annotated[list[float | None], Meta(min_length=3, max_length=3)]
+Quat = Annotated[list[float], Meta(min_length=4, max_length=4)]  # w-first
+Vec4 = Annotated[list[float], Meta(min_length=4, max_length=4)]  # one value per rotor
+NonNegInt = Annotated[int, Meta(ge=0)]
 
 
 class Message(msgspec.Struct, kw_only=True):
     """Fields every message has."""
 
-    stamp_ns: int = 0  # sim time, ns since the run started
+    stamp_ns: NonNegInt = 0  # sim time, ns since the run started
     sent_ns: int = 0  # sender wall clock at publish, ns since the Unix epoch
-    seq: int = 0  # per-publisher counter, starts at 0
+    seq: NonNegInt = 0  # per-publisher counter, starts at 0
 
     def validate(self) -> None:
-        """Raise ValueError if a field is non-finite or has the wrong length."""
+        """Raise ValueError if a field is non-finite or has the wrong length (for a message
+        built in Python; a decoded one was checked by its decoder)."""
         for name in self.__struct_fields__:
             value = getattr(self, name)
             if isinstance(value, float):
@@ -65,9 +76,9 @@ class SimState(Message, kw_only=True):
     position: Vec3  # m, NED
     velocity: Vec3  # m/s, NED
     acceleration: Vec3  # m/s^2, NED, kinematic (gravity not included)
-    q: list[float]  # body FRD -> NED, w-first
+    q: Quat  # body FRD -> NED, w-first
     angular_velocity: Vec3  # rad/s, body FRD
-    motor_thrust: list[float]  # N, per rotor, PX4 motor order
+    motor_thrust: Vec4  # N, per rotor, PX4 motor order
 
 
 class PayloadState(Message, kw_only=True):
@@ -92,7 +103,7 @@ class SimClock(Message, kw_only=True):
 class ActuatorMotors(Message, kw_only=True):
     """`fc/actuators`: normalized motor commands [0, 1], PX4 motor order."""
 
-    control: list[float]
+    control: Vec4
     state_seq: int = -1  # seq of the sim/state these were computed from (for latency)
 
 
@@ -100,7 +111,7 @@ class VehicleOdometry(Message, kw_only=True):
     """`fc/odometry`: the fc's estimate as sent to the companion (with sensor noise)."""
 
     position: Vec3  # m, NED
-    q: list[float]  # w-first
+    q: Quat  # w-first
     velocity: Vec3  # m/s, NED
     angular_velocity: Vec3  # rad/s, FRD
     swing_n: float  # rad, cable-angle sensor

@@ -19,8 +19,14 @@ IDS = [t.__name__ for t in ALL_TYPES]
 LENGTHS = m._LENGTHS  # field name -> required list length
 
 
+def _plain(tp):
+    """The type under `Annotated[...]` (the length and sign constraints)."""
+    return typing.get_args(tp)[0] if typing.get_origin(tp) is typing.Annotated else tp
+
+
 def _value(name: str, tp, i: int):
     """A valid, distinctive value for a field of type `tp`."""
+    tp = _plain(tp)
     origin = typing.get_origin(tp)
     if tp is bool:
         return True
@@ -53,7 +59,7 @@ def sample(msg_type: type[m.Message]) -> m.Message:
 def _float_fields(msg_type):
     out = []
     for f in msgspec.structs.fields(msg_type):
-        tp = f.type
+        tp = _plain(f.type)
         args = typing.get_args(tp)
         if tp is float or (float in args):
             out.append((f.name, "scalar"))
@@ -112,7 +118,7 @@ def test_validate_rejects_non_finite(msg_type, bad) -> None:
 
 
 LIST_FIELDS = sorted({(t, f.name) for t in ALL_TYPES for f in msgspec.structs.fields(t)
-                      if f.name in LENGTHS and typing.get_origin(f.type) is list},
+                      if f.name in LENGTHS and typing.get_origin(_plain(f.type)) is list},
                      key=lambda x: (x[0].__name__, x[1]))
 
 
@@ -125,10 +131,10 @@ def test_validate_rejects_wrong_lengths(msg_type, name, delta) -> None:
     setattr(msg, name, vals)
     with pytest.raises(ValueError, match=f"{name}: expected {LENGTHS[name]} values"):
         msg.validate()
-    # also when it arrives that way on the wire
-    back = decoder_for(msg_type).decode(encode(msg))
-    with pytest.raises(ValueError):
-        back.validate()
+    # and when it arrives that way on the wire, the decoder refuses it
+    with pytest.raises(msgspec.ValidationError, match=f"length {'>=' if delta < 0 else '<='} "
+                       f"{LENGTHS[name]} - at `\\$.{name}`"):
+        decoder_for(msg_type).decode(encode(msg))
 
 
 def test_validate_rejects_negative_seq_and_stamp() -> None:
@@ -136,10 +142,14 @@ def test_validate_rejects_negative_seq_and_stamp() -> None:
     msg.seq = -1
     with pytest.raises(ValueError):
         msg.validate()
+    with pytest.raises(msgspec.ValidationError, match="seq"):
+        decoder_for(m.Heartbeat).decode(encode(msg))
     msg = sample(m.Heartbeat)
     msg.stamp_ns = -5
     with pytest.raises(ValueError):
         msg.validate()
+    with pytest.raises(msgspec.ValidationError, match="stamp_ns"):
+        decoder_for(m.Heartbeat).decode(encode(msg))
 
 
 def _wire(msg_type) -> dict:
