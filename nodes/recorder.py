@@ -20,10 +20,10 @@ import yaml
 
 from rig import __version__
 from rig.badinput import BadInputReporter, SeqGate
-from rig.messages import decoder_for, type_for_topic
+from rig.messages import Message, decoder_for, type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
-from rig.record import McapRecorder, decode_payload
+from rig.record import McapRecorder
 from rig.seqgate import ChannelOwner
 from rig.sysinfo import git_commit, host_facts
 from rig.viz.recording import scene_for
@@ -37,19 +37,20 @@ batching changes no timestamp, and ~1300 wake-ups a second become 50 (a wake-up 
 tens of microseconds of CPU on a VM)."""
 
 
-def classify(topic: str, payload: bytes, gate: SeqGate, source: str = "") -> str:
-    """'' if the message belongs in its topic's channel, else the quarantine reason."""
+def classify(topic: str, payload: bytes, gate: SeqGate, source: str = "") -> tuple[str, Message | None]:
+    """('' if the message belongs in its topic's channel, else the quarantine reason; the
+    decoded message, None if it does not decode or its topic is unknown). One typed decode,
+    which is the whole validation (rig/messages.py); the payload is written as received."""
     msg_type = type_for_topic(topic)
     if msg_type is None:
-        return ""  # a topic the rig does not know: recorded as-is
+        return "", None  # a topic the rig does not know: recorded as-is
     if len(payload) > QUARANTINE_MAX_BYTES:
-        return "oversize"
+        return "oversize", None
     try:
         msg = decoder_for(msg_type).decode(payload)
-        msg.validate()
-    except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError):
-        return "malformed"
-    return gate.check(topic, msg.seq, msg.sent_ns, source)
+    except msgspec.DecodeError:  # ValidationError is one
+        return "malformed", None
+    return gate.check(topic, msg.seq, msg.sent_ns, source), msg
 
 
 def run(ctx: NodeContext) -> None:
@@ -78,7 +79,7 @@ def run(ctx: NodeContext) -> None:
         def write(sample) -> None:
             topic = sample.key.removeprefix(prefix)
             data = sample.payload
-            reason = classify(topic, data, gate, sample.source)
+            reason, msg = classify(topic, data, gate, sample.source)
             if not reason and not owner.owns(topic, sample.source, sample.recv_ns):
                 reason = "second_publisher"  # its own stream on the bus, not in this channel
             if reason:
@@ -86,10 +87,11 @@ def run(ctx: NodeContext) -> None:
                 r[reason] = r.get(reason, 0) + 1
                 topic = QUARANTINE + topic
                 data = data[:QUARANTINE_MAX_BYTES]
+            sent_ns = msg.sent_ns if msg is not None else 0
             rec.write(topic, data, log_time_ns=sample.recv_ns,
-                      publish_time_ns=_sent_ns(data, sample.recv_ns))
+                      publish_time_ns=sent_ns if 0 < sent_ns < 2 ** 63 else sample.recv_ns)
             if scene is not None and not reason and scene.wants(topic):
-                for viz in scene.on_message(topic, decode_payload(topic, data), sample.recv_ns):
+                for viz in scene.on_message(topic, msg, sample.recv_ns):
                     rec.write(viz.topic, viz.data, log_time_ns=sample.recv_ns,
                               publish_time_ns=sample.recv_ns)
 
@@ -113,21 +115,6 @@ def run(ctx: NodeContext) -> None:
             # also in the file itself: the recorder cannot record its own last event
             rec._writer.add_metadata("bad_input", {"recorder": json.dumps(rejected, sort_keys=True)})
         log(f"recorded {rec.count} messages")
-
-
-def _sent_ns(payload: bytes, default: int) -> int:
-    """The sender's `sent_ns` as MCAP publish time, found without a full decode."""
-    i = payload.find(b'"sent_ns":')
-    if i < 0:
-        return default
-    j = i + 10
-    k = j
-    while k < len(payload) and payload[k:k + 1].isdigit():
-        k += 1
-    if k == j or k - j > 19:
-        return default
-    v = int(payload[j:k])
-    return v if v < 2 ** 63 else default
 
 
 def main() -> None:

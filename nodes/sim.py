@@ -1,6 +1,13 @@
 """sim node: the sim core (rig/cores/sim.py) paced on the wall clock: physics at 1 kHz,
 truth published at 250 Hz.
 
+The node wakes once per state period, not once per physics step: at the deadline of the
+step whose state goes out it runs the steps due since the last state, each with the newest
+command that had arrived by that step's own deadline (the bus stamps every `fc/actuators`
+sample with its arrival time), and publishes. Between two states nothing of the plant is
+observable, so this is the 1 kHz loop's physics exactly (without its wake-up jitter), at a
+quarter of the wake-ups, each of which costs tens of microseconds of CPU on a VM.
+
 Subscribes `fc/actuators` (latest value wins) and `ctl` (start); publishes `sim/state`,
 `sim/payload` and `sim/clock` (10 Hz, `done` at the end of `duration_s`). Physics starts on
 the launcher's `start`, so sim time 0 is the same for every node. A MuJoCo warning or NaN
@@ -17,8 +24,9 @@ import json
 import time
 
 from rig.badinput import BadInputReporter, bad_input_report
+from rig.bus import Publisher
 from rig.clock import Ticker
-from rig.cores.sim import SimCore
+from rig.cores.sim import SimCore, SimOutputs
 from rig.messages import ActuatorMotors, PayloadState, RunControl, SimClock, SimState
 from rig.node import NodeContext, log, run_node
 
@@ -27,7 +35,7 @@ def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     core = SimCore(prof)
     bus = ctx.bus
-    actuators = bus.subscribe("fc/actuators", ActuatorMotors, maxsize=8)
+    actuators = bus.subscribe("fc/actuators", ActuatorMotors, maxsize=8, stamped=True)
     ctl = bus.subscribe("ctl", RunControl, maxsize=8)
     pub_state = bus.publisher("sim/state", SimState, control=True)
     pub_payload = bus.publisher("sim/payload", PayloadState, control=True)  # same path as the state
@@ -45,27 +53,35 @@ def run(ctx: NodeContext) -> None:
 
     reporter = BadInputReporter(ctx)
     rejects = {"fc/actuators": core.gate.rejected}
-    ticker = Ticker(1.0 / prof.nodes.sim.physics_hz / prof.nodes.sim.time_scale, catch_up=True)
+    sim = prof.nodes.sim
+    step_ns = round(1e9 / sim.physics_hz / sim.time_scale)  # wall time of one physics step
+    per_state = round(sim.physics_hz / sim.publish_hz)
+    t0 = time.monotonic_ns()
+    # the ticker's k-th deadline is that of the step whose state is the k-th to go out
+    ticker = Ticker(per_state * step_ns / 1e9, catch_up=True, t0_ns=t0 + (per_state - 1) * step_ns)
     wall0 = time.monotonic()
+    pending: list[tuple[int, ActuatorMotors]] = []  # arrived, for steps not yet run
     out = core.start()
     while not ctx.stopping:
-        if out.state is not None:  # the payload first: the state is what the fc steps on
-            pub_payload.put(out.payload)  # type: ignore[arg-type]
-            pub_state.put(out.state)
-        if out.clock is not None:
-            out.clock.realtime_factor = core.plant.t_s / max(1e-9, time.monotonic() - wall0)
-            out.clock.overruns = ticker.overruns
-            out.clock.done = False  # `done` is said below, once the last step is published
-            pub_clock.put(out.clock)
-            ctx.beat()
+        if _publish(ctx, out, pub_state, pub_payload, pub_clock, ticker, wall0):
             ctl.drain()  # count (and drop) anything on ctl during the run
             reporter.maybe(lambda: bad_input_report(ctx.bus, rejects), core.t_ns)
         if out.done:
             break
         late_s = ticker.wait()
-        out = core.step(actuators.drain(), late_s)
-        for ev in out.events:  # the ESCs cut (or re-armed): rig/physics/esc.py
-            ctx.publish_event(ev)
+        pending += actuators.drain_stamped()
+        while True:  # the steps due by now: step k + 1 is due at t0 + k * step_ns
+            due_ns = t0 + core.k * step_ns
+            n = 0
+            while n < len(pending) and pending[n][0] <= due_ns:
+                n += 1
+            cmds, pending = [m for _, m in pending[:n]], pending[n:]
+            out = core.step(cmds, late_s)
+            for ev in out.events:  # the ESCs cut (or re-armed): rig/physics/esc.py
+                ctx.publish_event(ev)
+            if out.state is not None or out.done:
+                break
+            _publish(ctx, out, pub_state, pub_payload, pub_clock, ticker, wall0)  # a clock between states
     rtf = core.plant.t_s / max(1e-9, time.monotonic() - wall0)
     log(f"done at t={core.plant.t_s:.3f} s, real-time factor {rtf:.4f}, late ticks {ticker.overruns}")
     while not ctx.stopping:  # say we are done until the launcher stops us
@@ -78,6 +94,23 @@ def run(ctx: NodeContext) -> None:
     reporter.maybe(lambda: counts, core.t_ns, force=True)
     if counts:
         log(f"bad input dropped: {json.dumps(counts, sort_keys=True)}")
+
+
+def _publish(ctx: NodeContext, out: SimOutputs, pub_state: Publisher[SimState],
+             pub_payload: Publisher[PayloadState], pub_clock: Publisher[SimClock], ticker: Ticker,
+             wall0: float) -> bool:
+    """Publish what a step produced; True if it was a clock tick (the node's 10 Hz chores)."""
+    if out.state is not None:  # the payload first: the state is what the fc steps on
+        pub_payload.put(out.payload)  # type: ignore[arg-type]
+        pub_state.put(out.state)
+    if out.clock is None:
+        return False
+    out.clock.realtime_factor = out.clock.stamp_ns / 1e9 / max(1e-9, time.monotonic() - wall0)
+    out.clock.overruns = ticker.overruns
+    out.clock.done = False  # `done` is said below, once the last step is published
+    pub_clock.put(out.clock)
+    ctx.beat()
+    return True
 
 
 def main() -> None:

@@ -214,10 +214,12 @@ class Bus:
         self._pubs.append(zpub)
         return Publisher(zpub, topic)
 
-    def subscribe(self, topic: str, msg_type: type[M], *, maxsize: int = 64) -> Subscription[M]:
-        """A typed inbox for `topic` (oldest dropped beyond `maxsize`)."""
+    def subscribe(self, topic: str, msg_type: type[M], *, maxsize: int = 64,
+                  stamped: bool = False) -> Subscription[M]:
+        """A typed inbox for `topic` (oldest dropped beyond `maxsize`); `stamped`: it keeps
+        each sample's arrival time too (`Subscription.drain_stamped`)."""
         k = key(self.ns, topic)
-        sub: Subscription[M] = Subscription(topic, msg_type, maxsize, key=k)
+        sub: Subscription[M] = Subscription(topic, msg_type, maxsize, key=k, stamped=stamped)
         zsub = self._session.declare_subscriber(k, sub.on_sample)
         self._subs.append((sub, zsub))
         return sub

@@ -47,6 +47,7 @@ class Subscription(Generic[M]):
     msg_type: type[M]
     maxsize: int
     key: str = ""
+    stamped: bool = False  # keep each sample's arrival time (monotonic ns): `drain_stamped`
     received: int = 0
     bad: int = 0
     overflow: int = 0  # samples dropped because `maxsize` newer ones were waiting
@@ -67,7 +68,7 @@ class Subscription(Generic[M]):
         """The zenoh callback: enqueue, and drop the oldest beyond `maxsize` (latest-value
         semantics for a reader that fell behind)."""
         q = self._queue
-        q.put(sample)
+        q.put((sample, time.monotonic_ns()) if self.stamped else sample)
         if 0 < self.maxsize < q.qsize():
             try:
                 q.get_nowait()
@@ -82,6 +83,8 @@ class Subscription(Generic[M]):
 
     def _take(self, sample: Any) -> M | None:
         """Decode (which validates) and gate one sample; None if it was dropped."""
+        if self.stamped:
+            sample = sample[0]
         self.received += 1
         try:
             msg = self._decoder.decode(sample.payload.to_bytes())
@@ -121,6 +124,19 @@ class Subscription(Generic[M]):
             msg = self._take(sample)
             if msg is not None:
                 out.append(msg)
+
+    def drain_stamped(self) -> list[tuple[int, M]]:
+        """Like `drain`, with each message's arrival time (monotonic ns); needs `stamped`."""
+        out: list[tuple[int, M]] = []
+        get = self._queue.get_nowait
+        while True:
+            try:
+                item = get()
+            except queue.Empty:
+                return out
+            msg = self._take(item)
+            if msg is not None:
+                out.append((item[1], msg))
 
     def latest(self) -> M | None:
         """The newest valid message waiting now, discarding older ones."""
