@@ -86,18 +86,19 @@ def odometry_msg(t_ns: int, est: PlantState) -> VehicleOdometry:
 
 
 def acc_setpoint_msg(t_ns: int, fc: FlightController) -> AccSetpoint:
-    """The acceleration setpoint the velocity loop applied (the identification input)."""
-    st = fc.status()
-    return AccSetpoint(stamp_ns=t_ns, acceleration=st.acc_sp.tolist(),
-                       velocity_setpoint=np.nan_to_num(st.vel_sp).tolist(), thrust=st.thrust,
-                       source=st.mode.value)
+    """The acceleration setpoint the velocity loop applied (the identification input), read
+    from the position controller (the fields `fc.status()` would copy into a snapshot)."""
+    pc = fc.pos_ctl
+    vel_sp = [0.0 if v != v else float(v) for v in pc.vel_sp]  # NaN-free, as nan_to_num
+    return AccSetpoint(stamp_ns=t_ns, acceleration=pc.acc_sp.tolist(), velocity_setpoint=vel_sp,
+                       thrust=pc.thrust, source=fc.offboard.mode.value)
 
 
 def status_msg(t_ns: int, fc: FlightController, bad_messages: int) -> FcStatus:
-    st = fc.status()
-    return FcStatus(stamp_ns=t_ns, nav_state=st.mode.value, armed=st.armed, failsafe=st.failsafe,
-                    offboard_active=st.mode in (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL),
-                    rejected_setpoints=sum(st.rejected.values()), bad_messages=bad_messages)
+    ob = fc.offboard
+    return FcStatus(stamp_ns=t_ns, nav_state=ob.mode.value, armed=fc.armed, failsafe=ob.failsafe,
+                    offboard_active=ob.mode in (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL),
+                    rejected_setpoints=sum(ob.rejected.values()), bad_messages=bad_messages)
 
 
 def event_msg(ev: FcEvent) -> Event:

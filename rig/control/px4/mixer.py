@@ -90,17 +90,18 @@ def mix_quad_x_detail(thrust: float, torque: Sequence[float]) -> MixResult:
         a[i] += _MY[i] * uy
     _desaturate(a, _MY, hi=1.15)
     _desaturate(a, _MT, increase_only=True)
-    m = np.array(a)
-    np.clip(m, 0.0, 1.0, out=m)
-    mr = (_MR[0] * m[0] + _MR[1] * m[1] + _MR[2] * m[2] + _MR[3] * m[3]) * 0.5
-    mp = (_MP[0] * m[0] + _MP[1] * m[1] + _MP[2] * m[2] + _MP[3] * m[3]) * 0.5
-    my = (_MY[0] * m[0] + _MY[1] * m[1] + _MY[2] * m[2] + _MY[3] * m[3]) * 0.25
+    # clip to [0, 1] and the allocated controls in plain floats (numpy costs microseconds
+    # per call on 4 values); the mean is summed in numpy's order for n < 8
+    m0, m1, m2, m3 = (min(max(v, 0.0), 1.0) for v in a)
+    mr = (_MR[0] * m0 + _MR[1] * m1 + _MR[2] * m2 + _MR[3] * m3) * 0.5
+    mp = (_MP[0] * m0 + _MP[1] * m1 + _MP[2] * m2 + _MP[3] * m3) * 0.5
+    my = (_MY[0] * m0 + _MY[1] * m1 + _MY[2] * m2 + _MY[3] * m3) * 0.25
     un = (ur - mr, up - mp, uy - my)
     eps = _UNALLOCATED_EPS
-    return MixResult(motors=m,
-                     sat_pos=(bool(un[0] > eps), bool(un[1] > eps), bool(un[2] > eps)),
-                     sat_neg=(bool(un[0] < -eps), bool(un[1] < -eps), bool(un[2] < -eps)),
-                     thrust=float(m.mean()), achieved=(float(mr), float(mp), float(my)))
+    return MixResult(motors=np.array((m0, m1, m2, m3)),
+                     sat_pos=(un[0] > eps, un[1] > eps, un[2] > eps),
+                     sat_neg=(un[0] < -eps, un[1] < -eps, un[2] < -eps),
+                     thrust=(((m0 + m1) + m2) + m3) / 4.0, achieved=(mr, mp, my))
 
 
 def mix_quad_x(thrust: float, torque: Sequence[float]) -> np.ndarray:
