@@ -37,6 +37,11 @@ from rig.replay import replay_bus
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PIPELINE = ("sim", "fc", "monitor", "recorder")
+CPU_BUDGET_PERCENT = 35.0
+"""sim + fc + monitor + recorder at default rates, 100 % = one core (issue 14)."""
+HOP_BUDGET_P50_MS = 0.15
+HOP_BUDGET_P99_MS = 0.5
+"""state -> actuator latency over the bare hop's, same run: what the fc's tick may add."""
 
 
 def sleep_jitter(n: int = 2000, period_s: float = 0.0025) -> dict[str, float]:
@@ -113,7 +118,9 @@ def _floor_rows(floor: dict[str, float], hop: dict[str, float]) -> list[tuple[st
 
 
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
-    """A real-time step_pid run with processes; the issue-2 budgets checked on it."""
+    """A real-time step_pid run with processes, then the bus's floor (a bare hop through a
+    router to a subscription, as the fc receives a state) in the same invocation; the
+    budgets (issue 14) are over that floor."""
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-"))
     res = fly(prof, run_dir, "realtime", ns=f"bench{int(time.time()) % 100000}")
@@ -125,19 +132,26 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     gaps = sum(t["gaps"] for t in s["topics"].values())
     floor = sleep_jitter()
     hop = bus_hop()
+    gap50 = sta["p50"] - hop.get("hop_p50_ms", math.nan)
+    gap99 = sta["p99"] - hop.get("hop_p99_ms", math.nan)
     result = {
         **floor, **hop,
         "duration_s": duration_s, "exit_code": res.exit_code,
-        "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": 60.0,
+        "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": CPU_BUDGET_PERCENT,
         "state_to_actuator_p50_ms": sta["p50"], "state_to_actuator_p99_ms": sta["p99"],
-        "latency_budget_p99_ms": 2.0, "realtime_factor": s["realtime_factor"],
+        "state_to_actuator_over_hop_p50_ms": gap50, "state_to_actuator_over_hop_p99_ms": gap99,
+        "latency_budget_over_hop_p50_ms": HOP_BUDGET_P50_MS, "latency_budget_over_hop_p99_ms": HOP_BUDGET_P99_MS,
+        "realtime_factor": s["realtime_factor"],
         "rtf_error_percent": abs(s["realtime_factor"] - 1.0) * 100 if s["realtime_factor"] else None,
         "seq_gaps": gaps, "run_dir": str(run_dir),
     }
     _print(result, [
-        ("sim + fc + monitor + recorder %CPU (mean, 100 % = one core)", f"{total:.1f} % (budget < 60 %)"),
+        ("sim + fc + monitor + recorder %CPU (mean, 100 % = one core)",
+         f"{total:.1f} % (budget < {CPU_BUDGET_PERCENT:g} %)"),
         *[(f"  {n}", f"{v:.1f} %" if v is not None else "-") for n, v in cpu.items()],
-        ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms (budget p99 < 2 ms)"),
+        ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms"),
+        ("  over the bare hop, p50 / p99", f"{gap50:+.3f} / {gap99:+.3f} ms (budget "
+         f"{HOP_BUDGET_P50_MS:g} / {HOP_BUDGET_P99_MS:g} ms)"),
         (f"sim real-time factor over {duration_s:g} s", f"{s['realtime_factor']:.5f} (budget within 1 %)"),
         ("seq gaps in the recording", str(gaps)),
         *_floor_rows(floor, hop),

@@ -212,6 +212,34 @@ def test_subscribe_raw_sees_every_key(net: Net) -> None:
     assert s.payload == b"\x01\x02" and s.recv_ns > 0
 
 
+def test_stamped_subscription_keeps_arrival_times(net: Net) -> None:
+    """The sim applies each command from the first physics step due after its arrival
+    (nodes/sim.py): the inbox keeps the monotonic arrival time with every message."""
+    sub = net.b.subscribe("sim/state", SimState, maxsize=8, stamped=True)
+    pub = net.a.publisher("sim/state", SimState, control=True)
+    _warm_up(pub, sub, _state)
+    before = time.monotonic_ns()
+    for i in range(3):
+        pub.put(_state(stamp_ns=200 + i))
+    got: list[tuple[int, SimState]] = []
+    _until(lambda: got.extend(sub.drain_stamped()) or len(got) >= 3, "3 stamped messages")
+    after = time.monotonic_ns()
+    assert [m.stamp_ns for _, m in got] == [200, 201, 202]
+    times = [t for t, _ in got]
+    assert before <= times[0] <= times[1] <= times[2] <= after
+
+
+def test_raw_inbox_bounded_drops_oldest(net: Net) -> None:
+    inbox = net.b.subscribe_raw("anything/*", maxsize=2)
+    sub = net.b.subscribe("sim/state", SimState)
+    _warm_up(net.a.publisher("sim/state", SimState), sub, _state)
+    for i in range(5):
+        net.a.put_raw("anything/here", bytes([i]))
+    _until(lambda: inbox.overflow >= 3, "3 raw samples pushed out")
+    assert [inbox.get_nowait().payload for _ in range(inbox.qsize())] == [b"\x03", b"\x04"]
+    assert inbox.empty()
+
+
 def test_liveliness(net: Net) -> None:
     with Bus(net.ns, "dave", connect=[net.endpoint]) as d:
         d.announce()
