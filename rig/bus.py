@@ -220,7 +220,7 @@ class Bus:
         each sample's arrival time too (`Subscription.drain_stamped`)."""
         k = key(self.ns, topic)
         sub: Subscription[M] = Subscription(topic, msg_type, maxsize, key=k, stamped=stamped)
-        zsub = self._session.declare_subscriber(k, sub.on_sample)
+        zsub = self._session.declare_subscriber(k, _direct(sub.on_sample))
         self._subs.append((sub, zsub))
         return sub
 
@@ -228,7 +228,7 @@ class Bus:
         """Every sample under `rig/<ns>/<pattern>`, undecoded, with its receive time, for the
         recorder, the monitor and the live view (unbounded unless `maxsize`)."""
         inbox = RawInbox(maxsize)
-        zsub = self._session.declare_subscriber(key(self.ns, pattern), inbox.on_sample)
+        zsub = self._session.declare_subscriber(key(self.ns, pattern), _direct(inbox.on_sample))
         self._raw_subs.append(zsub)
         return inbox
 
@@ -256,6 +256,14 @@ class Bus:
             if reply.ok is not None:
                 found.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
         return found
+
+
+def _direct(on_sample: Any) -> zenoh.handlers.Callback[zenoh.Sample]:
+    """A callback run on zenoh's receiving thread itself (`indirect=False`), not handed to a
+    Python thread of zenoh's first: that hop is one more thread wake-up per sample (tens of
+    microseconds of CPU on a VM, and latency). Safe because the inbox callbacks only put
+    the sample on a `queue.SimpleQueue` (rig/inbox.py): they never block."""
+    return zenoh.handlers.Callback(on_sample, indirect=False)
 
 
 def _undeclare(entity: Any) -> None:
