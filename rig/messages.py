@@ -95,7 +95,7 @@ class SimClock(Message, kw_only=True):
     """`sim/clock` at 10 Hz: progress of the simulation."""
 
     realtime_factor: float  # sim time / wall time since start
-    overruns: int  # physics ticks that started after their absolute deadline
+    overruns: int  # state periods that started over a period after their absolute deadline
     done: bool = False  # true once duration_s of sim time has run
 
 
