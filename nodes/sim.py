@@ -4,7 +4,8 @@ truth published at 250 Hz.
 The node wakes once per state period, not once per physics step: at the deadline of the
 step whose state goes out it runs the steps due since the last state, each with the newest
 command that had arrived by that step's own deadline (the bus stamps every `fc/actuators`
-sample with its arrival time), and publishes. Between two states nothing of the plant is
+sample with its arrival time), and publishes; steps that no new command reaches go in one
+call (`SimCore.step(n=...)`, one `mj_step`). Between two states nothing of the plant is
 observable, so this is the 1 kHz loop's physics exactly (without its wake-up jitter), at a
 quarter of the wake-ups, each of which costs tens of microseconds of CPU on a VM.
 
@@ -76,7 +77,10 @@ def run(ctx: NodeContext) -> None:
             while n < len(pending) and pending[n][0] <= due_ns:
                 n += 1
             cmds, pending = [m for _, m in pending[:n]], pending[n:]
-            out = core.step(cmds, late_s)
+            steps = core.steps_to_output()  # and the steps after it that no new command reaches
+            if pending:
+                steps = min(steps, -(-(pending[0][0] - due_ns) // step_ns))
+            out = core.step(cmds, late_s, n=steps)
             for ev in out.events:  # the ESCs cut (or re-armed): rig/physics/esc.py
                 ctx.publish_event(ev)
             if out.state is not None or out.done:
