@@ -3,7 +3,7 @@
 Each update spins on this thread until it has used the profile's compute model,
 slowdown x (base_s + iterations x per_iter_s), of CPU time; the solver's time limit cuts on
 the modelled solve, as lockstep's does. So the emulated companion is as slow on any machine
-that is faster than it. The real MPC, the real OSQP and the shipped q = 50 model; ten updates.
+that is faster than it. The real MPC, the real OSQP and the q = 50 model (built if absent).
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ import pytest
 
 from rig.control.compute import ComputeModel
 from rig.control.mpc_companion import MpcCompanion
+from rig.fly import fly
 from rig.messages import VehicleOdometry
-from rig.models import model_path
+from rig.models import ensure_model
 from rig.profile import load_profile
 
 REPO = Path(__file__).resolve().parents[1]
@@ -25,8 +26,8 @@ def _companion(ts_s: float) -> tuple[MpcCompanion, ComputeModel]:
     prof = load_profile(REPO / "profiles" / "companion_slow.yaml", [
         f"nodes.companion.ts_s={ts_s}", "nodes.companion.emulation.cpu_affinity=[]",
         "nodes.companion.emulation.isolate=false"])
-    path = model_path(prof)
-    assert path.is_file(), f"shipped model missing: {path}"
+    path = ensure_model(prof, fly, say=lambda _m: None)  # built once (lockstep training + DMDc)
+    assert path is not None
     real_time = ComputeModel.from_profile(prof, lockstep=False)
     assert real_time.kind == "measured"  # real time measures; the model only sets the spin
     return MpcCompanion(prof, path, real_time), ComputeModel.emulated(prof)

@@ -253,7 +253,7 @@ class LinearModel:
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the model to `path` (written to `path.part`, then renamed). Returns the path."""
+        """Write the model to `path` (written to `path.<pid>.part`, then renamed). Returns the path."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         meta = json.dumps(self._meta(), allow_nan=True, sort_keys=True)
@@ -262,7 +262,7 @@ class LinearModel:
             buf, A=self.A, B=self.B, C=self.C, y_mean=self.y_mean, u_mean=self.u_mean,
             meta=np.array(meta),
         )  # fmt: skip
-        tmp = target.with_name(target.name + ".part")
+        tmp = target.with_name(f"{target.name}.{os.getpid()}.part")  # two builders never share one
         tmp.write_bytes(buf.getvalue())
         os.replace(tmp, target)
         return target
