@@ -7,9 +7,11 @@
 # time has: the solver's iterations on real-time data, preemption, jitter, transport. The
 # companion runs alone on CPU 1 (`isolate`), everything else on CPU 0, as if it were its own
 # computer. The model is this machine's whole update (fixed part and OSQP iterations, fitted
-# by `rig calibrate`) made 37 times slower, a uniformly slower CPU; 37 puts the update at the
-# thesis's Jetson load, 82.8 % of Ts = 30 ms (~25 ms; here 22 ms at 10 iterations, 28 ms at
-# 20): it misses every 20 ms deadline and fits 30 ms (lockstep: 75 % of its core at 30 ms).
+# by `rig calibrate`) made 35 times slower, a uniformly slower CPU, near the thesis's Jetson
+# load (82.8 % of Ts = 30 ms): 20.9 ms at OSQP's 10 iterations, 26.1 ms at 20, 31.3 ms at 30.
+# It misses every 20 ms deadline and fits 30 ms unless a solve needs 30 iterations (real
+# time: ~80 % of its core at 30 ms); the 3.9 ms left at 20 iterations is what a real-time
+# run at 30 ms has for preemption and jitter.
 name: companion_slow
 duration_s: 20
 seed: 1
@@ -23,8 +25,8 @@ nodes:
     # with OSQP's ~10-20 ADMM iterations per solve (a warm DAQP solve is ~1 active-set
     # iteration, ~1/20 of the CPU: the same slowdown would leave the deadline far away)
     mpc: {q: 50, method: dmdc, formulation: condensed, solver: osqp, solve_time_frac: 1.0}
-    emulation: {slowdown: 37, basis: model, cpu_affinity: [1], isolate: true}
-    # the compute model, per unit slowdown (x 37 here): `rig calibrate` of a real-time run of
+    emulation: {slowdown: 35, basis: model, cpu_affinity: [1], isolate: true}
+    # the compute model, per unit slowdown (x 35 here): `rig calibrate` of a real-time run of
     # step_mpc with OSQP at Ts 30 ms and slowdown 1 (run 20261216T184354Z_step_mpc_c3ee55, 669
     # ticks, iterations 10..20; on the 2-core development machine shared with other work, so
     # the fixed part may be high; the fit is on its quietest 90 %)

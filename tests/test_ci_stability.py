@@ -65,7 +65,7 @@ def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignor
 
 @pytest.mark.integration
 def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: ignore[no-untyped-def]
-    """The slow companion's modelled update (profiles/companion_slow.yaml: 22-28 ms for OSQP's
+    """The slow companion's modelled update (profiles/companion_slow.yaml: 21-26 ms for OSQP's
     10-20 iterations) misses every 20 ms deadline and none at 30 or 40 ms; its modelled %CPU
     falls with Ts (seed Figure 7.21; the thesis's Jetson: 82.8 % at 30 ms). The fast one has
     room to spare everywhere."""
@@ -75,7 +75,7 @@ def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: i
     assert float(slow[0.03]["deadline_miss_frac"]) == 0.0, slow[0.03]
     assert float(slow[0.04]["deadline_miss_frac"]) == 0.0, slow[0.04]
     cpu = [float(slow[ts]["companion_cpu_mean"]) for ts in (0.02, 0.03, 0.04)]
-    # busy time / Ts from the model: measured 98.2, 75.4, 56.7 %
+    # busy time / Ts from the model: measured 98.3, 71.4, 53.7 %
     assert cpu[0] > 90 > cpu[1] > 65 > cpu[2] > 40, cpu
     assert all(float(fast[ts]["deadline_miss_frac"]) == 0.0 for ts in fast), fast
     assert all(float(fast[ts]["companion_cpu_mean"]) < 10 for ts in fast), fast
@@ -87,7 +87,7 @@ def test_realtime_compute_and_transport_facts(realtime) -> None:  # type: ignore
     r, rows = realtime
     assert len(rows) == 4, f"{rows}\n{r.stderr[-2000:]}"
     slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
-    # deadline misses: the slow companion's update (22-28 ms, its profile's compute model spun
+    # deadline misses: the slow companion's update (21-26 ms, its profile's compute model spun
     # on the wall clock) does not fit 20 ms and fits 30 ms; the bars are the issue's
     assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
     assert float(slow[0.03]["deadline_miss_frac"]) < 0.1, slow[0.03]

@@ -50,7 +50,7 @@ def test_update_spins_to_the_model_and_misses_20_ms_only(ts_s: float) -> None:
             # is the CPU time plus whatever preempted this thread
             assert want <= out.solve_cpu_s < want + 1e-3, (out.iterations, out.solve_cpu_s, want)
             assert out.solve_wall_s >= out.solve_cpu_s - 1e-4
-            # 22-28 ms for OSQP's 10-20 iterations: never within 20 ms, within 30 ms unless the
+            # 21-26 ms for OSQP's 10-20 iterations: never within 20 ms, within 30 ms unless the
             # solve needed 30 iterations or this thread was preempted for the difference
             if ts_s == 0.02:
                 assert not out.deadline_met
