@@ -179,13 +179,28 @@ def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
 # `realtime` assert what only the wall clock shows (latency, %CPU, deadline misses, failsafe
 # timing, supervision): they all run in one xdist group, so on one worker and one after
 # another, never two real-time flights at once. Every other test (pure cores, lockstep flights,
-# analysis, bad input) runs on the other workers at the lowest CPU priority (nice 19), so the
-# real-time flight beside it sees an almost idle machine: its control path (sim and fc at
-# nice -10, rig.node.NICENESS) preempts a nice-19 test whenever it wakes up.
+# analysis, bad input) runs on the other workers at the lowest CPU priority, so the real-time
+# flight beside it sees an almost idle machine.
+#
+# Lowest priority means nice 19 for the worker's process AND for its autogroup: with
+# CONFIG_SCHED_AUTOGROUP (on here, /proc/sys/kernel/sched_autogroup_enabled), the scheduler
+# shares the CPU between sessions first and applies a process's nice only inside its own
+# session, so a nice-19 test in one session still took half of the slow companion's CPU
+# (measured: a nice -5 spinner kept 32 % of its CPU beside two nice-19 loops in other
+# sessions). So each worker starts a session of its own (an autogroup), and a test sets that
+# group's nice (/proc/self/autogroup) as well. The rig's nodes run in their own sessions at
+# the group's default nice 0.
 REALTIME_GROUP = "realtime"
 BACKGROUND_NICE = 19
+AUTOGROUP = Path("/proc/self/autogroup")
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        try:
+            os.setsid()  # this worker's own session, so its own autogroup
+        except OSError:
+            pass  # already a session leader
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The real-time tests first (the longest unit of work starts first), each kept in its
@@ -202,6 +217,10 @@ def _set_nice(value: int) -> None:
         os.setpriority(os.PRIO_PROCESS, 0, value)
     except (OSError, PermissionError):
         pass  # not root: lowering the niceness again is refused; the priority stays as it is
+    try:
+        AUTOGROUP.write_text(str(value))  # this worker's session (see above)
+    except OSError:
+        pass  # no autogroup scheduling here, or not root
 
 
 @pytest.hookimpl(tryfirst=True)
