@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import queue
 import resource
 import subprocess
@@ -354,7 +355,9 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
 
 
 def run_script(name: str, args: list[str]) -> int:
-    return subprocess.call([sys.executable, str(REPO_ROOT / "benchmarks" / name), *args])
+    """A benchmarks/ script with this checkout's rig first on its path (installed or not)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO_ROOT), os.environ.get("PYTHONPATH")]))}
+    return subprocess.call([sys.executable, str(REPO_ROOT / "benchmarks" / name), *args], env=env)
 
 
 def _print(result: dict[str, Any], rows: list[tuple[str, str]]) -> None:

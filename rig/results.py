@@ -12,6 +12,7 @@ README explains the figures and links here; it carries no per-machine numbers it
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -36,6 +37,7 @@ class Section:
     about: str
     timeout_s: float = 1800.0
     report: str = ""  # a file the command writes (a sweep's report.md), shown after its output
+    fresh: str = ""  # a folder removed first (a sweep's out dir: it would resume, not fly)
 
 
 SECTIONS = (
@@ -51,14 +53,14 @@ SECTIONS = (
             (*RIG, "sweep", "profiles/ci_stability.yaml", "--out", "recordings/results"),
             "The six points of profiles/ci_stability.yaml in lockstep: verdicts, modelled "
             "deadline misses and %CPU. Deterministic: any machine prints the same table.",
-            report="recordings/results/ci_stability/report.md"),
+            report="recordings/results/ci_stability/report.md", fresh="recordings/results/ci_stability"),
     Section("compare", "MPC against PID on the default plant (real time)",
             (*RIG, "sweep", "profiles/compare_mpc_pid.yaml", "--out", "recordings/results"),
             "One real-time run of each, q = 50, Ts = 30 ms (seed Figures 7.22, 7.23); the "
             "lockstep bars over 4 training x 2 flight seeds are `python benchmarks/mpc_tuning.py`.",
-            report="recordings/results/compare_mpc_pid/report.md"),
+            report="recordings/results/compare_mpc_pid/report.md", fresh="recordings/results/compare_mpc_pid"),
     Section("agreement", "How well lockstep predicts real time",
-            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "2"),
+            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "10"),
             "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
             timeout_s=3600.0),
     Section("sweep_speedup", "Parallel sweeps: 2 workers against serial",
@@ -83,6 +85,8 @@ def _stamp() -> str:
 
 
 def _block(sec: Section) -> str:
+    if sec.fresh:
+        shutil.rmtree(REPO_ROOT / sec.fresh, ignore_errors=True)
     t0 = time.monotonic()
     try:
         r = subprocess.run(sec.argv, capture_output=True, text=True, cwd=REPO_ROOT, timeout=sec.timeout_s)
