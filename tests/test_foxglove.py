@@ -46,6 +46,7 @@ from rig.viz.scene import SCENE_TOPIC, TF_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC, VIZ
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PROFILE = REPO_ROOT / "profiles" / "step_pid.yaml"
 WANT_LIVE = {"sim/state", "sim/payload", "fc/actuators", TF_TOPIC, SCENE_TOPIC, VEHICLE_TOPIC}
+STATUS: list[dict] = []  # status messages the server sent a test client (for a failure's message)
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -111,6 +112,8 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
                 break  # the run ended: the caller's assertion names what did not arrive
             if isinstance(m, str):
                 d = json.loads(m)
+                if d["op"] == "status":  # the server's word on a refused subscription, say
+                    STATUS.append(d)
                 if d["op"] == "advertise":
                     new = [c for c in d["channels"] if c["id"] not in channels]
                     channels.update({c["id"]: c for c in new})
@@ -155,7 +158,8 @@ def test_live_view_serves_scene_and_state(tmp_path: Path, proc_reaper) -> None:
     code = tree.root.wait(timeout=60)
     stdout = (tmp_path / "stdout.txt").read_text()
     assert running, "the run ended before the client had every topic\n" + stdout[-2000:]
-    assert WANT_LIVE <= set(got), (f"received {sorted(got)}; advertised {sorted(channels)}\n"
+    assert WANT_LIVE <= set(got), (f"received {sorted(got)}; advertised {sorted(channels)}; "
+                                   f"server status messages {STATUS}\n"
                                    + (tmp_path / "stderr.txt").read_text()[-2000:])
     assert code == 130, stdout[-2000:] + (tmp_path / "stderr.txt").read_text()[-2000:]
     assert f"foxglove: open {url}" in stdout

@@ -45,6 +45,13 @@ class FoxgloveBridge:
     def serve(cls, port: int, scene: SceneBuilder | None, name: str = "hitl-rig") -> FoxgloveBridge:
         """A bridge with its own WebSocket server on 127.0.0.1:`port` (0: a free port)."""
         bridge = cls(scene)
+        if scene is not None:
+            # the scene's channels exist before the server does, so a client sees them in the
+            # advertisement it gets on connecting. Made on their first message instead, one of
+            # them was at times never delivered to a client that subscribed the moment it was
+            # advertised (seen 2 in ~10 runs of the live-view test: viz/scene once, viz/tf once)
+            for topic, schema_name in VIZ_TOPICS.items():
+                bridge._channel(topic, schema_name, lambda n=schema_name: foxglove_schema(n))
         try:
             bridge.server = foxglove.start_server(name=name, host=HOST, port=port,
                                                   context=bridge.context,
