@@ -141,9 +141,13 @@ class ProcReaper:
         self.trees: list[ProcessTree] = []
 
     def popen(self, cmd: Sequence[str], **kw) -> ProcessTree:
-        """Start `cmd` in its own session (so it can be signalled alone) and track it."""
+        """Start `cmd` in its own session (so it can be signalled alone) and track it. From a
+        background test (nice 19, see "two halves" below) the new session's autogroup gets
+        nice 19 too: a new session is a new autogroup, at nice 0 otherwise."""
         kw.setdefault("start_new_session", True)
         kw.setdefault("stdin", subprocess.DEVNULL)
+        if os.environ.get("PYTEST_XDIST_WORKER") and os.getpriority(os.PRIO_PROCESS, 0) >= BACKGROUND_NICE:
+            kw.setdefault("preexec_fn", _background_autogroup)
         proc = subprocess.Popen(list(map(str, cmd)), **kw)
         tree = ProcessTree(proc)
         self.trees.append(tree)
@@ -153,6 +157,14 @@ class ProcReaper:
         for t in self.trees:
             t.snapshot()
             t.kill_all()
+
+
+def _background_autogroup() -> None:
+    """In the child, after its setsid: its session's autogroup at the background's nice."""
+    try:
+        AUTOGROUP.write_text(str(BACKGROUND_NICE))
+    except OSError:
+        pass
 
 
 @pytest.fixture

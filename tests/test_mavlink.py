@@ -202,6 +202,7 @@ def _frames_bytes(n: int) -> bytes:
     return b"".join(mavlink.MAVLink_attitude_message(i, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1).pack(mav) for i in range(n))
 
 
+@pytest.mark.realtime  # the relay paces bytes on the wall clock
 def test_uart_relay_throttles_to_baud_and_drops_whole_frames() -> None:
     with UartRelay(baud=9600, buffer_bytes=1024) as relay:
         fc_fd = os.open(relay.fc_path, os.O_RDWR | os.O_NOCTTY)  # blocking: all 4000 B go in
