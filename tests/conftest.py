@@ -8,14 +8,17 @@ are identified by (pid, create_time), so a recycled PID is never hit.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import psutil
 import pytest
@@ -235,9 +238,33 @@ def _set_nice(value: int) -> None:
         pass  # no autogroup scheduling here, or not root
 
 
+# A test marked `exclusive` (besides `realtime`) needs the machine to itself: the slow
+# companion's 30 ms deadline has 3.9 ms of room, and beside the background half it missed
+# 10-13 % of them (0-3 % alone). It takes this lock exclusively; every background test holds
+# it shared while it runs, so the background half pauses for that test only.
+_LOCK = Path(tempfile.gettempdir()) / f"hitl-rig-tests-{os.environ.get('PYTEST_XDIST_TESTRUNUID', 'serial')}.lock"
+_held: dict[str, Any] = {}
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item: pytest.Item) -> None:
     """A real-time test at normal priority, everything else at nice 19; before any fixture,
     module-scoped ones included (only under xdist: a plain serial `pytest` leaves it alone)."""
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        _set_nice(0 if item.get_closest_marker("realtime") is not None else BACKGROUND_NICE)
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    realtime = item.get_closest_marker("realtime") is not None
+    _set_nice(0 if realtime else BACKGROUND_NICE)
+    mode = (fcntl.LOCK_EX if item.get_closest_marker("exclusive") is not None
+            else None if realtime else fcntl.LOCK_SH)
+    if mode is not None:
+        f = open(_LOCK, "a+")  # noqa: SIM115 - released in pytest_runtest_teardown
+        fcntl.flock(f, mode)
+        _held[item.nodeid] = f
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item: pytest.Item) -> None:
+    f = _held.pop(item.nodeid, None)
+    if f is not None:
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()

@@ -82,6 +82,7 @@ def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: i
 
 
 @pytest.mark.realtime
+@pytest.mark.exclusive  # the machine to itself (tests/conftest.py)
 @pytest.mark.integration
 def test_realtime_compute_and_transport_facts(realtime) -> None:  # type: ignore[no-untyped-def]
     r, rows = realtime
