@@ -23,7 +23,7 @@ from typing import Any
 import foxglove
 
 from rig.errors import RigError
-from rig.messages import decoder_for, json_schema, type_for_topic
+from rig.messages import TOPICS, decoder_for, json_schema, type_for_topic
 from rig.viz.scene import VIZ_TOPICS, SceneBuilder
 from rig.viz.schemas import foxglove_schema
 
@@ -45,6 +45,11 @@ class FoxgloveBridge:
     def serve(cls, port: int, scene: SceneBuilder | None, name: str = "hitl-rig") -> FoxgloveBridge:
         """A bridge with its own WebSocket server on 127.0.0.1:`port` (0: a free port)."""
         bridge = cls(scene)
+        # every rig topic with a fixed name too (wildcard ones, e.g. */heartbeat, on first use)
+        for topic, msg_type in TOPICS.items():
+            if "*" not in topic:
+                bridge._channel(topic, f"hitl_rig.{msg_type.__name__}",
+                                lambda t=msg_type: json_schema(t))
         if scene is not None:
             # the scene's channels exist before the server does, so a client sees them in the
             # advertisement it gets on connecting. Made on their first message instead, one of
