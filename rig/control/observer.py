@@ -35,7 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from rig.errors import RigError
 
@@ -76,6 +75,8 @@ def solve_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
         X = X_next
         if done and np.all(np.isfinite(X)):
             return X
+    from scipy.linalg import solve_discrete_are  # the rare fallback; scipy.linalg costs start-up
+
     return solve_discrete_are(A0, B, Q, R)
 
 

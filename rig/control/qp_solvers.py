@@ -28,10 +28,13 @@ import math
 import time
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import daqp
 import numpy as np
-import osqp
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["DAQP_STATUS", "OSQP_STATUS", "SOLVED", "DaqpSolver", "OsqpSolver", "SolverRun", "SOLVERS",
            "mpc_status"]
@@ -160,6 +163,10 @@ class OsqpSolver:
         self.n_var = int(P.shape[0])
         self.settings = dict(settings)
         self.time_limit_s = float(self.settings.get("time_limit", 0.0))
+        # imported here, not at the top: osqp and scipy.sparse cost ~0.2 s of start-up that a
+        # run on the default solver (DAQP) never needs
+        import osqp
+
         self.solver = osqp.OSQP()
         t0 = time.perf_counter()
         s = dict(self.settings)

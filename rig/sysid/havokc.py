@@ -26,7 +26,6 @@ from __future__ import annotations
 from typing import Literal, Sequence
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from rig.sysid.dmdc import _centre, _model, delay_form, numerical_rank
@@ -73,6 +72,8 @@ def _partial_placement(
     A: NDArray[np.float64], ny: int, radius: float, mode: Stabilise
 ) -> NDArray | None:
     """Move |lambda| >= 1 of a delay-form A by changing its top ny rows only; None on failure."""
+    import scipy.linalg  # HAVOK's fit only: scipy.linalg costs ~0.1 s of every run's start-up
+
     lam, vl = scipy.linalg.eig(A, left=True, right=False)
     idx = np.flatnonzero(np.abs(lam) >= 1.0)
     if idx.size == 0:
