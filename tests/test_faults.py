@@ -206,8 +206,18 @@ def _check_fuzzed(run: Run, code: int, res: dict, keys: tuple[str, ...]) -> dict
     for n in NODES:
         text = (d / "logs" / f"{n}.log").read_text(errors="replace")
         assert "Traceback" not in text and f"{n} stopped" in text, (n, text[-2000:])
-    # the analysis sees only the real streams: no seq gaps, nothing undecodable
-    assert {t: m["gaps"] for t, m in s["topics"].items() if m["gaps"]} == {}
+    # the analysis sees only the real streams: no replayed (duplicate or backwards) and no
+    # forged (2^40 ahead) seq in any channel, nothing undecodable. Seq gaps are allowed here:
+    # the router drops toward the recorder when it falls behind (rig/access.py: the recorder is
+    # off the control path), and a flood of ~110 MB (mostly 80 KiB oversize payloads) in 9 s can make it fall
+    # behind on a loaded machine (measured: 5 of ~20,000 genuine messages, in a suite run beside
+    # two benchmarks; none in the quiet CI runs); a drop
+    # is exactly a gap, which is what the recording reports. Zero gaps under normal load is
+    # asserted by the runs without a flood (tests/test_bus.py, tests/test_ci_stability.py).
+    bad_seq = {t: (m["resets"], m["duplicates"]) for t, m in s["topics"].items()
+               if m["resets"] or m["duplicates"]}
+    assert bad_seq == {}, bad_seq
+    assert all(m["gaps"] < 2 ** 40 for m in s["topics"].values()), s["topics"]
     assert s["undecodable"] == {}
     # dropped messages are counted per key and reported (events in the summary)
     from rig.fuzz import bad_input_from_events
