@@ -26,9 +26,10 @@ LOCKSTEP = REPO / "profiles" / "ci_stability.yaml"
 REALTIME = REPO / "profiles" / "ci_realtime.yaml"
 
 
-def _sweep(path: Path, out: Path, timeout_s: float) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
-    r = subprocess.run([sys.executable, "-m", "rig.cli", "sweep", str(path), "--out", str(out)],
-                       capture_output=True, text=True, cwd=REPO, timeout=timeout_s)
+def _sweep(path: Path, out: Path, timeout_s: float, grid: str | None = None
+           ) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
+    r = subprocess.run([sys.executable, "-m", "rig.cli", "sweep", str(path), "--out", str(out),
+                        *(["--grid", grid] if grid else [])], capture_output=True, text=True, cwd=REPO, timeout=timeout_s)
     csv_path = out / path.stem / "results.csv"
     assert csv_path.is_file(), f"no results.csv\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
     return r, list(csv.DictReader(open(csv_path)))
@@ -40,10 +41,10 @@ def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyp
     return _sweep(LOCKSTEP, tmp_path_factory.mktemp("ci_lockstep"), timeout_s=180)
 
 
-@pytest.fixture(scope="module")
-def realtime(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    # four 5 s flights, ~4 s start and stop each
-    return _sweep(REALTIME, tmp_path_factory.mktemp("ci_realtime"), timeout_s=150)
+def _realtime(base: str, out: Path) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
+    """profiles/ci_realtime.yaml for one companion: two 5 s flights (Ts 20, 30 ms), ~4 s start
+    and stop each."""
+    return _sweep(REALTIME, out, timeout_s=90, grid=f"base=[{base}.yaml]")
 
 
 def _by_point(rows: list[dict[str, str]], base: str) -> dict[float, dict[str, str]]:
@@ -82,19 +83,32 @@ def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: i
 
 
 @pytest.mark.realtime
-@pytest.mark.exclusive  # the machine to itself (tests/conftest.py)
+@pytest.mark.exclusive  # the machine to itself (tests/conftest.py): its 30 ms update is 70-104 % of Ts
 @pytest.mark.integration
-def test_realtime_compute_and_transport_facts(realtime) -> None:  # type: ignore[no-untyped-def]
-    r, rows = realtime
-    assert len(rows) == 4, f"{rows}\n{r.stderr[-2000:]}"
-    slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
+def test_realtime_slow_companion_compute_and_transport_facts(tmp_path: Path) -> None:
+    r, rows = _realtime("companion_slow", tmp_path)
+    assert len(rows) == 2, f"{rows}\n{r.stderr[-2000:]}"
+    slow = _by_point(rows, "companion_slow")
     # deadline misses: the slow companion's update (21-26 ms, its profile's compute model spun
     # on the wall clock) does not fit 20 ms and fits 30 ms; the bars are the issue's
     assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
     assert float(slow[0.03]["deadline_miss_frac"]) < 0.1, slow[0.03]
-    # %CPU falls with Ts, on either companion (busy time per tick over Ts)
-    for kind in (slow, fast):
-        assert float(kind[0.02]["companion_cpu_mean"]) > float(kind[0.03]["companion_cpu_mean"]), kind
-    # nothing lost on the bus (seq gaps over every topic), in every run
+    # %CPU falls with Ts (busy time per tick over Ts)
+    assert float(slow[0.02]["companion_cpu_mean"]) > float(slow[0.03]["companion_cpu_mean"]), slow
+    _assert_no_seq_gaps(rows)
+
+
+@pytest.mark.realtime  # beside the background half (nice 19): the fast companion has room to spare
+@pytest.mark.integration
+def test_realtime_fast_companion_compute_and_transport_facts(tmp_path: Path) -> None:
+    r, rows = _realtime("step_mpc", tmp_path)
+    assert len(rows) == 2, f"{rows}\n{r.stderr[-2000:]}"
+    fast = _by_point(rows, "step_mpc")
+    assert float(fast[0.02]["companion_cpu_mean"]) > float(fast[0.03]["companion_cpu_mean"]), fast
+    _assert_no_seq_gaps(rows)
+
+
+def _assert_no_seq_gaps(rows: list[dict[str, str]]) -> None:
+    """Nothing lost on the bus (seq gaps over every topic), in every run."""
     gaps = {row["point"]: row["seq_gaps"] for row in rows}
     assert all(g == "0" for g in gaps.values()), gaps
