@@ -164,10 +164,7 @@ class ProcReaper:
 
 def _background_autogroup() -> None:
     """In the child, after its setsid: its session's autogroup at the background's nice."""
-    try:
-        AUTOGROUP.write_text(str(BACKGROUND_NICE))
-    except OSError:
-        pass
+    _set_autogroup_nice(BACKGROUND_NICE)
 
 
 @pytest.fixture
@@ -232,8 +229,13 @@ def _set_nice(value: int) -> None:
         os.setpriority(os.PRIO_PROCESS, 0, value)
     except (OSError, PermissionError):
         pass  # not root: lowering the niceness again is refused; the priority stays as it is
+    _set_autogroup_nice(value)  # this worker's session (see above)
+
+
+def _set_autogroup_nice(value: int) -> None:
+    """The nice of this process's session's autogroup (see "two halves" above)."""
     try:
-        AUTOGROUP.write_text(str(value))  # this worker's session (see above)
+        AUTOGROUP.write_text(str(value))
     except OSError:
         pass  # no autogroup scheduling here, or not root
 
