@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from rig.bench_floor import pipeline_floor
 from rig.bus import Bus, free_port, open_router
 from rig.cores.sim import build_plant
 from rig.fly import fly
@@ -133,10 +134,11 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     gaps = sum(t["gaps"] for t in s["topics"].values())
     floor = sleep_jitter()
     hop = bus_hop()
+    bare = pipeline_floor(run_dir)  # the same nodes' bus traffic at this run's rates, alone
     gap50 = sta["p50"] - hop.get("hop_p50_ms", math.nan)
     gap99 = sta["p99"] - hop.get("hop_p99_ms", math.nan)
     result = {
-        **floor, **hop,
+        **floor, **hop, **bare,
         "duration_s": duration_s, "exit_code": res.exit_code,
         "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": CPU_BUDGET_PERCENT,
         "state_to_actuator_p50_ms": sta["p50"], "state_to_actuator_p99_ms": sta["p99"],
@@ -150,6 +152,10 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
         ("sim + fc + monitor + recorder %CPU (mean, 100 % = one core)",
          f"{total:.1f} % (budget < {CPU_BUDGET_PERCENT:g} %)"),
         *[(f"  {n}", f"{v:.1f} %" if v is not None else "-") for n, v in cpu.items()],
+        ("  of which the bus alone (these nodes' pubs/subs at this run's rates, no logic)",
+         f"{bare['floor_cpu_percent_pipeline']:.1f} % (" + ", ".join(
+             f"{n} {v:.1f}" for n, v in bare["floor_cpu_percent_per_node"].items()) + ")"),
+        ("  node logic over the bus floor", f"{total - bare['floor_cpu_percent_pipeline']:.1f} %"),
         ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms"),
         ("  over the bare hop, p50 / p99", f"{gap50:+.3f} / {gap99:+.3f} ms (budget "
          f"{HOP_BUDGET_P50_MS:g} / {HOP_BUDGET_P99_MS:g} ms)"),

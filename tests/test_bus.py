@@ -319,6 +319,28 @@ def test_bus_hop_floor_probe_receives_every_message() -> None:
     assert 0 < r["hop_p50_ms"] <= r["hop_p99_ms"], r
 
 
+def test_pipeline_floor_replays_the_runs_bus_traffic(tmp_path: Path) -> None:
+    """`rig bench rig`'s CPU floor (rig/bench_floor.py): one bare process per node, each with
+    the node's own publications (the run's messages, at its recorded rates) and subscriptions
+    through a real router. Every role ends cleanly, each pipeline node's bus traffic costs some
+    CPU, and the traffic is the run's (~1300 messages a second in all, 250 Hz states among
+    them). How much CPU is not asserted: a benchmark's figure, not a test's."""
+    from rig.bench_floor import PIPELINE, _messages, pipeline_floor
+    from rig.fly import fly
+    from rig.profile import load_profile
+
+    from conftest import REPO_ROOT
+
+    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", ["duration_s=3"])
+    run_dir = fly(prof, tmp_path / "run", "lockstep", analyze=False).run_dir
+    _, rates = _messages(run_dir)
+    assert 240 < rates["sim/state"] < 260 and 240 < rates["fc/actuators"] < 260, rates
+    r = pipeline_floor(run_dir, duration_s=1.5, warm_s=1.5)
+    assert set(r["floor_exit_codes"].values()) == {0}, r
+    assert all(r["floor_cpu_percent_per_node"][n] > 0 for n in PIPELINE), r
+    assert 1000 < r["floor_msgs_per_s"] < 1600, r
+
+
 @pytest.mark.realtime
 def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     """`rig bench replay` end to end, short: a 3 s lockstep recording replayed over a real

@@ -1,0 +1,154 @@
+"""The bus's CPU floor for the real-time pipeline: the nodes' own publications and
+subscriptions at a run's own message rates, with no node logic.
+
+    floor = pipeline_floor(run_dir, duration_s=10.0)   # {"sim": %, "fc": %, ..., "total": %}
+
+`rig bench rig` measures sim + fc + monitor + recorder %CPU in a real run. This is the part
+of it that is the bus alone: one process per node, each with one Zenoh session through a
+router, as the node has. Each puts its topics at the rates the run recorded (its real
+messages, taken from the run's recording, so sizes and encoding are the rig's) and takes its
+subscriptions as the node does: the fc wakes on every state (nodes/fc.py), the sim on its
+4 ms state period (nodes/sim.py), the monitor and the recorder every 20 ms (they drain).
+Nothing else: no physics, no cascade, no MCAP, no /proc sampling. The node logic's share of
+the pipeline is the run's %CPU minus this.
+
+The companion runs too (its setpoints and stats are on the bus) but is not counted, as in
+`rig bench rig`. The router here is a plain one: no authentication or access control,
+whose cost is the router's, which no pipeline figure counts.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import psutil
+from mcap.reader import make_reader
+
+from rig.bus import free_port, open_router
+from rig.models import REPO_ROOT
+
+PIPELINE = ("sim", "fc", "monitor", "recorder")
+OWNER = {"fc/setpoint": "companion"}
+"""A topic's publisher is its first path element, except these."""
+
+SUBSCRIPTIONS: dict[str, list[str]] = {
+    "sim": ["fc/actuators"],
+    "fc": ["sim/state", "sim/payload", "fc/setpoint"],
+    "companion": ["fc/odometry"],
+    "monitor": ["*/heartbeat"],  # raw, as nodes/monitor.py
+    "recorder": ["**"],  # raw
+}
+"""What each node subscribes to (nodes/*.py); the typed ones decode as the nodes do."""
+
+WAKE = {"fc": "state", "sim": "tick", "companion": "tick", "monitor": "poll", "recorder": "poll"}
+
+
+def _messages(run_dir: Path) -> tuple[dict[str, bytes], dict[str, float]]:
+    """The last payload of every topic in the run's recording and each topic's mean rate."""
+    last: dict[str, bytes] = {}
+    times: dict[str, list[int]] = defaultdict(list)
+    with open(run_dir / "run.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            topic = channel.topic
+            if topic.startswith(("viz/", "_quarantine/", "rig/")) or topic == "ctl":
+                continue  # the 3D scene is the recorder's own; the launcher is not a node
+            last[topic] = message.data
+            times[topic].append(message.log_time)
+    rates = {t: (len(v) - 1) / ((v[-1] - v[0]) / 1e9) for t, v in times.items()
+             if len(v) > 1 and v[-1] > v[0]}
+    return {t: last[t] for t in rates}, rates
+
+
+def pipeline_floor(run_dir: Path, duration_s: float = 10.0, warm_s: float = 2.0) -> dict[str, Any]:
+    """Mean %CPU (100 % = one core) of each node's bare bus traffic, over `duration_s` after
+    `warm_s` of connection set-up, at the message rates recorded in `run_dir/run.mcap`."""
+    payloads, rates = _messages(run_dir)
+    roles: dict[str, dict[str, Any]] = {r: {"pubs": {}} for r in (*PIPELINE, "companion")}
+    for topic, rate in rates.items():
+        owner = OWNER.get(topic, topic.split("/", 1)[0])
+        if owner in roles:
+            roles[owner]["pubs"][topic] = [rate, payloads[topic].decode()]
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    ns = f"floor{int(time.time() * 1000) % 10**8}"
+    tmp = Path(tempfile.mkdtemp(prefix="rig-bench-floor-"))
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    with open_router(ns, [ep]):
+        try:
+            for role, spec in roles.items():
+                spec.update(ns=ns, ep=ep, role=role, subs=SUBSCRIPTIONS[role], wake=WAKE[role],
+                            run_s=warm_s + duration_s + 1.0)
+                (tmp / f"{role}.json").write_text(json.dumps(spec))
+                procs[role] = subprocess.Popen([sys.executable, "-c", _ROLE, str(tmp / f"{role}.json")],
+                                               cwd=REPO_ROOT)
+            ps = {r: psutil.Process(p.pid) for r, p in procs.items()}
+            time.sleep(warm_s)
+            t0, c0 = time.monotonic(), {r: sum(p.cpu_times()[:2]) for r, p in ps.items()}
+            time.sleep(duration_s)
+            t1, c1 = time.monotonic(), {r: sum(p.cpu_times()[:2]) for r, p in ps.items()}
+            codes = {r: p.wait(timeout=30) for r, p in procs.items()}
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+    cpu = {r: 100.0 * (c1[r] - c0[r]) / (t1 - t0) for r in PIPELINE}
+    return {"floor_cpu_percent_per_node": cpu, "floor_cpu_percent_pipeline": sum(cpu.values()),
+            "floor_msgs_per_s": sum(rates.values()), "floor_exit_codes": codes,
+            "floor_duration_s": duration_s}
+
+
+_ROLE = """
+import json, sys, time
+from rig.bus import Bus
+from rig.messages import decoder_for, type_for_topic
+CONTROL = {"sim/state", "sim/payload", "fc/actuators", "fc/odometry", "fc/setpoint"}
+spec = json.load(open(sys.argv[1]))
+with Bus(spec["ns"], spec["role"], connect=[spec["ep"]]) as bus:
+    pubs = []
+    for topic, (rate, payload) in spec["pubs"].items():
+        t = type_for_topic(topic)
+        pubs.append([bus.publisher(topic, t, control=topic in CONTROL),
+                     decoder_for(t).decode(payload.encode()), 1e9 / rate, 0.0])
+    typed, raw = [], []
+    for pattern in spec["subs"]:
+        t = type_for_topic(pattern)
+        if t is None:
+            raw.append(bus.subscribe_raw(pattern))
+        else:
+            typed.append(bus.subscribe(pattern, t, maxsize=64))
+    wake = spec["wake"]
+    first = typed[0] if typed else None
+    t0 = time.monotonic_ns()
+    end = t0 + int(spec["run_s"] * 1e9)
+    next_ns = t0
+    for p in pubs:
+        p[3] = t0
+    while True:
+        now = time.monotonic_ns()
+        if now >= end:
+            break
+        if wake == "state":  # the fc: on every state
+            first.wait(timeout=0.1)
+        else:
+            next_ns += 4_000_000 if wake == "tick" else 20_000_000
+            time.sleep(max(0.0, (next_ns - time.monotonic_ns()) / 1e9))
+        for s in typed[1:] if wake == "state" else typed:
+            s.drain()
+        for r in raw:
+            while not r.empty():
+                r.get_nowait()
+        now = time.monotonic_ns()
+        for p in pubs:  # every topic at its recorded rate
+            while p[3] <= now:
+                p[0].put(p[1])
+                p[3] += p[2]
+"""
+
+__all__ = ["PIPELINE", "pipeline_floor"]
