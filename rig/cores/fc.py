@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.control.px4 import Estimate, FcEvent, FcParams, FlightController, Mode, Setpoint
+from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -165,7 +165,8 @@ class FcCore:
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
         est = self._noise.apply(to_plant_state(state, inputs.payload))
-        motors = fc.update(t_ns, Estimate(est.pos_ned, est.vel_ned, est.quat, est.omega_frd))
+        motors = fc.update_f(t_ns, est.pos_ned.tolist(), est.vel_ned.tolist(), est.quat.tolist(),
+                             est.omega_frd.tolist())
         velocity_ran = fc.velocity_loop_ran
         odom = odometry_msg(t_ns, est) if self._k % self._odom_every == 0 else None
         self._k += 1
@@ -174,7 +175,7 @@ class FcCore:
             self._last_status_ns = t_ns
             status = status_msg(t_ns, fc, self.bad_messages())
         return FcOutputs(
-            actuators=ActuatorMotors(stamp_ns=t_ns, control=motors.tolist(), state_seq=state.seq),
+            actuators=ActuatorMotors(stamp_ns=t_ns, control=list(motors), state_seq=state.seq),
             odometry=odom, acc_setpoint=acc_setpoint_msg(t_ns, fc) if velocity_ran else None,
             status=status,
             events=fc.pop_events(),

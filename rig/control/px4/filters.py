@@ -42,31 +42,34 @@ class LowPassFilter2p:
             b0 = ohm * ohm / c
             self.b = (b0, 2.0 * b0, b0)
             self.a = (2.0 * (ohm * ohm - 1.0) / c, (1.0 - k + ohm * ohm) / c)
-        self._d1: list[float] | None = None  # delay elements per axis
-        self._d2: list[float] = [0.0, 0.0, 0.0]
+        self._d1: tuple[float, float, float] | None = None  # delay elements per axis
+        self._d2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def reset(self, x: tuple[float, float, float]) -> None:
         """Steady state at x (PX4 reset: delay elements x / (b0 + b1 + b2))."""
         s = self.b[0] + self.b[1] + self.b[2]
-        self._d1 = [v / s for v in x]
-        self._d2 = list(self._d1)
+        self._d1 = (x[0] / s, x[1] / s, x[2] / s)
+        self._d2 = self._d1
 
     def apply(self, x: tuple[float, float, float]) -> tuple[float, float, float]:
-        """One sample in, one out (per axis)."""
+        """One sample in, one out (per axis). Direct form II, written out per axis (the
+        rate loop runs two of these on every fc tick; a loop over the axes costs more than
+        the arithmetic)."""
         if not self.enabled:
             return x
         if self._d1 is None:
             self.reset(x)
-        d1, d2 = self._d1, self._d2
+        d1 = self._d1
+        (d1x, d1y, d1z), (d2x, d2y, d2z) = d1, self._d2  # type: ignore[misc]
         b0, b1, b2 = self.b
         a1, a2 = self.a
-        out = [0.0, 0.0, 0.0]
-        for i in range(3):
-            d0 = x[i] - d1[i] * a1 - d2[i] * a2  # type: ignore[index]
-            out[i] = d0 * b0 + d1[i] * b1 + d2[i] * b2  # type: ignore[index]
-            d2[i] = d1[i]  # type: ignore[index]
-            d1[i] = d0  # type: ignore[index]
-        return (out[0], out[1], out[2])
+        d0x = x[0] - d1x * a1 - d2x * a2
+        d0y = x[1] - d1y * a1 - d2y * a2
+        d0z = x[2] - d1z * a1 - d2z * a2
+        self._d2, self._d1 = d1, (d0x, d0y, d0z)  # type: ignore[assignment]
+        return (d0x * b0 + d1x * b1 + d2x * b2,
+                d0y * b0 + d1y * b1 + d2y * b2,
+                d0z * b0 + d1z * b1 + d2z * b2)
 
 
 class AngularVelocityFilter:

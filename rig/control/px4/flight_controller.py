@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from rig.control.px4.attitude_control import AttitudeP
-from rig.control.px4.mixer import mix_quad_x_detail
+from rig.control.px4.mixer import mix_quad_x_f
 from rig.control.px4.offboard import _OFFBOARD, FcEvent, Mode, Offboard, Setpoint, _vec3
 from rig.control.px4.params import NAN, FcParams
 from rig.control.px4.position_control import PositionControl
@@ -86,7 +86,7 @@ class FlightController:
         self._last_fast_ns: int | None = None
         self._rate_sp = (0.0, 0.0, 0.0)
         self._torque = (0.0, 0.0, 0.0)
-        self._motors = np.full(4, p.hover_thrust)
+        self._motors = (p.hover_thrust,) * 4
         self._ts = tuple(float(s) for s in p.torque_scale)
         self._yaw_w = min(max(p.yaw_weight, 0.0), 1.0)
 
@@ -145,7 +145,7 @@ class FlightController:
                           vel_sp=pc.vel_sp.copy(),
                           yaw_sp=NAN if pc.yaw_sp is None else pc.yaw_sp,
                           q_sp=np.array(pc.q_sp), rate_sp=np.array(self._rate_sp),
-                          torque=np.array(self._torque), motors=self._motors.copy(),
+                          torque=np.array(self._torque), motors=np.array(self._motors),
                           offboard_stream_ok=t is not None and ob.stream_ok(t),
                           setpoint_invalid=ob.mode in _OFFBOARD and not ob.active_valid)
 
@@ -153,34 +153,42 @@ class FlightController:
 
     def update(self, t_ns: int, est: Estimate) -> np.ndarray:
         """One fc step at time t_ns (ns) with the current estimate; returns motors (4,) [0, 1]."""
+        p, v, q, w = est.pos_ned, est.vel_ned, est.quat, est.omega_frd
+        return np.array(self.update_f(
+            t_ns, (float(p[0]), float(p[1]), float(p[2])), (float(v[0]), float(v[1]), float(v[2])),
+            (float(q[0]), float(q[1]), float(q[2]), float(q[3])), (float(w[0]), float(w[1]), float(w[2]))))
+
+    def update_f(self, t_ns: int, pos: Sequence[float], vel: Sequence[float], quat: Sequence[float],
+                 omega: Sequence[float]) -> tuple[float, float, float, float]:
+        """Float version of ``update`` (the fc core's hot path, 250 times a second): the
+        estimate as Python floats (NED position, velocity, w-first quat, FRD body rates),
+        the motors as a tuple. Nothing here allocates an array: numpy costs about a
+        microsecond per operation on 3 or 4 values."""
         t_ns = int(t_ns)
-        p = self.params
-        self.offboard.check(t_ns)
-        q = est.quat
-        qf = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+        ob = self.offboard
+        ob.check(t_ns)
+        pc = self.pos_ctl
         lv = self._last_vel_ns
-        self.velocity_loop_ran = lv is None or t_ns - lv >= self._vel_dt_ns - self._vel_dt_ns // 20
-        if self.velocity_loop_ran:
-            dt = p.velocity_dt_s if lv is None else min(max((t_ns - lv) * 1e-9, 1e-4), 0.1)
-            pe, ve = est.pos_ned, est.vel_ned
-            ob = self.offboard
-            self.pos_ctl.update(dt, (float(pe[0]), float(pe[1]), float(pe[2])),
-                                (float(ve[0]), float(ve[1]), float(ve[2])), yaw_from_quat(qf),
-                                ob.active_setpoint(), hold_all=ob.take_hold_latch())
+        vel_dt_ns = self._vel_dt_ns
+        self.velocity_loop_ran = ran = lv is None or t_ns - lv >= vel_dt_ns - vel_dt_ns // 20
+        if ran:
+            dt = self.params.velocity_dt_s if lv is None else min(max((t_ns - lv) * 1e-9, 1e-4), 0.1)
+            pc.update(dt, (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]), yaw_from_quat(quat),
+                      ob.active_setpoint(), hold_all=ob.take_hold_latch())
             self._last_vel_ns = t_ns
         lf = self._last_fast_ns
         dtf = 0.004 if lf is None else min(max((t_ns - lf) * 1e-9, 1e-5), 0.05)
         self._last_fast_ns = t_ns
-        om = est.omega_frd
-        rate_sp = self.att_p.update_f(qf, self.pos_ctl.q_sp, self._yaw_w)
-        torque = self.rate_pid.update_f(dtf, rate_sp, (float(om[0]), float(om[1]), float(om[2])))
+        rate_sp = self.att_p.update_f((quat[0], quat[1], quat[2], quat[3]), pc.q_sp, self._yaw_w)
+        torque = self.rate_pid.update_f(dtf, rate_sp, (omega[0], omega[1], omega[2]))
         ts = self._ts
-        mix = mix_quad_x_detail(self.pos_ctl.thrust, (torque[0] * ts[0], torque[1] * ts[1], torque[2] * ts[2]))
-        self.rate_pid.set_saturation(mix.sat_pos, mix.sat_neg)
+        motors, sat_pos, sat_neg = mix_quad_x_f(pc.thrust, torque[0] * ts[0], torque[1] * ts[1],
+                                                torque[2] * ts[2])
+        self.rate_pid.set_saturation(sat_pos, sat_neg)
         self._rate_sp = rate_sp
         self._torque = torque
-        self._motors = mix.motors
-        return mix.motors.copy()
+        self._motors = motors
+        return motors
 
 
 __all__ = ["Estimate", "FcSnapshot", "FlightController"]

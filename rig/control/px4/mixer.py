@@ -43,31 +43,85 @@ class MixResult:
     achieved: tuple[float, float, float]
 
 
-def _gain(d: Sequence[float], a: list[float], hi: float) -> float:
+# PX4 skips a motor whose effectiveness is below 0.2 when it computes a desaturation gain. In
+# a quad X's normalized columns every entry is +-1/sqrt(2) or +-1, so the skip never applies
+# and `_gain` leaves the test out (this check keeps that true if a column is ever edited).
+assert min(abs(x) for col in (_MR, _MP, _MY, _MT) for x in col) >= 0.2
+# 0.0 * column: what adding a zero gain to the motors adds (a signed zero per motor, see
+# `_desaturate`'s shortcut)
+_ZR, _ZP, _ZY, _ZT = (tuple(0.0 * x for x in col) for col in (_MR, _MP, _MY, _MT))
+
+Motors = tuple[float, float, float, float]
+
+
+def _gain(d: Motors, a: Motors, hi: float) -> float:
     """PX4 computeDesaturationGain: k_min + k_max over the motors outside [0, hi]."""
     k_min = k_max = 0.0
-    for i in range(4):
-        if abs(d[i]) < 0.2:  # weak effectiveness: not used to desaturate
+    for ai, di in zip(a, d):
+        if ai < 0.0:
+            k = -ai / di
+        elif ai > hi:
+            k = (hi - ai) / di
+        else:
             continue
-        if a[i] < 0.0:
-            k = -a[i] / d[i]
-            k_min, k_max = min(k_min, k), max(k_max, k)
-        if a[i] > hi:
-            k = (hi - a[i]) / d[i]
-            k_min, k_max = min(k_min, k), max(k_max, k)
+        if k < k_min:  # min(k_min, k) and max(k_max, k), without two builtin calls
+            k_min = k
+        if k > k_max:
+            k_max = k
     return k_min + k_max
 
 
-def _desaturate(a: list[float], d: Sequence[float], increase_only: bool = False, hi: float = 1.0) -> None:
-    """PX4 desaturateActuators: shift along d to bring the motors into range, then half again."""
+def _desaturate(a: Motors, d: Motors, zero_d: Motors, increase_only: bool = False,
+                hi: float = 1.0) -> Motors:
+    """PX4 desaturateActuators: shift along d to bring the motors into range, then half again.
+
+    The mixer runs five of these on every fc tick, and in flight the motors are nearly always
+    in range already. Then both of PX4's gains are 0 and the shifts add 0 * d: that case is
+    answered first, adding ``zero_d`` (= 0.0 * d) once, which gives the same bits as the two
+    zero shifts (only a motor at -0.0 can change, to +0.0, and it does so in both ways)."""
+    a0, a1, a2, a3 = a
+    if 0.0 <= min(a) and max(a) <= hi:
+        return (a0 + zero_d[0], a1 + zero_d[1], a2 + zero_d[2], a3 + zero_d[3])
     g = _gain(d, a, hi)
     if increase_only and g < 0.0:
-        return
-    for i in range(4):
-        a[i] += g * d[i]
-    g = 0.5 * _gain(d, a, hi)
-    for i in range(4):
-        a[i] += g * d[i]
+        return a
+    d0, d1, d2, d3 = d
+    a0, a1, a2, a3 = a0 + g * d0, a1 + g * d1, a2 + g * d2, a3 + g * d3
+    g = 0.5 * _gain(d, (a0, a1, a2, a3), hi)
+    return (a0 + g * d0, a1 + g * d1, a2 + g * d2, a3 + g * d3)
+
+
+def _allocated(m0: float, m1: float, m2: float, m3: float) -> tuple[float, float, float]:
+    """The torque the motors produce (the allocator's getAllocatedControl); the mean is
+    summed in numpy's order for n < 8."""
+    return ((_MR[0] * m0 + _MR[1] * m1 + _MR[2] * m2 + _MR[3] * m3) * 0.5,
+            (_MP[0] * m0 + _MP[1] * m1 + _MP[2] * m2 + _MP[3] * m3) * 0.5,
+            (_MY[0] * m0 + _MY[1] * m1 + _MY[2] * m2 + _MY[3] * m3) * 0.25)
+
+
+def mix_quad_x_f(thrust: float, ur: float, up: float, uy: float
+                 ) -> tuple[Motors, tuple[bool, bool, bool], tuple[bool, bool, bool]]:
+    """Float version of ``mix_quad_x_detail`` (the fc's hot path, on plain floats: numpy
+    costs about a microsecond per call on 4 values): (motors, sat_pos, sat_neg)."""
+    t = min(max(thrust, 0.0), 1.0)
+    mr, mp = _MR, _MP
+    a = (t + mr[0] * ur + mp[0] * up, t + mr[1] * ur + mp[1] * up,
+         t + mr[2] * ur + mp[2] * up, t + mr[3] * ur + mp[3] * up)
+    a = _desaturate(a, _MT, _ZT, increase_only=True)
+    a = _desaturate(a, _MR, _ZR)
+    a = _desaturate(a, _MP, _ZP)
+    my = _MY
+    a = (a[0] + my[0] * uy, a[1] + my[1] * uy, a[2] + my[2] * uy, a[3] + my[3] * uy)
+    a = _desaturate(a, _MY, _ZY, hi=1.15)
+    a0, a1, a2, a3 = _desaturate(a, _MT, _ZT, increase_only=True)
+    m0 = min(max(a0, 0.0), 1.0)  # clip to [0, 1]
+    m1 = min(max(a1, 0.0), 1.0)
+    m2 = min(max(a2, 0.0), 1.0)
+    m3 = min(max(a3, 0.0), 1.0)
+    ar, ap, ay = _allocated(m0, m1, m2, m3)
+    nr, np_, ny = ur - ar, up - ap, uy - ay  # unallocated torque
+    eps = _UNALLOCATED_EPS
+    return ((m0, m1, m2, m3), (nr > eps, np_ > eps, ny > eps), (nr < -eps, np_ < -eps, ny < -eps))
 
 
 def mix_quad_x_detail(thrust: float, torque: Sequence[float]) -> MixResult:
@@ -80,28 +134,10 @@ def mix_quad_x_detail(thrust: float, torque: Sequence[float]) -> MixResult:
     go 15 % above 1 at this step, to keep some yaw at full thrust); (5) lower the thrust again
     if a motor is still above 1. Finally the outputs are clipped to [0, 1].
     """
-    t = min(max(float(thrust), 0.0), 1.0)
-    ur, up, uy = float(torque[0]), float(torque[1]), float(torque[2])
-    a = [t + _MR[i] * ur + _MP[i] * up for i in range(4)]
-    _desaturate(a, _MT, increase_only=True)
-    _desaturate(a, _MR)
-    _desaturate(a, _MP)
-    for i in range(4):
-        a[i] += _MY[i] * uy
-    _desaturate(a, _MY, hi=1.15)
-    _desaturate(a, _MT, increase_only=True)
-    # clip to [0, 1] and the allocated controls in plain floats (numpy costs microseconds
-    # per call on 4 values); the mean is summed in numpy's order for n < 8
-    m0, m1, m2, m3 = (min(max(v, 0.0), 1.0) for v in a)
-    mr = (_MR[0] * m0 + _MR[1] * m1 + _MR[2] * m2 + _MR[3] * m3) * 0.5
-    mp = (_MP[0] * m0 + _MP[1] * m1 + _MP[2] * m2 + _MP[3] * m3) * 0.5
-    my = (_MY[0] * m0 + _MY[1] * m1 + _MY[2] * m2 + _MY[3] * m3) * 0.25
-    un = (ur - mr, up - mp, uy - my)
-    eps = _UNALLOCATED_EPS
-    return MixResult(motors=np.array((m0, m1, m2, m3)),
-                     sat_pos=(un[0] > eps, un[1] > eps, un[2] > eps),
-                     sat_neg=(un[0] < -eps, un[1] < -eps, un[2] < -eps),
-                     thrust=(((m0 + m1) + m2) + m3) / 4.0, achieved=(mr, mp, my))
+    m, sat_pos, sat_neg = mix_quad_x_f(float(thrust), float(torque[0]), float(torque[1]), float(torque[2]))
+    m0, m1, m2, m3 = m
+    return MixResult(motors=np.array(m), sat_pos=sat_pos, sat_neg=sat_neg,
+                     thrust=(((m0 + m1) + m2) + m3) / 4.0, achieved=_allocated(m0, m1, m2, m3))
 
 
 def mix_quad_x(thrust: float, torque: Sequence[float]) -> np.ndarray:
@@ -110,4 +146,4 @@ def mix_quad_x(thrust: float, torque: Sequence[float]) -> np.ndarray:
     return mix_quad_x_detail(thrust, torque).motors
 
 
-__all__ = ["MIX_PITCH", "MIX_ROLL", "MIX_YAW", "MixResult", "mix_quad_x", "mix_quad_x_detail"]
+__all__ = ["MIX_PITCH", "MIX_ROLL", "MIX_YAW", "MixResult", "mix_quad_x", "mix_quad_x_detail", "mix_quad_x_f"]

@@ -27,8 +27,9 @@ class RatePid:
         self.ki = tuple(params.rate_i)
         self.kd = tuple(params.rate_d)
         self.lim = tuple(params.rate_int_lim)
-        self.sat_pos = [False, False, False]
-        self.sat_neg = [False, False, False]
+        self.sat_pos = (False, False, False)
+        self.sat_neg = (False, False, False)
+        self._i400 = 1.0 / math.radians(400.0)
         self.reset()
 
     def reset(self) -> None:
@@ -41,9 +42,8 @@ class RatePid:
 
     def set_saturation(self, sat_pos: Sequence[bool], sat_neg: Sequence[bool]) -> None:
         """Mixer saturation per axis (positive / negative direction) for the next integration."""
-        for i in range(3):
-            self.sat_pos[i] = bool(sat_pos[i])
-            self.sat_neg[i] = bool(sat_neg[i])
+        self.sat_pos = (bool(sat_pos[0]), bool(sat_pos[1]), bool(sat_pos[2]))
+        self.sat_neg = (bool(sat_neg[0]), bool(sat_neg[1]), bool(sat_neg[2]))
 
     def update(self, dt: float, rate_sp: Sequence[float], rate_meas: Sequence[float]) -> np.ndarray:
         """Normalized torque (3,) for body rates (FRD, rad/s)."""
@@ -53,23 +53,25 @@ class RatePid:
 
     def update_f(self, dt: float, sp: tuple[float, float, float],
                  w: tuple[float, float, float]) -> tuple[float, float, float]:
-        """Float-tuple version of ``update`` (the hot path)."""
+        """Float-tuple version of ``update`` (the hot path, on every fc tick)."""
         w, acc = self.gyro.apply(w, dt)
         self.rate_f, self.ang_acc = w, acc
-        out = [0.0, 0.0, 0.0]
         integ = self.integ
-        i400 = 1.0 / math.radians(400.0)
+        kp, ki, kd, lim = self.kp, self.ki, self.kd, self.lim
+        sat_pos, sat_neg = self.sat_pos, self.sat_neg
+        i400 = self._i400
+        out = [0.0, 0.0, 0.0]
         for i in range(3):
             e = sp[i] - w[i]
-            out[i] = self.kp[i] * e + integ[i] - self.kd[i] * acc[i]
-            if self.sat_pos[i] and e > 0.0:
+            out[i] = kp[i] * e + integ[i] - kd[i] * acc[i]
+            if sat_pos[i] and e > 0.0:
                 e = 0.0
-            if self.sat_neg[i] and e < 0.0:
+            if sat_neg[i] and e < 0.0:
                 e = 0.0
             f = e * i400
             f = max(0.0, 1.0 - f * f)
-            v = integ[i] + f * self.ki[i] * e * dt
-            integ[i] = min(max(v, -self.lim[i]), self.lim[i])
+            v = integ[i] + f * ki[i] * e * dt
+            integ[i] = min(max(v, -lim[i]), lim[i])
         return (out[0], out[1], out[2])
 
 
