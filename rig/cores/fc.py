@@ -89,8 +89,8 @@ def acc_setpoint_msg(t_ns: int, fc: FlightController) -> AccSetpoint:
     """The acceleration setpoint the velocity loop applied (the identification input), read
     from the position controller (the fields `fc.status()` would copy into a snapshot)."""
     pc = fc.pos_ctl
-    vel_sp = [0.0 if math.isnan(v) else float(v) for v in pc.vel_sp]  # NaN-free, as nan_to_num
-    return AccSetpoint(stamp_ns=t_ns, acceleration=pc.acc_sp.tolist(), velocity_setpoint=vel_sp,
+    vel_sp = [v if v == v else 0.0 for v in pc.vel_sp]  # NaN-free, as nan_to_num
+    return AccSetpoint(stamp_ns=t_ns, acceleration=list(pc.acc_sp), velocity_setpoint=vel_sp,
                        thrust=pc.thrust, source=fc.offboard.mode.value)
 
 

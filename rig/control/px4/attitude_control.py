@@ -24,6 +24,8 @@ class AttitudeP:
     def __init__(self, params: FcParams) -> None:
         self.p = params
         self.limits = (params.rollrate_max_rad, params.pitchrate_max_rad, params.yawrate_max_rad)
+        self._qd: tuple[float, float, float, float] | None = None  # the last setpoint, and
+        self._e_z_d = (0.0, 0.0, 1.0)  # its thrust axis (the setpoint changes at 50 Hz only)
 
     def update(self, q: Sequence[float], q_sp: Sequence[float], yaw_weight: float | None = None) -> np.ndarray:
         """Rate setpoint (3,) from attitude q and setpoint q_sp (w-first, body->world)."""
@@ -35,10 +37,11 @@ class AttitudeP:
 
     def update_f(self, q: tuple[float, float, float, float], qd: tuple[float, float, float, float],
                  w: float) -> tuple[float, float, float]:
-        """Float-tuple version of ``update`` (the hot path)."""
+        """Float-tuple version of ``update`` (the hot path, on every fc tick)."""
         e_z = dcm_z(q)
-        e_z_d = dcm_z(qd)
-        qd_red = q_from_two_vectors(e_z, e_z_d)
+        if qd is not self._qd:  # the velocity loop made a new setpoint
+            self._qd, self._e_z_d = qd, dcm_z(qd)
+        qd_red = q_from_two_vectors(e_z, self._e_z_d)
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
             qd_red = qd
         else:
@@ -52,10 +55,11 @@ class AttitudeP:
         qd2 = qmul(qd_red, (math.cos(w * math.acos(m0)), 0.0, 0.0, math.sin(w * math.asin(m3))))
         qe = qmul((q[0], -q[1], -q[2], -q[3]), qd2)
         sgn = 2.0 if qe[0] >= 0.0 else -2.0
-        kyaw = self.p.yaw_p / w if w > 1e-4 else self.p.yaw_p
+        p = self.p
+        kyaw = p.yaw_p / w if w > 1e-4 else p.yaw_p
         lr, lp, ly = self.limits
-        rr = min(max(sgn * qe[1] * self.p.roll_p, -lr), lr)
-        rp = min(max(sgn * qe[2] * self.p.pitch_p, -lp), lp)
+        rr = min(max(sgn * qe[1] * p.roll_p, -lr), lr)
+        rp = min(max(sgn * qe[2] * p.pitch_p, -lp), lp)
         ry = min(max(sgn * qe[3] * kyaw, -ly), ly)
         return (rr, rp, ry)
 

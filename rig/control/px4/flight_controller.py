@@ -133,7 +133,7 @@ class FlightController:
         after tilt/thrust limiting (the request if it was producible, else what the limited
         thrust produces). Offboard acceleration: the companion's setpoint; velocity/hold: the
         velocity-PID output. The sysid input u is the North component."""
-        return self.pos_ctl.acc_sp.copy()
+        return np.array(self.pos_ctl.acc_sp)
 
     def status(self) -> FcSnapshot:
         """A snapshot of mode, limits and setpoints (copies)."""
@@ -141,8 +141,8 @@ class FlightController:
         ob, pc = self.offboard, self.pos_ctl
         return FcSnapshot(mode=ob.mode, armed=self.armed, failsafe=ob.failsafe,
                           failsafe_reason=ob.failsafe_reason, rejected=dict(ob.rejected),
-                          acc_sp=pc.acc_sp.copy(), thrust=pc.thrust, tilt_rad=pc.tilt,
-                          vel_sp=pc.vel_sp.copy(),
+                          acc_sp=np.array(pc.acc_sp), thrust=pc.thrust, tilt_rad=pc.tilt,
+                          vel_sp=np.array(pc.vel_sp),
                           yaw_sp=NAN if pc.yaw_sp is None else pc.yaw_sp,
                           q_sp=np.array(pc.q_sp), rate_sp=np.array(self._rate_sp),
                           torque=np.array(self._torque), motors=np.array(self._motors),

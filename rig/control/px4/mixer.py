@@ -50,6 +50,10 @@ assert min(abs(x) for col in (_MR, _MP, _MY, _MT) for x in col) >= 0.2
 # 0.0 * column: what adding a zero gain to the motors adds (a signed zero per motor, see
 # `_desaturate`'s shortcut)
 _ZR, _ZP, _ZY, _ZT = (tuple(0.0 * x for x in col) for col in (_MR, _MP, _MY, _MT))
+# Several zero shifts in a row add their zeros' sum (x + z1 + z2 = x + (z1 + z2) when z1, z2
+# are signed zeros): what steps (1)-(3), and (4)-(5), add when the motors are in [0, 1]
+_Z_RP = tuple((t + r) + p for t, r, p in zip(_ZT, _ZR, _ZP))
+_Z_YT = tuple(y + t for y, t in zip(_ZY, _ZT))
 
 Motors = tuple[float, float, float, float]
 
@@ -107,13 +111,23 @@ def mix_quad_x_f(thrust: float, ur: float, up: float, uy: float
     mr, mp = _MR, _MP
     a = (t + mr[0] * ur + mp[0] * up, t + mr[1] * ur + mp[1] * up,
          t + mr[2] * ur + mp[2] * up, t + mr[3] * ur + mp[3] * up)
-    a = _desaturate(a, _MT, _ZT, increase_only=True)
-    a = _desaturate(a, _MR, _ZR)
-    a = _desaturate(a, _MP, _ZP)
+    # steps (1)-(3) of mix_quad_x_detail; each has nothing to do if the motors are in [0, 1]
+    # (nearly always in flight), and then they add only signed zeros, checked for once here
+    if 0.0 <= min(a) and max(a) <= 1.0:
+        z = _Z_RP
+        a = (a[0] + z[0], a[1] + z[1], a[2] + z[2], a[3] + z[3])
+    else:
+        a = _desaturate(a, _MT, _ZT, increase_only=True)
+        a = _desaturate(a, _MR, _ZR)
+        a = _desaturate(a, _MP, _ZP)
     my = _MY
     a = (a[0] + my[0] * uy, a[1] + my[1] * uy, a[2] + my[2] * uy, a[3] + my[3] * uy)
-    a = _desaturate(a, _MY, _ZY, hi=1.15)
-    a0, a1, a2, a3 = _desaturate(a, _MT, _ZT, increase_only=True)
+    if 0.0 <= min(a) and max(a) <= 1.0:  # steps (4) and (5), the same way
+        z = _Z_YT
+        a0, a1, a2, a3 = a[0] + z[0], a[1] + z[1], a[2] + z[2], a[3] + z[3]
+    else:
+        a = _desaturate(a, _MY, _ZY, hi=1.15)
+        a0, a1, a2, a3 = _desaturate(a, _MT, _ZT, increase_only=True)
     m0 = min(max(a0, 0.0), 1.0)  # clip to [0, 1]
     m1 = min(max(a1, 0.0), 1.0)
     m2 = min(max(a2, 0.0), 1.0)

@@ -168,21 +168,21 @@ def _add_if_not_nan(sp: float, add: float) -> float:
 class ThrustAttitude:
     """Result of ``accel_to_attitude``.
 
-    q_sp: (4,) w-first body->world attitude setpoint; thrust: collective, normalized (motor
+    q_sp: w-first body->world attitude setpoint; thrust: collective, normalized (motor
     command units, hover = hover_thrust); tilt_rad: angle between body z and world down;
     saturated: any limit hit (tilt, thrust min/max); sat: details for velocity anti-windup;
-    acc_produced: (3,) NED acceleration the limited thrust vector produces under the
+    acc_produced: NED acceleration the limited thrust vector produces under the
     hover-thrust model (horizontal: thr_xy g / hover, PX4's acc_sp_xy_produced).
     """
 
-    q_sp: np.ndarray
+    q_sp: tuple[float, float, float, float]
     thrust: float
     tilt_rad: float
     saturated: bool
     tilt_limited: bool
     xy_limited: bool  # the thrust vector was cut (vertical or horizontal) to MPC_THR_MAX
     sat: VelSaturation
-    acc_produced: np.ndarray
+    acc_produced: tuple[float, float, float]
 
 
 def accel_to_attitude(acc_sp_ned: Sequence[float], yaw_sp: float, params: FcParams) -> ThrustAttitude:
@@ -259,10 +259,10 @@ def accel_to_attitude(acc_sp_ned: Sequence[float], yaw_sp: float, params: FcPara
     yz = zx * xy - zy * xx
     q = q_from_dcm(xx, yx, zx, xy, yy, zy, xz, yz, zz)
     g_over_h = G / hover
-    acc_prod = np.array((tx * g_over_h, ty * g_over_h, (tz + hover) * g_over_h))
+    acc_prod = (tx * g_over_h, ty * g_over_h, (tz + hover) * g_over_h)
     sat = VelSaturation(thrust_at_min=at_min, thrust_at_max=at_max, acc_sp_xy=(ax, ay),
                         acc_produced_xy=(acc_prod[0], acc_prod[1]))
-    return ThrustAttitude(q_sp=np.array(q), thrust=thrust, tilt_rad=tilt,
+    return ThrustAttitude(q_sp=q, thrust=thrust, tilt_rad=tilt,
                           saturated=bool(at_min or at_max or tilt_limited or xy_limited),
                           tilt_limited=tilt_limited, xy_limited=xy_limited, sat=sat,
                           acc_produced=acc_prod)
@@ -296,8 +296,8 @@ class PositionControl:
         self.q_sp = (1.0, 0.0, 0.0, 0.0)
         self.thrust = params.hover_thrust
         self.tilt = 0.0
-        self.acc_sp = np.zeros(3)
-        self.vel_sp = np.full(3, NAN)
+        self.acc_sp = (0.0, 0.0, 0.0)  # float tuples: the fc reads them on every velocity step
+        self.vel_sp = (NAN, NAN, NAN)
 
     def update(self, dt: float, pos: tuple[float, float, float], vel: tuple[float, float, float],
                yaw_now: float,
@@ -338,11 +338,9 @@ class PositionControl:
             px, py = ta.sat.acc_produced_xy
             if ax * ax + ay * ay > px * px + py * py:
                 ax, ay = px, py  # a limit acted: report what the thrust vector produces
-        self.acc_sp[0] = ax
-        self.acc_sp[1] = ay
-        self.acc_sp[2] = acc[2]
-        self.vel_sp[:] = (vx, vy, vz)
-        self.q_sp = (float(ta.q_sp[0]), float(ta.q_sp[1]), float(ta.q_sp[2]), float(ta.q_sp[3]))
+        self.acc_sp = (ax, ay, acc[2])
+        self.vel_sp = (vx, vy, vz)
+        self.q_sp = ta.q_sp
         self.thrust = ta.thrust
         self.tilt = ta.tilt_rad
 
