@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from rig.control.px4 import (FAILSAFE_SETPOINT, G, Estimate, FcParams, FlightController, LowPassFilter2p,
-                             Mode, Setpoint, mix_quad_x_detail, validity)
+from rig.control.px4 import (FAILSAFE_SETPOINT, MIX_PITCH, MIX_ROLL, MIX_YAW, G, Estimate, FcParams,
+                             FlightController, LowPassFilter2p, Mode, Setpoint, mix_quad_x_detail, validity)
 from rig.cores.fc import fc_params
 from rig.cores.sim import build_plant
 from rig.profile import load_profile
@@ -165,6 +165,63 @@ def test_mixer_full_thrust_keeps_attitude_authority() -> None:
     r = mix_quad_x_detail(1.0, (0.3, 0.0, 0.0))
     assert r.achieved[0] == pytest.approx(0.3, abs=1e-9) and r.thrust == pytest.approx(1 - 0.3 * S2, abs=1e-9)
     assert r.motors.min() < 0.6
+
+
+def _mix_reference(thrust: float, ur: float, up: float, uy: float) -> list[float]:
+    """PX4's sequential desaturation written plainly (every step's gain computed, as in
+    ControlAllocationSequentialDesaturation), the reference for the mixer's shortcuts."""
+    r, p, y, t_ = ([m * S2 for m in MIX_ROLL], [m * S2 for m in MIX_PITCH], list(MIX_YAW), [-1.0] * 4)
+
+    def gain(d: list[float], a: list[float], hi: float) -> float:
+        k_min = k_max = 0.0
+        for i in range(4):
+            if abs(d[i]) < 0.2:
+                continue
+            if a[i] < 0.0:
+                k = -a[i] / d[i]
+                k_min, k_max = min(k_min, k), max(k_max, k)
+            if a[i] > hi:
+                k = (hi - a[i]) / d[i]
+                k_min, k_max = min(k_min, k), max(k_max, k)
+        return k_min + k_max
+
+    def desaturate(a: list[float], d: list[float], increase_only: bool = False, hi: float = 1.0) -> None:
+        g = gain(d, a, hi)
+        if increase_only and g < 0.0:
+            return
+        for i in range(4):
+            a[i] += g * d[i]
+        g = 0.5 * gain(d, a, hi)
+        for i in range(4):
+            a[i] += g * d[i]
+
+    t = min(max(thrust, 0.0), 1.0)
+    a = [t + r[i] * ur + p[i] * up for i in range(4)]
+    desaturate(a, t_, increase_only=True)
+    desaturate(a, r)
+    desaturate(a, p)
+    for i in range(4):
+        a[i] += y[i] * uy
+    desaturate(a, y, hi=1.15)
+    desaturate(a, t_, increase_only=True)
+    return [min(max(v, 0.0), 1.0) for v in a]
+
+
+def test_mixer_shortcuts_give_the_reference_bits() -> None:
+    """The mixer answers "every motor already in range" without computing PX4's gains (the
+    usual case in flight); on random and edge inputs its motors equal the plain algorithm's
+    to the bit, signed zeros included (a recording's hash would see any difference)."""
+    rng = np.random.default_rng(5)
+    cases = [(float(rng.uniform(-0.2, 1.2)), *(float(v) for v in rng.normal(0.0, s, 3)))
+             for s in (0.01, 0.1, 0.5, 2.0) for _ in range(1500)]
+    cases += [(t, r, p, y) for t in (0.0, -0.0, 0.5, 1.0) for r in (0.0, -0.0) for p in (0.0, -0.0)
+              for y in (0.0, -0.0)]
+    cases += [(NAN, 0.1, 0.0, 0.0), (0.5, NAN, 0.1, 0.0), (0.5, 0.0, 0.0, INF), (INF, 0.0, 0.0, 0.0)]
+    for c in cases:
+        got = mix_quad_x_detail(c[0], c[1:]).motors.tolist()
+        want = _mix_reference(*c)
+        assert [math.copysign(1.0, v) for v in got] == [math.copysign(1.0, v) for v in want], c
+        assert np.array_equal(got, want, equal_nan=True), c
 
 
 # ------------------------------------------------------------------ filters

@@ -67,14 +67,13 @@ def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
 
 
 def to_plant_state(s: SimState, pl: PayloadState | None) -> PlantState:
-    z = np.zeros(3)
     return PlantState(t_ns=s.stamp_ns, pos_ned=np.array(s.position), vel_ned=np.array(s.velocity),
                       quat=np.array(s.q), omega_frd=np.array(s.angular_velocity),
                       acc_ned=np.array(s.acceleration),
                       swing_n=pl.swing_n if pl else 0.0, swing_e=pl.swing_e if pl else 0.0,
                       swing_rate_n=pl.swing_rate_n if pl else 0.0,
                       swing_rate_e=pl.swing_rate_e if pl else 0.0,
-                      payload_pos_ned=np.array(pl.position) if pl else z,
+                      payload_pos_ned=np.array(pl.position) if pl else np.zeros(3),
                       motor_thrust_n=np.array(s.motor_thrust))
 
 
