@@ -4,6 +4,7 @@
     fc.submit_setpoint(t_ns, Setpoint.accel(1.0, 0.0, z=-2.0))   # North acc, East 0, altitude
     motors = fc.update(t_ns, Estimate(pos, vel, quat, omega))   # at every state sample
     fc.velocity_loop_ran                                          # True if this update ran it
+    motors = fc.update_f(t_ns, pos, vel, quat, omega)   # the same on floats (the fc core's tick)
 
 A composer only: each stage is its own module, as PX4's are (params, offboard,
 position_control, attitude_control, rate_control, mixer).
