@@ -256,9 +256,10 @@ def bench_viewer(duration_s: float = 30.0, rounds: int = 2, out: Path | None = N
     return result
 
 
-def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float = 10.0
-                 ) -> dict[str, Any]:
-    """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber."""
+def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float = 10.0,
+                 jitter_n: int = 2000) -> dict[str, Any]:
+    """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber.
+    The floors after it: `jitter_n` bare 2.5 ms sleeps and a `hop_s` bare bus hop."""
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-replay-"))
     fly(prof, run_dir, "lockstep", analyze=False)
@@ -284,7 +285,7 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
         time.sleep(0.5)
         done.set()
         th.join(timeout=2)
-    floor = sleep_jitter()
+    floor = sleep_jitter(jitter_n)
     hop = bus_hop(hop_s)
     recv = np.diff(np.asarray(got, dtype=float)) / 1e6
     n = min(len(recv), len(expected))

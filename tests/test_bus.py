@@ -349,7 +349,7 @@ def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     asserted (benchmarks, not tests: the machine is shared)."""
     from rig.bench import bench_replay
 
-    r = bench_replay(out=tmp_path, duration_s=3.0, hop_s=2.0)
+    r = bench_replay(out=tmp_path, duration_s=3.0, hop_s=2.0, jitter_n=400)  # 1 s of sleeps
     assert r["messages_received"] == r["messages_sent"] > 0, r
     assert r["hop_n"] > 0 and "sleep_late_p50_ms" in r, r
     assert (tmp_path / "bench_replay.json").is_file()

@@ -63,8 +63,8 @@ def test_companion_on_second_host_link_cut_and_back(netns, tmp_path: Path, proc_
     ns, va, vb = netns
     port = free_port()
     run_ns = f"mh{os.getpid()}"
-    dur = 16
-    common = ["profiles/step_pid.yaml", "--set", f"duration_s={dur}", "--ns", run_ns, "--quiet",
+    dur = 12.5  # the cut 1.5 s after the step at 2 s, 2.5 s down, then 6.5 s to re-engage
+    common = ["profiles/step_pid.yaml", "--set", f"duration_s={dur}", "--set", "scenario.step_time_s=2.0", "--ns", run_ns, "--quiet",
               "--no-plots"]
     outa, outb = tmp_path / "a", tmp_path / "b"
     fa, fb = open(tmp_path / "a.txt", "wb"), open(tmp_path / "b.txt", "wb")
@@ -87,7 +87,7 @@ def test_companion_on_second_host_link_cut_and_back(netns, tmp_path: Path, proc_
         return bool(logs) and "start:" in logs[0].read_text()
     assert wait_until(started, 60), (tmp_path / "a.txt").read_text()[-3000:]
     t_start = time.monotonic()
-    time.sleep(6.5)  # through the step at 5 s
+    time.sleep(3.5)  # through the step at 2 s
     _ip("-n", ns, "link", "set", vb, "down")
     time.sleep(2.5)
     _ip("-n", ns, "link", "set", vb, "up")
