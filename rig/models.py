@@ -12,9 +12,11 @@ default model is built the way the thesis did it: a PID training flight
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -60,8 +62,25 @@ Fly = Callable[..., Any]
 this module sits below the one that flies (rig/fly.py stages models before every flight)."""
 
 
+@contextmanager
+def _build_lock() -> Iterator[None]:
+    """One builder at a time on this machine: flights in parallel (the test suite's workers)
+    that all find the training flight or the model missing wait for the first one's, instead
+    of flying the same training flight into the same folder at once."""
+    lock = REPO_ROOT / "recordings" / ".model-build.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)  # released when the file closes
+        yield
+
+
 def training_recording(profile: Profile, fly: Fly, say: Callable[[str], None] = print) -> Path:
     """The PID training flight for this profile's plant (flown in lockstep once, then cached)."""
+    with _build_lock():
+        return _training_recording(profile, fly, say)
+
+
+def _training_recording(profile: Profile, fly: Fly, say: Callable[[str], None]) -> Path:
     rec_dir = REPO_ROOT / "recordings" / "training" / f"{plant_key(profile)}_{training_key()}"
     rec = rec_dir / "run.mcap"
     if not rec.exists():
@@ -81,14 +100,22 @@ def ensure_model(profile: Profile, fly: Fly, say: Callable[[str], None] = print)
     if not needs_model(profile):
         return None
     path = model_path(profile)
-    if path.exists():
+    if profile.nodes.companion.mpc.model:
+        if not path.exists():
+            raise ModelFileError(f"model {path}: no such file (nodes.companion.mpc.model); "
+                                 f"build it with `rig identify`")
         check_model(profile, path)
         return path
-    if profile.nodes.companion.mpc.model:
-        raise ModelFileError(f"model {path}: no such file (nodes.companion.mpc.model); "
-                             f"build it with `rig identify`")
+    with _build_lock():
+        if path.exists():
+            check_model(profile, path)
+            return path
+        return _build_model(profile, path, fly, say)
+
+
+def _build_model(profile: Profile, path: Path, fly: Fly, say: Callable[[str], None]) -> Path:
     say(f"model {path.name} not found: building it")
-    rec = training_recording(profile, fly, say)
+    rec = _training_recording(profile, fly, say)
     mpc = profile.nodes.companion.mpc
     say(f"identifying {mpc.method} q={mpc.q} at Ts={profile.nodes.companion.ts_s * 1e3:.0f} ms from {rec}")
     res = identify([rec], method=mpc.method, q=mpc.q, p=None, ts_s=profile.nodes.companion.ts_s,

@@ -16,6 +16,7 @@ import pytest
 
 from rig.analysis.metrics import growth_rate
 from rig.fly import fly
+from rig.models import training_recording
 from rig.profile import load_profile
 from rig.sysid.data import load_id_data
 from rig.sysid.length import free_floating_omega
@@ -32,11 +33,12 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.fixture(scope="module")
-def training(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The shipped training flight (120 s of sim time), flown in lockstep."""
-    run = tmp_path_factory.mktemp("train")
-    fly(load_profile(PROFILES / "train_pid.yaml"), run, "lockstep", analyze=False, compute_delay=False)
-    return run
+def training() -> Path:
+    """The shipped training flight (120 s of sim time), flown in lockstep: the rig's cached one
+    of train_pid.yaml's own plant (rig/models.py, flown once if absent; the MPC's default model
+    is identified from it). Bit for bit the flight this module used to fly into a tmp dir (the
+    same payload hash: lockstep is deterministic). The tests only read it."""
+    return training_recording(load_profile(PROFILES / "train_pid.yaml"), fly, say=lambda _m: None).parent
 
 
 def test_training_data_resampled_to_ts(training: Path) -> None:

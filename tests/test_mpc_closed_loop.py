@@ -1,8 +1,8 @@
 """Closed loop, in-process (lockstep): the swing-damping MPC against the PID baseline on the
 velocity step, with the rig's DEFAULT sensor noise (issue 4's acceptance).
 
-A session fixture flies the training profile (profiles/train_pid.yaml, lockstep, ~10 s) and
-identifies the DMDc model (q = 50, Ts = 30 ms) once, into a tmp dir; then the MPC step
+The training flight (profiles/train_pid.yaml, lockstep) and the DMDc model (q = 50, Ts = 30 ms)
+are the rig's cached ones (rig/models.py, built once if absent); then the MPC step
 (profiles/step_mpc.yaml, its defaults: Kalman estimator, input disturbance) and the PID step
 (profiles/step_pid.yaml) fly with the same vehicle, payload, noise and seed.
 
@@ -35,10 +35,11 @@ from rig.analysis.verdict import Verdict, verdict
 from rig.control.mpc import MpcController
 from rig.control.mpc_companion import mpc_config
 from rig.fly import fly
+from rig.models import ensure_model
+from rig.models import training_recording as training_recording_of
 from rig.profile import load_profile
 from rig.record import load_recording
 from rig.sysid.model import LinearModel
-from rig.sysid.workflow import identify
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILES = ROOT / "profiles"
@@ -46,19 +47,25 @@ SEEDS = (1, 2)
 
 
 @pytest.fixture(scope="session")
-def training_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("mpc_training")
-    return fly(load_profile(PROFILES / "train_pid.yaml"), d / "train", "lockstep", analyze=False,
-               compute_delay=False).mcap
+def training_recording() -> Path:
+    """profiles/train_pid.yaml flown in lockstep: the rig's cached training flight of its own
+    plant (rig/models.py; flown once if absent). It is the flight this module used to fly into
+    a tmp dir, bit for bit: the same payload hash (lockstep is deterministic, and the PID
+    pass-through has no compute model to differ by)."""
+    return training_recording_of(load_profile(PROFILES / "train_pid.yaml"), fly, say=lambda _m: None)
 
 
 @pytest.fixture(scope="session")
-def model_file(training_recording: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("mpc_closed_loop")
-    rec = training_recording
-    out = d / "model.npz"
-    identify([rec], method="dmdc", q=50, p=None, ts_s=0.03, out=out, plot=False)
-    return out
+def model_file(training_recording: Path) -> Path:
+    """DMDc q = 50 at Ts = 30 ms from that flight: step_mpc.yaml's default model, which
+    rig/models.py identifies from the same recording the same way (built once if absent; the
+    same A, B, C as identifying it here), instead of a second identification."""
+    path = ensure_model(load_profile(PROFILES / "step_mpc.yaml"), fly, say=lambda _m: None)
+    assert path is not None
+    model = LinearModel.load(path)
+    assert (model.method, model.q, model.ts_s) == ("dmdc", 50, 0.03), (model.method, model.q, model.ts_s)
+    assert [s["path"] for s in model.sources] == [str(training_recording)], model.sources
+    return path
 
 
 def _fly(name: str, run_dir: Path, sets: list[str]) -> Verdict:
