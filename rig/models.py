@@ -106,8 +106,11 @@ def ensure_model(profile: Profile, fly: Fly, say: Callable[[str], None] = print)
                                  f"build it with `rig identify`")
         check_model(profile, path)
         return path
+    if path.exists():  # the common case: built before, no lock needed to read it
+        check_model(profile, path)
+        return path
     with _build_lock():
-        if path.exists():
+        if path.exists():  # another process built it while this one waited
             check_model(profile, path)
             return path
         return _build_model(profile, path, fly, say)

@@ -284,12 +284,21 @@ def _no_leftovers(d: Path, before: set[Path]) -> None:
     assert not [p for p in new if p.suffix in (".tmp", ".part") or p.name.endswith(".mcap.tmp")], new
 
 
-@pytest.mark.parametrize("damage", ["garbage", "truncated_half", "magic_only", "empty", "zeros_after_magic"])
-def test_edges_corrupt_mcap_analyze_recover_identify(damage: str, cli, tmp_path: Path) -> None:
-    from test_rig_up import REPO_ROOT  # noqa: F401
+@pytest.fixture(scope="module")
+def good_mcap(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    """A real recording to damage: a 2 s lockstep step_pid flight."""
+    from rig.fly import fly
+    from rig.profile import load_profile
 
-    src = sorted((Path(__file__).parent.parent / "recordings").glob("*/run.mcap"))
-    good = src[0].read_bytes() if src else b"\x89MCAP0\r\n" + b"\x00" * 1000
+    from conftest import REPO_ROOT
+
+    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", ["duration_s=2"])
+    return fly(prof, tmp_path_factory.mktemp("good") / "run", "lockstep", analyze=False).mcap.read_bytes()
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated_half", "magic_only", "empty", "zeros_after_magic"])
+def test_edges_corrupt_mcap_analyze_recover_identify(damage: str, cli, tmp_path: Path, good_mcap: bytes) -> None:
+    good = good_mcap
     data = {"garbage": b"not an mcap at all" * 100, "truncated_half": good[: len(good) // 2],
             "magic_only": b"\x89MCAP0\r\n", "empty": b"",
             "zeros_after_magic": b"\x89MCAP0\r\n" + b"\x00" * 4096}[damage]
