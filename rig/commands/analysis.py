@@ -14,9 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rig.analysis.compare import compare
 from rig.analysis.extract import recorded_profile
-from rig.analysis.sweep import markdown_table
 from rig.control.compute import fit_work_model
 from rig.checks import check_finite
 from rig.errors import RigError
@@ -109,6 +107,11 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    # here, not at the top: compare draws plots (matplotlib) and reads sweeps (rig.fly), ~0.45 s
+    # of start-up that analyze, identify, recover and hash never need
+    from rig.analysis.compare import compare
+    from rig.analysis.sweep import markdown_table
+
     res = compare(args.runs, args.output)
     print(markdown_table(res.rows, list(res.rows[0].keys())))
     print(f"report: {res.report}")
