@@ -187,7 +187,7 @@ def test_sim_core_steps_to_its_next_output_as_single_steps() -> None:
 
 
 # -- the import graph ------------------------------------------------------------------------
-LAZY_OK = ("rig.mavlink", "rig.analysis.plots", "rig.viz.render")
+LAZY_OK = ("rig.mavlink", "rig.analysis.plots", "rig.analysis.compare", "rig.viz.render")
 """Heavy optional dependencies a module may import inside a function (pymavlink, matplotlib)."""
 
 

@@ -21,6 +21,8 @@ class CompareResult:
     rows: list[dict[str, Any]]
     figures: list[Path]
     report: Path
+    table: str = ""
+    """Every column of `rows` as a markdown table (what `rig compare` prints)."""
 
 
 def compare(runs: list[Path], out_dir: Path) -> CompareResult:
@@ -41,4 +43,4 @@ def compare(runs: list[Path], out_dir: Path) -> CompareResult:
     text = ["# Comparison", "", table, ""] + [f"![{f.stem}]({f.name})" for f in figs]
     report = out_dir / "compare.md"
     report.write_text("\n".join(text) + "\n")
-    return CompareResult(rows, figs, report)
+    return CompareResult(rows, figs, report, markdown_table(rows, list(rows[0].keys())))

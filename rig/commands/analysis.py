@@ -110,10 +110,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     # here, not at the top: compare draws plots (matplotlib) and reads sweeps (rig.fly), ~0.45 s
     # of start-up that analyze, identify, recover and hash never need
     from rig.analysis.compare import compare
-    from rig.analysis.sweep import markdown_table
 
     res = compare(args.runs, args.output)
-    print(markdown_table(res.rows, list(res.rows[0].keys())))
+    print(res.table)
     print(f"report: {res.report}")
     return 0
 
