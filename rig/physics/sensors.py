@@ -12,17 +12,25 @@ noise is added to swing_n / swing_e; `swing_rate_radps` and `acc_mps2` (optional
 do the same for the swing rates and the acceleration. Motor thrust, time and payload
 positions are copied unchanged. A zero std draws nothing, so all-zero noise returns an
 identical copy.
+
+One sample draws all its noise in one `standard_normal(n)` call, n = the axes with a std > 0
+in the order pos, vel, att, rate, acc, swing, swing rate: the same stream, value for value, as
+one draw per quantity (numpy's Generator has no cache between calls), so the bits are too.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.geometry import quat_from_rotvec, quat_mul
+from rig.geometry import quat_from_rotvec
 from rig.physics.plant import PlantState
+
+# (std field, axes), in draw order
+_NOISY = (("pos_m", 3), ("vel_mps", 3), ("att_rad", 3), ("rate_radps", 3), ("acc_mps2", 3),
+          ("swing_rad", 2), ("swing_rate_radps", 2))
 
 
 @dataclass
@@ -37,51 +45,79 @@ class SensorNoise:
     acc_mps2: float = 0.0  # m/s^2, std per NED axis
 
     _rng: np.random.Generator = field(init=False, repr=False)
+    _key: tuple[float, ...] = field(init=False, repr=False, default=())
+    _std: np.ndarray = field(init=False, repr=False)  # the std of every drawn axis
+    _at: dict[str, int] = field(init=False, repr=False)  # std field -> its first axis in a draw
 
     def __post_init__(self) -> None:
-        for name in ("pos_m", "vel_mps", "att_rad", "rate_radps", "swing_rad", "swing_rate_radps", "acc_mps2"):
+        for name, _ in _NOISY:
             v = getattr(self, name)
             if not (v >= 0 and np.isfinite(v)):
                 raise ValueError(f"sensor noise: {name} must be a finite std >= 0, got {v}")
         self._rng = np.random.default_rng(self.seed)
+        self._layout()
 
     def reset(self) -> None:
         """Restart the random stream (same seed -> same noise sequence)."""
         self._rng = np.random.default_rng(self.seed)
 
+    def _layout(self) -> None:
+        """Where each noisy quantity's axes sit in one sample's draw (redone if a std changed)."""
+        self._key = tuple(getattr(self, name) for name, _ in _NOISY)
+        stds: list[float] = []
+        self._at = {}
+        for (name, axes), std in zip(_NOISY, self._key):
+            self._at[name] = len(stds) if std > 0 else -1
+            if std > 0:
+                stds += [float(std)] * axes
+        self._std = np.array(stds)
+
     def apply(self, state: PlantState) -> PlantState:
         """Return a noisy copy of `state` (arrays never alias the input)."""
-        out = _copy(state)
-        rng = self._rng
-        if self.pos_m > 0:
-            out.pos_ned = out.pos_ned + self.pos_m * rng.standard_normal(3)
-        if self.vel_mps > 0:
-            out.vel_ned = out.vel_ned + self.vel_mps * rng.standard_normal(3)
-        if self.att_rad > 0:
-            dq = quat_from_rotvec(self.att_rad * rng.standard_normal(3))
-            q = quat_mul(out.quat, dq)
-            q /= np.linalg.norm(q)
-            out.quat = -q if q[0] < 0 else q
-        if self.rate_radps > 0:
-            out.omega_frd = out.omega_frd + self.rate_radps * rng.standard_normal(3)
-        if self.acc_mps2 > 0:
-            out.acc_ned = out.acc_ned + self.acc_mps2 * rng.standard_normal(3)
-        if self.swing_rad > 0:
-            dn, de = self.swing_rad * rng.standard_normal(2)
-            out.swing_n += float(dn)
-            out.swing_e += float(de)
-        if self.swing_rate_radps > 0:
-            dn, de = self.swing_rate_radps * rng.standard_normal(2)
-            out.swing_rate_n += float(dn)
-            out.swing_rate_e += float(de)
-        return out
+        s = state
+        if self._key != (self.pos_m, self.vel_mps, self.att_rad, self.rate_radps, self.acc_mps2,
+                         self.swing_rad, self.swing_rate_radps):
+            self._layout()
+        at = self._at
+        d = self._std * self._rng.standard_normal(self._std.size) if self._std.size else self._std
+        i = at["pos_m"]
+        pos = s.pos_ned + d[i:i + 3] if i >= 0 else s.pos_ned.copy()
+        i = at["vel_mps"]
+        vel = s.vel_ned + d[i:i + 3] if i >= 0 else s.vel_ned.copy()
+        i = at["att_rad"]
+        quat = _rotate(s.quat, d[i:i + 3]) if i >= 0 else s.quat.copy()
+        i = at["rate_radps"]
+        omega = s.omega_frd + d[i:i + 3] if i >= 0 else s.omega_frd.copy()
+        i = at["acc_mps2"]
+        acc = s.acc_ned + d[i:i + 3] if i >= 0 else s.acc_ned.copy()
+        swing_n, swing_e = s.swing_n, s.swing_e
+        i = at["swing_rad"]
+        if i >= 0:
+            dn, de = d[i:i + 2].tolist()
+            swing_n, swing_e = swing_n + dn, swing_e + de
+        rate_n, rate_e = s.swing_rate_n, s.swing_rate_e
+        i = at["swing_rate_radps"]
+        if i >= 0:
+            dn, de = d[i:i + 2].tolist()
+            rate_n, rate_e = rate_n + dn, rate_e + de
+        p2 = s.payload2_pos_ned
+        return PlantState(s.t_ns, pos, vel, quat, omega, acc, swing_n, swing_e, rate_n, rate_e,
+                          s.payload_pos_ned.copy(), s.motor_thrust_n.copy(),
+                          None if p2 is None else p2.copy())
 
 
-def _copy(s: PlantState) -> PlantState:
-    """A copy with fresh arrays: what copy.deepcopy gives, at a third of its cost (the fc
-    calls this on every state sample, 250 times a second)."""
-    return dataclasses.replace(
-        s, pos_ned=s.pos_ned.copy(), vel_ned=s.vel_ned.copy(), quat=s.quat.copy(),
-        omega_frd=s.omega_frd.copy(), acc_ned=s.acc_ned.copy(),
-        payload_pos_ned=s.payload_pos_ned.copy(), motor_thrust_n=s.motor_thrust_n.copy(),
-        payload2_pos_ned=None if s.payload2_pos_ned is None else s.payload2_pos_ned.copy())
+def _rotate(q: np.ndarray, rv: np.ndarray) -> np.ndarray:
+    """q * dq(rv), normalised, w >= 0: `quat_mul(q, quat_from_rotvec(rv))` on plain floats (the
+    same operations in the same order, so the same bits, at a fraction of numpy's per-call cost)."""
+    angle = math.sqrt(rv.dot(rv))  # = np.linalg.norm(rv)
+    if angle < 1e-12:
+        bw, bx, by, bz = quat_from_rotvec(rv).tolist()
+    else:
+        sa = math.sin(0.5 * angle) / angle
+        r0, r1, r2 = rv.tolist()
+        bw, bx, by, bz = math.cos(0.5 * angle), r0 * sa, r1 * sa, r2 * sa
+    aw, ax, ay, az = q.tolist()
+    out = np.array((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                    aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
+    out /= math.sqrt(out.dot(out))  # = np.linalg.norm(out)
+    return -out if out[0] < 0 else out
