@@ -37,10 +37,11 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message as McapMessage, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from rig import __version__
 from rig.errors import RecordingError
+from rig.mcap_lean import LeanWriter
 from rig.messages import Message, decoder_for, json_schema, type_for_topic
 
 PART_SUFFIX = ".part"
@@ -63,7 +64,7 @@ class McapRecorder:
         self.path = Path(path)
         self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
         self._file: BinaryIO = open(self.part_path, "wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = LeanWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"hitl-rig/{__version__}")
         for name, values in (metadata or {}).items():
             self._writer.add_metadata(name, {k: str(v) for k, v in values.items()})
@@ -71,7 +72,7 @@ class McapRecorder:
         self._last_flush = time.monotonic_ns()
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._seq: dict[str, int] = {}
+        self._open: dict[str, list[Any]] = {}  # topic -> [channel id, next sequence, kept lists]
         self.count = 0
         self.finished = False
         self._metadata = {name: {k: str(v) for k, v in values.items()} for name, values in (metadata or {}).items()}
@@ -117,19 +118,23 @@ class McapRecorder:
             topic=topic, message_encoding="json", schema_id=schema_id)
 
     def write(self, topic: str, data: bytes, *, log_time_ns: int, publish_time_ns: int) -> None:
-        cid = self._channel_for(topic)
-        seq = self._seq.get(topic, 0)
-        self._seq[topic] = seq + 1
-        self._writer.add_message(cid, log_time=log_time_ns, data=data,
-                                 publish_time=publish_time_ns, sequence=seq)
+        ch = self._open.get(topic)
+        if ch is None:  # the topic's first message: its channel, sequence and kept lists
+            ch = self._open[topic] = [self._channel_for(topic), 0, None]
+            if self._kept is not None:
+                ch[2] = self._kept.setdefault(topic, ([], []))
+        seq = ch[1]
+        ch[1] = seq + 1
+        self._writer.add_message(ch[0], log_time_ns, data, publish_time_ns, seq)
         self.count += 1
-        if self._kept is not None:
-            kept = self._kept.get(topic)
-            if kept is None:
-                kept = self._kept[topic] = ([], [])
+        kept = ch[2]
+        if kept is not None:
             kept[0].append(data)
             kept[1].append(log_time_ns)
-        self.maybe_flush()
+        now = time.monotonic_ns()  # maybe_flush(), inline: this runs for every message
+        if now - self._last_flush >= self._flush_ns:
+            self._writer.flush()
+            self._last_flush = now
 
     def recording(self) -> Recording:
         """What was written (keep=True), decoded as `load_recording` decodes the file: the rig's
@@ -353,7 +358,7 @@ def recover(part_path: str | Path, out_path: str | Path | None = None) -> Recove
     channels: dict[int, int] = {}
     try:
         with open(src, "rb") as fin, open(tmp, "wb") as fout:
-            writer = Writer(fout, compression=CompressionType.ZSTD)
+            writer = LeanWriter(fout, compression=CompressionType.ZSTD)
             writer.start(profile="", library=f"hitl-rig/{__version__} (recovered)")
             pending_channels: dict[int, Channel] = {}
             try:

@@ -3,6 +3,7 @@ truncated / SIGKILLed files, one-line errors, and the `rig recover` CLI."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -14,8 +15,10 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 
 from rig.errors import RecordingError
+from rig.mcap_lean import LeanWriter
 from rig.messages import ActuatorMotors, Heartbeat, ProcessStats, SimState, decoder_for, encode
 from rig.record import PART_SUFFIX, McapRecorder, load_recording, recover
 
@@ -160,6 +163,26 @@ def test_kept_recording_is_what_load_recording_reads(tmp_path: Path) -> None:
     assert kept.quarantined == read.quarantined == {"_quarantine/fc/setpoint": 1}
     with pytest.raises(ValueError, match="keep=True"):
         McapRecorder(tmp_path / "other.mcap").recording()
+
+
+def test_lean_writer_writes_the_mcap_writers_bytes() -> None:
+    """rig/mcap_lean.py's message path gives the file the library's own Writer gives, byte for
+    byte (small chunks: many chunk boundaries, message indexes, out-of-order log times)."""
+    msgs = _messages(300) + [("sim/state", b"{}", 1_000_000_000)]  # a log time back in time
+    files = []
+    for cls in (Writer, LeanWriter):
+        buf = io.BytesIO()
+        w = cls(buf, chunk_size=3000, compression=CompressionType.ZSTD)
+        w.start(profile="", library="t")
+        cids = {t: w.register_channel(topic=t, message_encoding="json", schema_id=0)
+                for t in sorted({t for t, _, _ in msgs})}
+        for i, (topic, raw, t) in enumerate(msgs):
+            w.add_message(cids[topic], log_time=t, data=raw, publish_time=t - 10, sequence=i)
+        w.add_attachment(create_time=1, log_time=2, name="a", media_type="b", data=b"c")
+        w.finish()
+        files.append(buf.getvalue())
+    assert LeanWriter(io.BytesIO()).lean  # this mcap version has what the lean path keeps
+    assert files[0] == files[1]
 
 
 def test_zstd_chunks(tmp_path: Path) -> None:
