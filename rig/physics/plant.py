@@ -47,7 +47,7 @@ import mujoco  # noqa: E402 - after MUJOCO_GL
 import numpy as np
 
 from rig.errors import PhysicsError
-from rig.physics.frames import enu_to_ned, ned_to_enu, quat_mujoco_to_ned
+from rig.physics.frames import enu_to_ned, ned_to_enu
 from rig.physics.mjcf import DRAG_AXES, PAYLOAD_DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
 from rig.physics.wind import Wind
@@ -56,6 +56,7 @@ from rig.physics.wind import Wind
 _QPOS_LIMIT = 1e6  # m or rad
 _QVEL_LIMIT = 1e4  # m/s or rad/s
 _BODY = mujoco.mjtObj.mjOBJ_BODY
+_S = math.sqrt(0.5)  # the ENU/FLU <-> NED/FRD quaternion map's scale (rig/physics/frames.py)
 
 
 @dataclass
@@ -150,6 +151,12 @@ class Plant:
         self._lin_vel = d.qvel[0:3]  # frame linear velocity (free / slide joint), world ENU
         self._quat_enu = d.qpos[3:7]  # frame attitude (free joint)
         self._xmat = d.xmat[self._frame_id].reshape(3, 3)  # body FLU -> world ENU (after kinematics)
+        self._frame_pos = d.xpos[self._frame_id]  # world ENU (after kinematics)
+        self._frame_quat = d.xquat[self._frame_id]  # body FLU -> world ENU
+        self._lin_acc = d.qacc[0:3]  # frame linear acceleration (free / slide joint), world ENU
+        self._ang_vel = d.qvel[3:6]  # frame body rates (free joint), FLU
+        self._mass1_pos = d.xipos[self._link_ids[0]] if self._link_ids else None  # CoM, ENU
+        self._link1_origin = d.xpos[self._link_ids[0]] if self._link_ids else None  # the hook, ENU
         self._gusty = False  # set by reset(): whether the wind must be advanced every step
         self._per_step = False  # set by reset(): the wind needs Python every step
         self._windy = False  # set by reset(): a wind that the drag actuators must see
@@ -278,12 +285,12 @@ class Plant:
                     self._set_wind_body()  # the attitude moved since the last step
                 mujoco.mj_step(m, d)
                 self._k += 1
-                if self._warn.any():
+                if any(self._warn.tolist()):  # cheaper than ndarray.any() on 8 ints
                     self._raise_warning(self._k - 1, 1)
         else:  # no wind, or a frame that does not rotate: the actuators' ctrl stays valid
             mujoco.mj_step(m, d, n)
             self._k += n
-            if self._warn.any():
+            if any(self._warn.tolist()):  # cheaper than ndarray.any() on 8 ints
                 self._raise_warning(k0, n)
         self._check_state()
 
@@ -343,22 +350,26 @@ class Plant:
         if self._rotates and self._windy:
             self._set_wind_body()
         mujoco.mj_forward(m, d)
-        # Scalars through a few tolist() calls: cheaper than many tiny numpy operations.
-        fid = self._frame_id
-        pe, pn, pu = d.xpos[fid].tolist()
+        # Scalars through tolist() of views made once (__init__): far cheaper than numpy
+        # scalar arithmetic and MjData attribute look-ups; the same float operations, so the
+        # same bits.
+        pe, pn, pu = self._frame_pos.tolist()
         pos = np.array((pn, pe, -pu))
-        quat = quat_mujoco_to_ned(d.xquat[fid])
+        w, x, y, z = self._frame_quat.tolist()  # FLU -> ENU, to FRD -> NED (frames.py)
+        quat = np.array(((w + z) * _S, (x + y) * _S, (x - y) * _S, (w - z) * _S))
+        if quat[0] < 0.0:  # canonical sign: q and -q are the same rotation
+            quat = -quat
         ve = vn = vu = 0.0
         if self._translates:
             ve, vn, vu = self._lin_vel.tolist()
-            ae, an, au = d.qacc[0:3].tolist()
+            ae, an, au = self._lin_acc.tolist()
             vel = np.array((vn, ve, -vu))
             acc = np.array((an, ae, -au))
         else:
             vel = np.zeros(3)
             acc = np.zeros(3)
         if self._rotates:
-            wx, wy, wz = d.qvel[3:6].tolist()
+            wx, wy, wz = self._ang_vel.tolist()
             omega = np.array((wx, -wy, -wz))  # FLU -> FRD
         else:
             omega = np.zeros(3)
@@ -367,15 +378,20 @@ class Plant:
         payload2 = None
         if self._link_ids:
             p1 = self._link_ids[0]
-            le, ln, lu = d.xipos[p1].tolist()
+            le, ln, lu = self._mass1_pos.tolist()
             payload_pos = np.array((ln, le, -lu))
             # The cable's pivot: the hook (link 1's body origin), at the CoM unless hook_below_m.
-            he, hn, hu = d.xpos[p1].tolist() if self._hook else (pe, pn, pu)
+            he, hn, hu = self._link1_origin.tolist() if self._hook else (pe, pn, pu)
             dn, de, dd = ln - hn, le - he, hu - lu
             # Velocity of the mass (body CoM) in world orientation: [ang(3), lin(3)].
             mujoco.mj_objectVelocity(m, d, _BODY, p1, self._vel6, 0)
             _, _, _, me, mn, mu = self._vel6.tolist()
-            hvn, hve, hvd = self._hook_velocity_ned(vel, np.array((hn - pn, he - pe, pu - hu))).tolist()
+            if self._hook and self._rotates:
+                hvn, hve, hvd = self._hook_velocity_ned(vel, np.array((hn - pn, he - pe, pu - hu))).tolist()
+            elif self._translates:  # the hook moves with the frame's CoM
+                hvn, hve, hvd = vn, ve, -vu
+            else:
+                hvn = hve = hvd = 0.0
             rn, re, rd = mn - hvn, me - hve, -mu - hvd  # the mass's velocity relative to the hook, NED
             swing_n = math.atan2(dn, dd)
             swing_e = math.atan2(de, dd)
@@ -384,20 +400,7 @@ class Plant:
             if len(self._link_ids) == 2:
                 payload2 = enu_to_ned(d.xipos[self._link_ids[1]])
         else:
-            payload_pos = pos.copy()
+            payload_pos = np.array((pn, pe, -pu))
 
-        return PlantState(
-            t_ns=self.t_ns,
-            pos_ned=pos,
-            vel_ned=vel,
-            quat=quat,
-            omega_frd=omega,
-            acc_ned=acc,
-            swing_n=swing_n,
-            swing_e=swing_e,
-            swing_rate_n=rate_n,
-            swing_rate_e=rate_e,
-            payload_pos_ned=payload_pos,
-            motor_thrust_n=self._thrust.copy(),
-            payload2_pos_ned=payload2,
-        )
+        return PlantState(self._k * self._dt_ns, pos, vel, quat, omega, acc, swing_n, swing_e,
+                          rate_n, rate_e, payload_pos, self._thrust.copy(), payload2)
