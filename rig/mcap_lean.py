@@ -7,7 +7,8 @@
 struct.pack and BytesIO calls, a seek back to patch the length): ~5 us a message in Python,
 the largest part of writing a lockstep recording (22 668 messages in a 20 s step_mpc flight).
 `LeanWriter.add_message` keeps the same statistics and message index and writes the record
-as one struct.pack plus the payload, ~1.5 us. Everything else (header, schemas, channels,
+as one struct.pack plus the payload, ~1.5 us; a chunk's message indexes are one struct.pack
+each too. Everything else (header, schemas, channels,
 metadata, attachments, chunking, compression, indexes, summary) is the library's own code.
 
 It reaches into the Writer's private state (its statistics and chunk builder), so it is
@@ -18,15 +19,27 @@ checked: if this mcap version does not have them, `LeanWriter` is the plain `Wri
 from __future__ import annotations
 
 import struct
+from itertools import chain
 from typing import Any
 
 from mcap._chunk_builder import ChunkBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
+from mcap.data_stream import RecordBuilder
 from mcap.writer import Writer
 
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish time
 _MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record's bytes before the payload
+
+
+class _MessageIndex(MessageIndex):
+    """A chunk's MessageIndex record written in one struct.pack (the library's writes two
+    struct.pack calls per message: a third of the time spent closing a chunk)."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        n = len(self.records)
+        stream.write(struct.pack(f"<BQHI{2 * n}Q", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * n,
+                                 self.channel_id, 16 * n, *chain.from_iterable(self.records)))
 
 
 class LeanWriter(Writer):
@@ -71,7 +84,7 @@ class LeanWriter(Writer):
         rw = cb.record_writer
         index = cb.message_indices.get(channel_id)
         if index is None:
-            index = cb.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+            index = cb.message_indices[channel_id] = _MessageIndex(channel_id=channel_id, records=[])
         index.records.append((log_time, rw.count))
         cb.num_messages += 1
         rw.write(_MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence,
