@@ -269,7 +269,8 @@ class Plant:
         except ValueError:
             shape = np.shape(motor_cmd)
             raise PhysicsError(f"physics: motor command must have 4 values, got shape {shape}") from None
-        if not math.isfinite(cmd.sum()):  # NaN and inf propagate into the sum (cheaper than isfinite)
+        c0, c1, c2, c3 = cmd.tolist()
+        if not math.isfinite(c0 + c1 + c2 + c3):  # NaN and inf propagate into the sum
             raise PhysicsError(f"physics: non-finite motor command {cmd.tolist()} at t={self.t_s:.3f} s")
         ctrl = self._ctrl
         np.minimum(cmd, 1.0, out=ctrl)  # clip to [0, 1] (np.clip is slow on tiny arrays)
@@ -325,8 +326,11 @@ class Plant:
         )
 
     def _check_state(self) -> None:
-        for name, arr, limit in (("qpos", self._qpos, _QPOS_LIMIT), ("qvel", self._qvel, _QVEL_LIMIT)):
-            # One C call: the sum of squares is NaN/inf for a bad entry and fails the comparison.
+        # One C call each: the sum of squares is NaN/inf for a bad entry and fails the comparison.
+        qpos, qvel = self._qpos, self._qvel
+        if qpos.dot(qpos) < _QPOS_LIMIT * _QPOS_LIMIT and qvel.dot(qvel) < _QVEL_LIMIT * _QVEL_LIMIT:
+            return
+        for name, arr, limit in (("qpos", qpos, _QPOS_LIMIT), ("qvel", qvel, _QVEL_LIMIT)):
             if arr.size and not float(np.dot(arr, arr)) < limit * limit:
                 what = "non-finite" if not np.all(np.isfinite(arr)) else "absurd"
                 raise PhysicsError(f"physics: {what} state at t={self.t_s:.3f} s ({name})")
