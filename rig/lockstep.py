@@ -69,16 +69,23 @@ class _Topics:
         self.rec = rec
         self.seq: dict[str, int] = {}
         self.scene = scene  # the 3D scene (rig/viz/scene.py), written next to the messages
+        self._scene_wants: dict[str, bool] = {}  # topic -> whether the scene takes it
 
     def put(self, topic: str, msg: Message) -> None:
-        msg.seq = self.seq.get(topic, 0)
-        self.seq[topic] = msg.seq + 1
-        msg.sent_ns = msg.stamp_ns  # lockstep: "wall" time is sim time
-        self.rec.write(topic, encode(msg), log_time_ns=msg.stamp_ns, publish_time_ns=msg.stamp_ns)
-        if self.scene is not None and self.scene.wants(topic):
-            for viz in self.scene.on_message(topic, msg, msg.stamp_ns):
-                self.rec.write(viz.topic, viz.data, log_time_ns=msg.stamp_ns,
-                               publish_time_ns=msg.stamp_ns)
+        seq = self.seq.get(topic, 0)
+        msg.seq = seq
+        self.seq[topic] = seq + 1
+        t = msg.sent_ns = msg.stamp_ns  # lockstep: "wall" time is sim time
+        self.rec.write(topic, encode(msg), log_time_ns=t, publish_time_ns=t)
+        scene = self.scene
+        if scene is None:
+            return
+        wants = self._scene_wants.get(topic)
+        if wants is None:
+            wants = self._scene_wants[topic] = scene.wants(topic)
+        if wants:
+            for viz in scene.on_message(topic, msg, t):
+                self.rec.write(viz.topic, viz.data, log_time_ns=t, publish_time_ns=t)
 
 
 @dataclass
