@@ -14,18 +14,24 @@ metadata, attachments, chunking, compression, indexes, summary) is the library's
 It reaches into the Writer's private state (its statistics and chunk builder), so it is
 checked: if this mcap version does not have them, `LeanWriter` is the plain `Writer`
 (`lean` is False), and tests/test_record.py proves the files are identical either way.
+
+    @gc_paused()          # reading: decode a recording without the cyclic GC
+    def load_recording(...): ...
 """
 
 from __future__ import annotations
 
+import gc
 import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
 from itertools import chain
 from typing import Any
 
 from mcap._chunk_builder import ChunkBuilder
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
-from mcap.data_stream import RecordBuilder
 from mcap.writer import Writer
 
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish time
@@ -66,21 +72,15 @@ class LeanWriter(Writer):
             super().add_message(channel_id, log_time, data, publish_time, sequence)
             return
         st = self._stats  # what Writer.add_message keeps, in the same order
-        if st.message_count == 0:
+        if st.message_count == 0 or log_time < st.message_start_time:
             st.message_start_time = log_time
-        elif log_time < st.message_start_time:
-            st.message_start_time = log_time
-        if log_time > st.message_end_time:
-            st.message_end_time = log_time
+        st.message_end_time = max(log_time, st.message_end_time)
         st.channel_message_counts[channel_id] += 1
         st.message_count += 1
         cb = self._chunk  # what ChunkBuilder.add_message keeps
-        if cb.num_messages == 0:
+        if cb.num_messages == 0 or log_time < cb.message_start_time:
             cb.message_start_time = log_time
-        elif log_time < cb.message_start_time:
-            cb.message_start_time = log_time
-        if log_time > cb.message_end_time:
-            cb.message_end_time = log_time
+        cb.message_end_time = max(log_time, cb.message_end_time)
         rw = cb.record_writer
         index = cb.message_indices.get(channel_id)
         if index is None:
@@ -91,3 +91,17 @@ class LeanWriter(Writer):
                                log_time, publish_time))
         rw.write(data)
         self._finalize()
+
+
+@contextmanager
+def gc_paused() -> Iterator[None]:
+    """No cyclic GC while a recording is decoded: its tens of thousands of new messages set
+    off collections that walk every live object (half of the decode time of a 20 s flight),
+    and decoded messages form no cycles. A context manager and a decorator."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()

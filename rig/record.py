@@ -22,13 +22,11 @@ Reading::
 
 from __future__ import annotations
 
-import gc
 import hashlib
 import json
 import os
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -43,25 +41,11 @@ from mcap.writer import CompressionType
 
 from rig import __version__
 from rig.errors import RecordingError
-from rig.mcap_lean import LeanWriter
+from rig.mcap_lean import LeanWriter, gc_paused
 from rig.messages import Message, decoder_for, json_schema, type_for_topic
 
 PART_SUFFIX = ".part"
 PROFILE_ATTACHMENT = "profile.yaml"
-
-
-@contextmanager
-def _gc_paused() -> Iterator[None]:
-    """No cyclic GC while a recording is decoded: its tens of thousands of new messages set
-    off collections that walk every live object (half of the decode time for a 20 s flight),
-    and decoded messages form no cycles."""
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
 
 
 class McapRecorder:
@@ -147,12 +131,9 @@ class McapRecorder:
         if kept is not None:
             kept[0].append(data)
             kept[1].append(log_time_ns)
-        now = time.monotonic_ns()  # maybe_flush(), inline: this runs for every message
-        if now - self._last_flush >= self._flush_ns:
-            self._writer.flush()
-            self._last_flush = now
+        self.maybe_flush()
 
-    @_gc_paused()
+    @gc_paused()
     def recording(self) -> Recording:
         """What was written (keep=True), decoded as `load_recording` decodes the file: the rig's
         own topics in write order (= log-time order per topic when each topic's log times
@@ -300,7 +281,7 @@ def payload_hash(path: str | Path, skip_topics: tuple[str, ...] = ()) -> tuple[s
     return h.hexdigest(), n
 
 
-@_gc_paused()
+@gc_paused()
 def load_recording(path: str | Path, topics: list[str] | None = None) -> Recording:
     """Read and decode a whole recording (metadata, attachments and messages)."""
     p = _open_checked(path)
