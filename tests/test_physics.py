@@ -19,6 +19,7 @@ from scipy.linalg import eigh
 
 from rig.analysis.metrics import growth_rate
 from rig.errors import PhysicsError
+from rig.geometry import quat_from_rotvec, quat_mul
 from rig.physics import (
     GRAVITY_MPS2 as G,
     VEHICLES,
@@ -528,6 +529,52 @@ def test_sensor_noise() -> None:
     # statistics: std close to the setting (10 % for 4000 samples)
     draws = np.array([noise.apply(s).pos_ned - s.pos_ned for _ in range(4000)])
     assert draws.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
+
+
+def _noisy_reference(n: SensorNoise, rng: np.random.Generator, s):  # type: ignore[no-untyped-def]
+    """Sensor noise as one draw per quantity, numpy all the way (what SensorNoise did before
+    it drew a sample's noise at once): the stream and the arithmetic it must still give."""
+    pos, vel, quat, omega, acc = s.pos_ned, s.vel_ned, s.quat, s.omega_frd, s.acc_ned
+    sw = [s.swing_n, s.swing_e, s.swing_rate_n, s.swing_rate_e]
+    if n.pos_m > 0:
+        pos = pos + n.pos_m * rng.standard_normal(3)
+    if n.vel_mps > 0:
+        vel = vel + n.vel_mps * rng.standard_normal(3)
+    if n.att_rad > 0:
+        q = quat_mul(quat, quat_from_rotvec(n.att_rad * rng.standard_normal(3)))
+        q /= np.linalg.norm(q)
+        quat = -q if q[0] < 0 else q
+    if n.rate_radps > 0:
+        omega = omega + n.rate_radps * rng.standard_normal(3)
+    if n.acc_mps2 > 0:
+        acc = acc + n.acc_mps2 * rng.standard_normal(3)
+    for k, std in ((0, n.swing_rad), (2, n.swing_rate_radps)):
+        if std > 0:
+            d = std * rng.standard_normal(2)
+            sw[k], sw[k + 1] = sw[k] + float(d[0]), sw[k + 1] + float(d[1])
+    return [*(a.tobytes() for a in (pos, vel, quat, omega, acc)), *sw]
+
+
+@pytest.mark.parametrize("stds", [
+    dict(pos_m=0.005, vel_mps=0.01, att_rad=0.002, rate_radps=0.005, swing_rad=0.002),  # the profile's
+    dict(pos_m=0.01, vel_mps=0.02, att_rad=0.003, rate_radps=0.01, swing_rad=0.005,
+         swing_rate_radps=0.1, acc_mps2=0.3),
+    dict(vel_mps=0.3, swing_rate_radps=0.1),
+    dict(att_rad=1e-14),  # the small-angle branch of the rotation
+])
+def test_sensor_noise_is_one_draw_per_quantity_to_the_bit(stds: dict[str, float]) -> None:
+    plant = Plant(HONEYBEE, Payload("single"))
+    plant.reset(swing_n_rad=0.1, swing_e_rad=-0.05)
+    noise, rng = SensorNoise(seed=4, **stds), np.random.default_rng(4)
+    u = np.full(4, plant.hover_cmd)
+    for k in range(300):
+        plant.step(u + 0.02 * math.sin(k / 9), n=4)
+        s = plant.state()
+        got = noise.apply(s)
+        assert [*(a.tobytes() for a in (got.pos_ned, got.vel_ned, got.quat, got.omega_frd,
+                                        got.acc_ned)),
+                got.swing_n, got.swing_e, got.swing_rate_n, got.swing_rate_e] == _noisy_reference(
+                    noise, rng, s)
 
 
 def test_hook_below_the_com_is_the_cable_pivot() -> None:
