@@ -18,6 +18,7 @@ second on `mavlink/fc` and `mavlink/gcs`.
 from __future__ import annotations
 
 import time
+from collections import deque
 
 from rig.badinput import BadInputReporter, bad_input_report
 from rig.bus import Subscription
@@ -141,6 +142,7 @@ def run(ctx: NodeContext) -> None:
     reporter = BadInputReporter(ctx)
     own_rejects = {"sim/state": core.rejected}
     last_stamp = 0
+    step_us: deque[float] = deque(maxlen=STEP_WINDOW)  # the core's own time per state, in this process
     bus.announce()
     while not ctx.stopping:
         ctx.beat()
@@ -151,7 +153,10 @@ def run(ctx: NodeContext) -> None:
         payload = _paired_payload(payloads, state.stamp_ns, payload, payload_wait_s)
         if mav is not None:
             mav.receive(state.stamp_ns)
-        out = core.step(FcInputs(state, payload, setpoints.drain()))
+        inputs = FcInputs(state, payload, setpoints.drain())
+        t0 = time.perf_counter_ns()
+        out = core.step(inputs)
+        step_us.append((time.perf_counter_ns() - t0) / 1e3)
         if out is None:  # a forged or replayed state: counted in core.rejected
             continue
         last_stamp = state.stamp_ns
@@ -169,6 +174,20 @@ def run(ctx: NodeContext) -> None:
     reporter.maybe(lambda: bad_input_report(bus, own_rejects), last_stamp, force=True)
     if mav is not None:
         mav.close()
+    if step_us:
+        log(step_time_line(step_us))
+
+
+STEP_WINDOW = 15_000
+"""The core step times kept for the log's percentiles: the last minute at 250 Hz."""
+
+
+def step_time_line(step_us: deque[float]) -> str:
+    """The log line `rig bench rig` reads: the core's step time in this process, which runs
+    cold (after ~4 ms asleep) where a benchmark's loop runs hot."""
+    v = sorted(step_us)
+    return (f"core step: p50 {v[len(v) // 2]:.1f} us, p99 {v[min(len(v) - 1, len(v) * 99 // 100)]:.1f} us "
+            f"over the last {len(v)} states")
 
 
 def main() -> None:

@@ -16,6 +16,7 @@ import json
 import math
 import os
 import queue
+import re
 import resource
 import subprocess
 import sys
@@ -27,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from rig.bench_floor import pipeline_floor
+from rig.bench_floor import fc_step_hot, pipeline_floor
 from rig.bus import Bus, free_port, open_router
 from rig.cores.sim import build_plant
 from rig.fly import fly
@@ -119,6 +120,13 @@ def _floor_rows(floor: dict[str, float], hop: dict[str, float]) -> list[tuple[st
     ]
 
 
+def _fc_step_in_node(run_dir: Path) -> dict[str, float]:
+    """The fc node's own figure for its core step (nodes/fc.py logs it when it stops)."""
+    log = run_dir / "logs" / "fc.log"
+    m = re.search(r"core step: p50 ([\d.]+) us, p99 ([\d.]+) us", log.read_text() if log.is_file() else "")
+    return {"fc_step_node_p50_us": float(m[1]), "fc_step_node_p99_us": float(m[2])} if m else {}
+
+
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes, then the bus's floor (a bare hop through a
     router to a subscription, as the fc receives a state) in the same invocation; the
@@ -135,10 +143,12 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     floor = sleep_jitter()
     hop = bus_hop()
     bare = pipeline_floor(run_dir)  # the same nodes' bus traffic at this run's rates, alone
+    hot = fc_step_hot(run_dir)  # the fc core's step on this run's inputs, in a hot loop
+    cold = _fc_step_in_node(run_dir)
     gap50 = sta["p50"] - hop.get("hop_p50_ms", math.nan)
     gap99 = sta["p99"] - hop.get("hop_p99_ms", math.nan)
     result = {
-        **floor, **hop, **bare,
+        **floor, **hop, **bare, **hot, **cold,
         "duration_s": duration_s, "exit_code": res.exit_code,
         "cpu_percent_per_node": cpu, "cpu_percent_pipeline": total, "cpu_budget_percent": CPU_BUDGET_PERCENT,
         "state_to_actuator_p50_ms": sta["p50"], "state_to_actuator_p99_ms": sta["p99"],
@@ -159,6 +169,11 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
         ("state -> actuator latency p50 / p99", f"{sta['p50']:.3f} / {sta['p99']:.3f} ms"),
         ("  over the bare hop, p50 / p99", f"{gap50:+.3f} / {gap99:+.3f} ms (budget "
          f"{HOP_BUDGET_P50_MS:g} / {HOP_BUDGET_P99_MS:g} ms)"),
+        ("  the fc core's step in the node (woken per state), p50 / p99",
+         f"{cold.get('fc_step_node_p50_us', math.nan):.1f} / {cold.get('fc_step_node_p99_us', math.nan):.1f} us"),
+        ("  the same steps in a hot loop (this run's inputs), p50 / p99",
+         f"{hot['fc_step_hot_p50_us']:.1f} / {hot['fc_step_hot_p99_us']:.1f} us "
+         f"({cold.get('fc_step_node_p50_us', math.nan) / hot['fc_step_hot_p50_us']:.1f}x at p50)"),
         (f"sim real-time factor over {duration_s:g} s", f"{s['realtime_factor']:.5f} (budget within 1 %)"),
         ("seq gaps in the recording", str(gaps)),
         *_floor_rows(floor, hop),

@@ -1,7 +1,7 @@
-"""The bus's CPU floor for the real-time pipeline: the nodes' own publications and
-subscriptions at a run's own message rates, with no node logic.
+"""Floors for the real-time pipeline, measured after a run on what the run recorded.
 
-    floor = pipeline_floor(run_dir, duration_s=10.0)   # {"sim": %, "fc": %, ..., "total": %}
+    floor = pipeline_floor(run_dir, duration_s=10.0)   # the bus alone: {"sim": %, "fc": %, ...}
+    hot = fc_step_hot(run_dir)                          # the fc core's step in a hot loop, us
 
 `rig bench rig` measures sim + fc + monitor + recorder %CPU in a real run. This is the part
 of it that is the bus alone: one process per node, each with one Zenoh session through a
@@ -20,6 +20,7 @@ whose cost is the router's, which no pipeline figure counts.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -28,11 +29,15 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import psutil
 from mcap.reader import make_reader
 
 from rig.bus import free_port, open_router
+from rig.cores.fc import FcCore, FcInputs
 from rig.models import REPO_ROOT
+from rig.profile import load_profile
+from rig.record import load_recording
 
 PIPELINE = ("sim", "fc", "monitor", "recorder")
 OWNER = {"fc/setpoint": "companion"}
@@ -104,6 +109,37 @@ def pipeline_floor(run_dir: Path, duration_s: float = 10.0, warm_s: float = 2.0)
             "floor_duration_s": duration_s}
 
 
+def fc_step_hot(run_dir: Path, repeats: int = 3) -> dict[str, float]:
+    """The fc core's step time (us) on the run's own states, payload samples and setpoints,
+    replayed into a fresh `FcCore` in a tight loop, where its code and data stay in cache.
+    The fc node logs the same step's time as it ran in the run ("core step: ..."): the ratio
+    of the two is what running cold, woken once per state, costs."""
+    prof = load_profile(run_dir / "profile.yaml")
+    rec = load_recording(run_dir, topics=["sim/state", "sim/payload", "fc/setpoint"])
+    events = sorted((t, k, i) for k, topic in enumerate(("sim/payload", "fc/setpoint", "sim/state"))
+                    for i, t in enumerate(rec.log_times.get(topic, [])))
+    states, payloads, sps = rec.get("sim/state"), rec.get("sim/payload"), rec.get("fc/setpoint")
+    seq: list[FcInputs] = []
+    payload, pending = None, []
+    for _, k, i in events:  # the fc's inputs in arrival order, as nodes/fc.py takes them
+        if k == 0:
+            payload = payloads[i]
+        elif k == 1:
+            pending.append(sps[i])
+        else:
+            seq.append(FcInputs(states[i], payload, pending))
+            pending = []
+    times: list[float] = []
+    for _ in range(repeats):
+        core = FcCore(prof)
+        for inp in seq:
+            t0 = time.perf_counter_ns()
+            core.step(inp)
+            times.append((time.perf_counter_ns() - t0) / 1e3)
+    p = np.percentile(times, [50, 99]) if times else [math.nan, math.nan]
+    return {"fc_step_hot_p50_us": float(p[0]), "fc_step_hot_p99_us": float(p[1]), "fc_step_hot_n": len(times)}
+
+
 _ROLE = """
 import json, sys, time
 from rig.bus import Bus
@@ -151,4 +187,4 @@ with Bus(spec["ns"], spec["role"], connect=[spec["ep"]]) as bus:
                 p[3] += p[2]
 """
 
-__all__ = ["PIPELINE", "pipeline_floor"]
+__all__ = ["PIPELINE", "fc_step_hot", "pipeline_floor"]

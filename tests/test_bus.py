@@ -319,13 +319,14 @@ def test_bus_hop_floor_probe_receives_every_message() -> None:
     assert 0 < r["hop_p50_ms"] <= r["hop_p99_ms"], r
 
 
-def test_pipeline_floor_replays_the_runs_bus_traffic(tmp_path: Path) -> None:
+def test_pipeline_floors_replay_the_runs_bus_traffic_and_fc_inputs(tmp_path: Path) -> None:
     """`rig bench rig`'s CPU floor (rig/bench_floor.py): one bare process per node, each with
     the node's own publications (the run's messages, at its recorded rates) and subscriptions
     through a real router. Every role ends cleanly, each pipeline node's bus traffic costs some
     CPU, and the traffic is the run's (~1300 messages a second in all, 250 Hz states among
     them). How much CPU is not asserted: a benchmark's figure, not a test's."""
-    from rig.bench_floor import PIPELINE, _messages, pipeline_floor
+    from rig.bench_floor import PIPELINE, _messages, fc_step_hot, pipeline_floor
+    from rig.record import load_recording
     from rig.fly import fly
     from rig.profile import load_profile
 
@@ -339,6 +340,10 @@ def test_pipeline_floor_replays_the_runs_bus_traffic(tmp_path: Path) -> None:
     assert set(r["floor_exit_codes"].values()) == {0}, r
     assert all(r["floor_cpu_percent_per_node"][n] > 0 for n in PIPELINE), r
     assert 1000 < r["floor_msgs_per_s"] < 1600, r
+    # the fc core's step, hot, on the run's own inputs: every state once per repeat
+    hot = fc_step_hot(run_dir, repeats=1)
+    assert hot["fc_step_hot_n"] == len(load_recording(run_dir, topics=["sim/state"]).get("sim/state")), hot
+    assert 0 < hot["fc_step_hot_p50_us"] <= hot["fc_step_hot_p99_us"], hot
 
 
 @pytest.mark.realtime

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -175,6 +176,10 @@ def test_normal_end_exit_code_and_layout(normal_run: Run) -> None:
         text = log.read_text(errors="replace")
         assert f"{n} started" in text and f"{n} stopped" in text, (n, text[-2000:])
         assert "Traceback" not in text, (n, text)
+    # the fc's own time for its core step, which `rig bench rig` reads (nodes/fc.py)
+    m = re.search(r"core step: p50 ([\d.]+) us, p99 ([\d.]+) us over the last (\d+) states",
+                  (d / "logs" / "fc.log").read_text())
+    assert m and 0 < float(m[1]) <= float(m[2]) and int(m[3]) > 1000, m  # 6 s at 250 Hz
     import yaml
 
     prof = yaml.safe_load((d / "profile.yaml").read_text())
