@@ -26,7 +26,7 @@ import hashlib
 import json
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -142,30 +142,8 @@ class McapRecorder:
             raise ValueError("McapRecorder: recording() needs keep=True")
         rec = Recording(path=self.path, metadata={k: dict(v) for k, v in self._metadata.items()},
                         attachments=dict(self._attachments))
-        for topic, (payloads, times) in self._kept.items():
-            if topic.startswith("_quarantine/"):  # what the recorder set aside as bad input
-                rec.quarantined[topic] = len(payloads)
-                continue
-            msg_type = type_for_topic(topic)
-            if msg_type is None:
-                continue
-            dec = decoder_for(msg_type)
-            try:
-                msgs, kept_times = [dec.decode(d) for d in payloads], times
-            except Exception:  # noqa: BLE001 - a bad message is counted, as load_recording does
-                msgs, kept_times = [], []
-                for d, t in zip(payloads, times):
-                    try:
-                        msgs.append(dec.decode(d))
-                        kept_times.append(t)
-                    except Exception:  # noqa: BLE001
-                        rec.undecodable[topic] = rec.undecodable.get(topic, 0) + 1
-            t = np.asarray(kept_times, dtype=np.int64)
-            if t.size > 1 and np.any(t[1:] < t[:-1]):  # log-time order, as the file is read
-                order = np.argsort(t, kind="stable")
-                msgs, t = [msgs[i] for i in order], t[order]
-            rec.topics[topic] = msgs
-            rec.log_times[topic] = t
+        _decode_into(rec, ((topic, d, t) for topic, (payloads, times) in self._kept.items()
+                           for d, t in zip(payloads, times)))
         return rec
 
     def maybe_flush(self) -> None:
@@ -295,8 +273,17 @@ def load_recording(path: str | Path, topics: list[str] | None = None) -> Recordi
                 rec.attachments[att.name] = bytes(att.data)
     except Exception as exc:  # noqa: BLE001
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
+    _decode_into(rec, ((topic, m.data, m.log_time) for topic, m in iter_raw(p, topics)))
+    return rec
+
+
+def _decode_into(rec: Recording, messages: Iterable[tuple[str, bytes, int]]) -> None:
+    """(topic, payload, log time) into `rec`, as the analysis reads them: each topic's messages
+    decoded as its type, in log-time order; one that does not decode is counted in
+    `undecodable` (not fatal), the quarantine channels are counted, and topics the rig does
+    not know are left out. One message at a time: a long recording is never held twice."""
     times: dict[str, list[int]] = {}
-    for topic, message in iter_raw(p, topics):
+    for topic, data, log_time in messages:
         if topic.startswith("_quarantine/"):  # what the recorder set aside as bad input
             rec.quarantined[topic] = rec.quarantined.get(topic, 0) + 1
             continue
@@ -304,14 +291,18 @@ def load_recording(path: str | Path, topics: list[str] | None = None) -> Recordi
         if msg_type is None:
             continue
         try:
-            msg = decoder_for(msg_type).decode(message.data)
+            msg = decoder_for(msg_type).decode(data)
         except Exception:  # noqa: BLE001 - a bad message is counted, not fatal
             rec.undecodable[topic] = rec.undecodable.get(topic, 0) + 1
             continue
         rec.topics.setdefault(topic, []).append(msg)
-        times.setdefault(topic, []).append(message.log_time)
-    rec.log_times = {t: np.asarray(v, dtype=np.int64) for t, v in times.items()}
-    return rec
+        times.setdefault(topic, []).append(log_time)
+    for topic, v in times.items():
+        t = np.asarray(v, dtype=np.int64)
+        if t.size > 1 and np.any(t[1:] < t[:-1]):  # written out of order: read in log-time order
+            order = np.argsort(t, kind="stable")
+            rec.topics[topic], t = [rec.topics[topic][i] for i in order], t[order]
+        rec.log_times[topic] = t
 
 
 # -- recovery --------------------------------------------------------------------------

@@ -41,9 +41,12 @@ frd_to_flu = flu_to_frd
 
 
 def quat_mujoco_to_ned(q: np.ndarray) -> np.ndarray:
-    """Attitude quaternion (body FLU -> world ENU) -> (body FRD -> world NED), w >= 0."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    out = np.array((w + z, x + y, x - y, w - z), dtype=float) * _S
+    """Attitude quaternion (body FLU -> world ENU) -> (body FRD -> world NED), w >= 0.
+
+    On plain floats (the plant's state, 250 times a second: numpy costs about a microsecond
+    per operation on 4 values); the same float operations as on arrays, so the same bits."""
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
+    out = np.array(((w + z) * _S, (x + y) * _S, (x - y) * _S, (w - z) * _S))
     if out[0] < 0.0:  # canonical sign: q and -q are the same rotation
         out = -out
     return out

@@ -47,7 +47,7 @@ import mujoco  # noqa: E402 - after MUJOCO_GL
 import numpy as np
 
 from rig.errors import PhysicsError
-from rig.physics.frames import enu_to_ned, ned_to_enu
+from rig.physics.frames import enu_to_ned, ned_to_enu, quat_mujoco_to_ned
 from rig.physics.mjcf import DRAG_AXES, PAYLOAD_DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
 from rig.physics.wind import Wind
@@ -56,7 +56,6 @@ from rig.physics.wind import Wind
 _QPOS_LIMIT = 1e6  # m or rad
 _QVEL_LIMIT = 1e4  # m/s or rad/s
 _BODY = mujoco.mjtObj.mjOBJ_BODY
-_S = math.sqrt(0.5)  # the ENU/FLU <-> NED/FRD quaternion map's scale (rig/physics/frames.py)
 
 
 @dataclass
@@ -359,10 +358,7 @@ class Plant:
         # same bits.
         pe, pn, pu = self._frame_pos.tolist()
         pos = np.array((pn, pe, -pu))
-        w, x, y, z = self._frame_quat.tolist()  # FLU -> ENU, to FRD -> NED (frames.py)
-        quat = np.array(((w + z) * _S, (x + y) * _S, (x - y) * _S, (w - z) * _S))
-        if quat[0] < 0.0:  # canonical sign: q and -q are the same rotation
-            quat = -quat
+        quat = quat_mujoco_to_ned(self._frame_quat)
         ve = vn = vu = 0.0
         if self._translates:
             ve, vn, vu = self._lin_vel.tolist()

@@ -45,7 +45,6 @@ class SensorNoise:
     acc_mps2: float = 0.0  # m/s^2, std per NED axis
 
     _rng: np.random.Generator = field(init=False, repr=False)
-    _key: tuple[float, ...] = field(init=False, repr=False, default=())
     _std: np.ndarray = field(init=False, repr=False)  # the std of every drawn axis
     _at: dict[str, int] = field(init=False, repr=False)  # std field -> its first axis in a draw
 
@@ -62,11 +61,12 @@ class SensorNoise:
         self._rng = np.random.default_rng(self.seed)
 
     def _layout(self) -> None:
-        """Where each noisy quantity's axes sit in one sample's draw (redone if a std changed)."""
-        self._key = tuple(getattr(self, name) for name, _ in _NOISY)
+        """Where each noisy quantity's axes sit in one sample's draw (the stds are read once,
+        here: a SensorNoise is made for its stds and not changed after)."""
         stds: list[float] = []
         self._at = {}
-        for (name, axes), std in zip(_NOISY, self._key):
+        for name, axes in _NOISY:
+            std = getattr(self, name)
             self._at[name] = len(stds) if std > 0 else -1
             if std > 0:
                 stds += [float(std)] * axes
@@ -75,9 +75,6 @@ class SensorNoise:
     def apply(self, state: PlantState) -> PlantState:
         """Return a noisy copy of `state` (arrays never alias the input)."""
         s = state
-        if self._key != (self.pos_m, self.vel_mps, self.att_rad, self.rate_radps, self.acc_mps2,
-                         self.swing_rad, self.swing_rate_radps):
-            self._layout()
         at = self._at
         d = self._std * self._rng.standard_normal(self._std.size) if self._std.size else self._std
         i = at["pos_m"]
