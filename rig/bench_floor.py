@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import psutil
 from mcap.reader import make_reader
 
 from rig.bus import free_port, open_router
@@ -38,6 +37,7 @@ from rig.cores.fc import FcCore, FcInputs
 from rig.models import REPO_ROOT
 from rig.profile import load_profile
 from rig.record import load_recording
+from rig.sysinfo import process_cpu_ns
 
 PIPELINE = ("sim", "fc", "monitor", "recorder")
 OWNER = {"fc/setpoint": "companion"}
@@ -92,11 +92,10 @@ def pipeline_floor(run_dir: Path, duration_s: float = 10.0, warm_s: float = 2.0)
                 (tmp / f"{role}.json").write_text(json.dumps(spec))
                 procs[role] = subprocess.Popen([sys.executable, "-c", _ROLE, str(tmp / f"{role}.json")],
                                                cwd=REPO_ROOT)
-            ps = {r: psutil.Process(p.pid) for r, p in procs.items()}
             time.sleep(warm_s)
-            t0, c0 = time.monotonic(), {r: sum(p.cpu_times()[:2]) for r, p in ps.items()}
+            t0, c0 = time.monotonic(), _cpu_s(procs)
             time.sleep(duration_s)
-            t1, c1 = time.monotonic(), {r: sum(p.cpu_times()[:2]) for r, p in ps.items()}
+            t1, c1 = time.monotonic(), _cpu_s(procs)
             codes = {r: p.wait(timeout=30) for r, p in procs.items()}
         finally:
             for p in procs.values():
@@ -107,6 +106,19 @@ def pipeline_floor(run_dir: Path, duration_s: float = 10.0, warm_s: float = 2.0)
     return {"floor_cpu_percent_per_node": cpu, "floor_cpu_percent_pipeline": sum(cpu.values()),
             "floor_msgs_per_s": sum(rates.values()), "floor_exit_codes": codes,
             "floor_duration_s": duration_s}
+
+
+def _cpu_s(procs: dict[str, subprocess.Popen[bytes]]) -> dict[str, float]:
+    """Each process's CPU time so far, s, from its sched clock (ns resolution). psutil's
+    cpu_times() are clock ticks, which a light role (the monitor: ~25 ms of CPU in 1.5 s,
+    in bursts of tens of us) can read as 0 when its bursts miss the ticks."""
+    out = {}
+    for role, p in procs.items():
+        ns = process_cpu_ns(p.pid)
+        if ns is None:
+            raise RuntimeError(f"pipeline floor: the {role} role's process ended early (exit {p.poll()})")
+        out[role] = ns / 1e9
+    return out
 
 
 def fc_step_hot(run_dir: Path, repeats: int = 3) -> dict[str, float]:

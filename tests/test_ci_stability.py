@@ -98,13 +98,23 @@ def test_realtime_slow_companion_compute_and_transport_facts(tmp_path: Path) -> 
     _assert_no_seq_gaps(rows)
 
 
-@pytest.mark.realtime  # beside the background half (nice 19): the fast companion has room to spare
+@pytest.mark.realtime
+@pytest.mark.exclusive  # the machine to itself: see the docstring
 @pytest.mark.integration
 def test_realtime_fast_companion_compute_and_transport_facts(tmp_path: Path) -> None:
+    """The fast companion's %CPU falls with Ts: about 1.26x from 30 to 20 ms, not 1.5x,
+    because part of its CPU does not depend on Ts (250 Hz odometry, heartbeats, the monitor's
+    probes). Measured on this machine with nothing beside it: 4.1-5.4 % at 20 ms and 3.1-4.3 %
+    at 30 ms, the ratio of a pair 1.11-1.48 over 9 pairs, so the ordering, and only the
+    ordering, is asserted. Beside the background half it is not a fact: the two flights, 12 s
+    apart, see different background loads on the other core, and CI once measured 4.0 % at
+    20 ms against 4.5 % at 30 ms (1.4x this machine's quiet figure at 30 ms, sustained over
+    the whole flight: its max was 6.3 %). So this test, like the slow one, is exclusive."""
     r, rows = _realtime("step_mpc", tmp_path)
     assert len(rows) == 2, f"{rows}\n{r.stderr[-2000:]}"
     fast = _by_point(rows, "step_mpc")
     assert float(fast[0.02]["companion_cpu_mean"]) > float(fast[0.03]["companion_cpu_mean"]), fast
+    assert all(float(fast[ts]["deadline_miss_frac"]) == 0.0 for ts in fast), fast
     _assert_no_seq_gaps(rows)
 
 
