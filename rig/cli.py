@@ -33,7 +33,7 @@ from rig.errors import RigError
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
 SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
-            "payload")
+            "sysid", "mpc_tuning", "hook", "payload")
 """rig/results.py's sections (checked there too), named here so `--help` needs no import."""
 
 COMMANDS = {
@@ -52,9 +52,10 @@ class Stopped(BaseException):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2
-        self.print_usage(sys.stderr)
-        print(f"error: {message}", file=sys.stderr)
+    def error(self, message: str) -> None:
+        """One line, exit 2: what was wrong, and where the usage is (argparse's own error
+        prints the whole usage block first)."""
+        print(f"error: {self.prog}: {message} (see `{self.prog} --help`)", file=sys.stderr)
         sys.exit(EXIT_USAGE)
 
 

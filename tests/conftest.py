@@ -52,6 +52,36 @@ def run_cli(args: Sequence[str], *, timeout: float = 60.0, cwd: Path | None = No
     return CliResult(cp.returncode, cp.stdout, cp.stderr)
 
 
+def run_cli_in_process(args: Sequence[str]) -> CliResult:
+    """`rig.cli.main(ARGS)` in this process, its stdout, stderr and exit code captured: the
+    same entry point `python -m rig.cli` runs, without the ~1 s of interpreter start-up and
+    imports a subprocess costs. For commands that start nothing (`rig profile validate`); any
+    exception that escapes main() is returned as a traceback on stderr, exit 1, so a test that
+    asserts one line and no traceback still fails on it. The real process is exercised by
+    run_cli and by every `rig up` test."""
+    import contextlib
+    import io
+    import signal
+    import traceback
+
+    from rig.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    handler = signal.getsignal(signal.SIGTERM)  # main() sets its own
+    code: int | str | None = 0
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main([str(a) for a in args])
+        except SystemExit as exc:
+            code = exc.code
+        except BaseException:  # noqa: BLE001 - reported as the subprocess would
+            traceback.print_exc()
+            code = 1
+        finally:
+            signal.signal(signal.SIGTERM, handler)
+    return CliResult(code if isinstance(code, int) else (0 if code is None else 1), out.getvalue(), err.getvalue())
+
+
 @pytest.fixture(scope="session")
 def cli():
     """A function that runs the rig CLI in a subprocess: `cli("profile", "validate", path)`."""
@@ -207,6 +237,15 @@ BACKGROUND_NICE = 19
 AUTOGROUP = Path("/proc/self/autogroup")
 
 
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """`-n auto`: one worker per core for the background half, plus the real-time one. The
+    real-time flights leave most of a core idle (they wait on the wall clock), which a
+    background worker at nice 19 fills: on this 2-core machine the suite went from 345 s with
+    two workers to the real-time worker's own length with three (the background half's 334 s
+    of tests done on the CPU the flights leave)."""
+    return (os.cpu_count() or 1) + 1
+
+
 def pytest_configure(config: pytest.Config) -> None:
     if os.environ.get("PYTEST_XDIST_WORKER"):
         try:
@@ -242,10 +281,22 @@ def _set_autogroup_nice(value: int) -> None:
 
 # A test marked `exclusive` (besides `realtime`) needs the machine to itself: the slow
 # companion's 30 ms deadline has 3.9 ms of room, and beside the background half it missed
-# 10-13 % of them (0-3 % alone). It takes this lock exclusively; every background test holds
-# it shared while it runs, so the background half pauses for that test only.
+# 10-13 % of them (0-3 % alone). It takes _LOCK exclusively; every background test holds it
+# shared while it runs, so the background half pauses for that test only. flock gives a
+# waiting exclusive lock no priority: with two background workers one of them always held the
+# lock shared, and the exclusive test waited 129 s for it. So a gate comes first (a
+# turnstile): the exclusive test holds _GATE exclusively while it waits for and holds _LOCK; a
+# background test passes the gate (shared, released at once) before it takes _LOCK shared, so
+# none starts while an exclusive test waits.
 _LOCK = Path(tempfile.gettempdir()) / f"hitl-rig-tests-{os.environ.get('PYTEST_XDIST_TESTRUNUID', 'serial')}.lock"
-_held: dict[str, Any] = {}
+_GATE = _LOCK.with_suffix(".gate")
+_held: dict[str, list[Any]] = {}
+
+
+def _flock(path: Path, mode: int) -> Any:
+    f = open(path, "a+")  # noqa: SIM115 - released in pytest_runtest_teardown
+    fcntl.flock(f, mode)
+    return f
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -256,17 +307,16 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
         return
     realtime = item.get_closest_marker("realtime") is not None
     _set_nice(0 if realtime else BACKGROUND_NICE)
-    mode = (fcntl.LOCK_EX if item.get_closest_marker("exclusive") is not None
-            else None if realtime else fcntl.LOCK_SH)
-    if mode is not None:
-        f = open(_LOCK, "a+")  # noqa: SIM115 - released in pytest_runtest_teardown
-        fcntl.flock(f, mode)
-        _held[item.nodeid] = f
+    if item.get_closest_marker("exclusive") is not None:
+        _held[item.nodeid] = [_flock(_GATE, fcntl.LOCK_EX), _flock(_LOCK, fcntl.LOCK_EX)]
+    elif not realtime:
+        gate = _flock(_GATE, fcntl.LOCK_SH)
+        _held[item.nodeid] = [_flock(_LOCK, fcntl.LOCK_SH)]
+        gate.close()  # closing releases the lock
 
 
 @pytest.hookimpl(trylast=True)
 def pytest_runtest_teardown(item: pytest.Item) -> None:
-    f = _held.pop(item.nodeid, None)
-    if f is not None:
+    for f in reversed(_held.pop(item.nodeid, [])):
         fcntl.flock(f, fcntl.LOCK_UN)
         f.close()

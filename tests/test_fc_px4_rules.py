@@ -259,8 +259,10 @@ def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: fl
                                                     alt_band_m: float | None) -> None:
     """MuJoCo plant at 1 kHz with the default payload, the fc on every 4 ms state, the PID
     pass-through's setpoints at 50 Hz, a 1 m/s North velocity step at 2 s; at start_ms the fc
-    stalls for 0.5 s (the plant keeps the last motor command, as the sim node does, and no
-    setpoint is delivered). After resumption the attitude recovers (tilt < 5 deg for good
+    stalls for 0.5 s (the plant keeps the last motor command and no setpoint is delivered:
+    the fc's own recovery, with ESCs that hold on; the sim node's ESCs model AM32, which holds
+    a command for 0.5 s and then cuts, rig/physics/esc.py, so in a whole rig a frozen fc's
+    0.5 s is the limit; README, "Faults and bad input"). After resumption the attitude recovers (tilt < 5 deg for good
     within recover_s) and no motor is pinned at 1.0. Measured (the default cable payload, seed 1):
     at 2.1 s the tilt peaks at ~15 deg and is back below 5 deg in 0.19 s, altitude within 2 cm;
     a stall at the step itself tips the vehicle to ~150 deg and it is level again 4.5 s after

@@ -41,7 +41,7 @@ from rig.record import PROFILE_ATTACHMENT, iter_raw
 from rig.replay import replay_foxglove
 from rig.viz.layout import LAYOUT_PATH, layout_json
 from rig.viz.render import frame_poses
-from rig.viz.scene import SCENE_TOPIC, TF_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC, VIZ_TOPICS
+from rig.viz.scene import LOG_TOPIC, SCENE_TOPIC, TF_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC, VIZ_TOPICS
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PROFILE = REPO_ROOT / "profiles" / "step_pid.yaml"
@@ -283,21 +283,36 @@ def test_summary_check_catches_the_empty_attachment_group(tmp_path: Path) -> Non
 
 
 def test_shipped_layout_is_current_and_names_recorded_topics(lockstep_run: Path) -> None:
+    """docs/foxglove/layout.json in the form the Foxglove app imports: every panel of the split
+    tree has its config by id and no config is orphaned, the ids are the app's panel types (3D,
+    Plot, RosOut: the SDK calls them ThreeDee and Log), and every plotted path's topic is one a
+    recording carries (monitor/* only in real time)."""
     assert LAYOUT_PATH.read_text() == layout_json(), "regenerate: python -m rig.viz.layout"
     layout = json.loads(LAYOUT_PATH.read_text())
+    assert set(layout) >= {"configById", "layout", "globalVariables", "userNodes", "playbackConfig"}
+    panels = layout["configById"]
+    leaves = _leaves(layout["layout"])
+    assert sorted(leaves) == sorted(panels) and len(set(leaves)) == len(leaves), (leaves, list(panels))
+    assert sorted(p.split("!")[0] for p in panels) == ["3D", "Plot", "Plot", "Plot", "Plot", "RosOut"]
+    three_d = next(c for p, c in panels.items() if p.startswith("3D!"))
+    assert three_d["followTf"] == "body" and three_d["fixedFrame"] == "map", three_d
+    assert set(three_d["topics"]) == {t for t in VIZ_TOPICS if t not in (TF_TOPIC, LOG_TOPIC)}, three_d
+    assert next(c for p, c in panels.items() if p.startswith("RosOut!"))["topicToRender"] == LOG_TOPIC
     recorded = {t for t, _m in iter_raw(lockstep_run)}
     text = json.dumps(layout)
     for topic in ("sim/state", "sim/payload", "companion/stats", *VIZ_TOPICS):
         if topic != TF_TOPIC:
             assert f'"{topic}' in text, topic
-    for path in _plot_paths(layout["content"]):
+    paths = [s["value"] for p, c in panels.items() if p.startswith("Plot!") for s in c["paths"]]
+    assert len(paths) >= 8, paths
+    for path in paths:
         topic = path.split(".", 1)[0]
         assert topic in recorded or topic.startswith("monitor/"), path  # monitor: real time only
 
 
-def _plot_paths(node: dict) -> list[str]:
-    if node.get("type") == "split":
-        return [p for it in node["items"] for p in _plot_paths(it["content"])]
-    if node.get("panelType") == "Plot":
-        return [s["value"] for s in node["config"]["paths"]]
-    return []
+def _leaves(node: str | dict) -> list[str]:
+    if isinstance(node, str):
+        return [node]
+    assert set(node) == {"first", "second", "direction", "splitPercentage"}, node
+    assert node["direction"] in ("row", "column") and 0 < node["splitPercentage"] < 100, node
+    return _leaves(node["first"]) + _leaves(node["second"])

@@ -22,7 +22,7 @@ import yaml
 from rig.errors import ProfileError
 from rig.profile import Profile, apply_overrides, load_profile, profile_from_dict, profile_schema, to_dict
 
-from conftest import REPO_ROOT
+from conftest import REPO_ROOT, run_cli_in_process
 
 ALL_YAML = sorted((REPO_ROOT / "profiles").glob("*.yaml"))
 # Sweep files (a base profile and a grid) live beside the profiles; they are checked below.
@@ -269,12 +269,15 @@ def _assert_one_line_error(res, must_contain: list[str], path: Path) -> str:
 
 
 @pytest.mark.parametrize("text,overrides,must_contain", [c[1:] for c in BAD], ids=[c[0] for c in BAD])
-def test_bad_profile_validate(cli, tmp_path: Path, text, overrides, must_contain) -> None:
+def test_bad_profile_validate(tmp_path: Path, text, overrides, must_contain) -> None:
+    """Each bad profile through `rig profile validate`, in this process (conftest
+    run_cli_in_process: 68 cases, ~1 s of start-up each as subprocesses); the UP_CASES below
+    run a real `rig up` process and check that nothing started."""
     f = _write_case(tmp_path, text)
     args = ["profile", "validate", f]
     for o in overrides:
         args += ["--set", o]
-    res = cli(args)
+    res = run_cli_in_process(args)
     _assert_one_line_error(res, must_contain, f)
     assert res.stdout == ""
 

@@ -129,9 +129,11 @@ def test_cluster_on_loopback_reflies_the_point_of_a_killed_worker(proc_reaper, t
     assert time.monotonic() - t0 < 60
 
 
-@pytest.mark.realtime
 @pytest.mark.integration
 def test_realtime_points_run_only_on_the_worker_offering_realtime(cli, proc_reaper, tmp_path: Path) -> None:
+    """Where real-time points run, not how they fly: a background test (nice 19, not marked
+    `realtime`), since nothing here is a wall-clock fact. The flights are real (run.mcap and a
+    verdict came back); which verdict is not asserted, as for any real-time flight."""
     address, _procs = _cluster(proc_reaper, tmp_path, {"rt": ["--resources", "realtime=1"], "plain": []})
     with Client(address, timeout=30) as client:
         names = _addresses(client, 2)
@@ -141,7 +143,7 @@ def test_realtime_points_run_only_on_the_worker_offering_realtime(cli, proc_reap
     ex = list(csv.DictReader(open(tmp_path / "out" / "rt" / "execution.csv")))
     assert len(ex) == 2 and {r["worker"] for r in ex} == {names["rt"]}, ex
     rows = list(csv.DictReader(open(tmp_path / "out" / "rt" / "results.csv")))
-    assert all(r["verdict"] == "marginal" for r in rows), rows  # real flights, folders came back
+    assert all(r["verdict"] in ("stable", "marginal", "unstable") for r in rows), rows  # flown, analysed
     assert all((tmp_path / "out" / "rt" / r["run_dir"] / "run.mcap").is_file() for r in rows)
 
 

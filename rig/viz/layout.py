@@ -2,6 +2,10 @@
 
     python -m rig.viz.layout docs/foxglove/layout.json     # regenerate the shipped file
 
+The file is in the form the Foxglove app imports (Layouts -> Import from file): `configById`
+and a split tree, converted from the SDK's layout types (`app_layout`); `make_layout()` is the
+SDK object itself, for the SDK's notebook widget.
+
 One layout serves a recording and a live run alike: the topic names are the rig's own
 (`sim/state`, ..., and the scene's `viz/*`), the same in run.mcap and on the live server.
 - 3D panel: display frame `map` (z up), following the vehicle's position;
@@ -15,6 +19,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import foxglove.layouts as fl
 
@@ -67,8 +72,47 @@ def make_layout() -> fl.Layout:
         fl.SplitItem(proportion=3, content=left), fl.SplitItem(proportion=2, content=right)]))
 
 
+APP_PANEL_TYPE = {"ThreeDee": "3D", "Plot": "Plot", "Log": "RosOut"}
+"""The SDK's panel type -> the Foxglove app's panel id prefix (its 3D panel is `3D!...`, its
+Log panel `RosOut!...`)."""
+
+
+def app_layout(layout: fl.Layout) -> dict[str, Any]:
+    """The layout as the Foxglove app exports and imports it ("Import from file"): panel
+    configs by id (`configById`, a custom title as `foxglovePanelTitle`) and the split tree as
+    nested binary splits (`first`, `second`, `direction`, `splitPercentage`). The SDK's own JSON
+    (`Layout.to_json()`) is what its notebook widget takes, not the app's import."""
+    sdk = json.loads(layout.to_json())
+    config: dict[str, dict[str, Any]] = {}
+
+    def tree(node: dict[str, Any]) -> str | dict[str, Any]:
+        if node["type"] == "panel":
+            kind = APP_PANEL_TYPE[node["panelType"]]
+            pid = f"{kind}!rig{len(config)}"
+            config[pid] = dict(node.get("config") or {})
+            if node.get("title"):
+                config[pid]["foxglovePanelTitle"] = node["title"]
+            return pid
+        if node["type"] == "split":
+            return split(node["items"], node["direction"])
+        raise ValueError(f"layout: no app form for a {node['type']!r} container")
+
+    def split(items: list[dict[str, Any]], direction: str) -> str | dict[str, Any]:
+        if len(items) == 1:
+            return tree(items[0]["content"])
+        weights = [float(it.get("proportion", 1)) for it in items]
+        first = tree(items[0]["content"])  # ids in reading order
+        return {"direction": direction, "first": first, "second": split(items[1:], direction),
+                "splitPercentage": round(100 * weights[0] / sum(weights), 3)}
+
+    root = tree(sdk["content"])
+    return {"configById": config, "globalVariables": sdk.get("variables") or {}, "userNodes": {},
+            "playbackConfig": {"speed": 1.0}, "layout": root}
+
+
 def layout_json() -> str:
-    return json.dumps(json.loads(make_layout().to_json()), indent=2) + "\n"
+    """docs/foxglove/layout.json: the shipped layout in the app's import form."""
+    return json.dumps(app_layout(make_layout()), indent=2) + "\n"
 
 
 if __name__ == "__main__":
