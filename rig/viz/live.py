@@ -9,8 +9,10 @@ with its JSON Schema (schema name `hitl_rig.<Type>`, as in the MCAP), after it d
 type; what does not decode, or is not a rig topic, is not forwarded. The scene builder's
 output (viz/tf, viz/scene, ...) goes out on its own channels with Foxglove's schemas. The
 server is the SDK's (Rust): each client has a bounded backlog that drops its oldest data when
-the client is slow, so a slow viewer costs this process nothing but the copy, and costs the
-rig's control path nothing at all (this runs in a node of its own, at low priority).
+the client is slow, so a slow viewer costs this process nothing but the copy. The control
+path never waits for it (a node of its own, at low priority, behind the router's `drop`), but it
+is not free: on 2 cores the node's CPU (~12-14 % of a core with a client) shows in the control
+path's latency (`rig bench viewer`, docs/results.md).
 """
 
 from __future__ import annotations
