@@ -11,7 +11,7 @@ output (viz/tf, viz/scene, ...) goes out on its own channels with Foxglove's sch
 server is the SDK's (Rust): each client has a bounded backlog that drops its oldest data when
 the client is slow, so a slow viewer costs this process nothing but the copy. The control
 path never waits for it (a node of its own, at low priority, behind the router's `drop`), but it
-is not free: on 2 cores the node's CPU (~12-14 % of a core with a client) shows in the control
+is not free: on 2 cores the node's CPU (12-24 % of a core with a client) shows in the control
 path's latency (`rig bench viewer`, docs/results.md).
 """
 
