@@ -9,6 +9,7 @@ are identified by (pid, create_time), so a recycled PID is never hit.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import signal
 import subprocess
@@ -246,12 +247,48 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     return (os.cpu_count() or 1) + 1
 
 
+# -- the model cache, warmed at the start --------------------------------------------------
+# The MPC's tests read the rig's cached training flights and models (rig/models.py), building
+# what is missing under one file lock. On a fresh clone (CI) that is two training flights and
+# four identifications, ~30 s on this machine, and the first tests to need them waited inside
+# the run: the slow companion's real-time stage took 30 s instead of 17 s, and background tests
+# queued 120 s in all behind the lock. So the controller starts one process that builds them
+# at once, while the first tests (which need none) run; a test that needs one still takes the
+# lock, so it waits only for what is not built yet. A model not in this list is built by the
+# test that needs it, as before.
+WARM_MODELS = (
+    ("step_mpc.yaml", []),  # Ts 30 ms: step_mpc, companion_slow, the real-time CI stage
+    ("step_mpc.yaml", ["nodes.companion.ts_s=0.02"]),  # the CI stability test's other points
+    ("step_mpc.yaml", ["nodes.companion.ts_s=0.04"]),
+    ("step_mpc.yaml", ["wind.mean_ned_mps=[2.0,1.0,0.0]", "wind.gust_std_mps=0.3"]),  # test_cores
+)
+_WARM_CODE = """
+import json, sys
+from rig.fly import fly
+from rig.models import REPO_ROOT, ensure_model
+from rig.profile import load_profile
+for name, sets in json.loads(sys.argv[1]):
+    ensure_model(load_profile(REPO_ROOT / "profiles" / name, sets), fly, say=lambda _m: None)
+"""
+_warm: list[subprocess.Popen[bytes]] = []
+
+
 def pytest_configure(config: pytest.Config) -> None:
     if os.environ.get("PYTEST_XDIST_WORKER"):
         try:
             os.setsid()  # this worker's own session, so its own autogroup
         except OSError:
             pass  # already a session leader
+    elif not config.option.collectonly:
+        _warm.append(subprocess.Popen([sys.executable, "-c", _WARM_CODE, json.dumps(WARM_MODELS)],
+                                      cwd=REPO_ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL))
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    for p in _warm:  # done long before the suite is; a suite stopped early does not wait for it
+        if p.poll() is None:
+            p.kill()
+        p.wait()
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The real-time tests first (the longest unit of work starts first), each kept in its
