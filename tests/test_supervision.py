@@ -142,8 +142,19 @@ def _events(rec, kind: str) -> list:
 
 
 @pytest.mark.realtime
+@pytest.mark.exclusive  # the machine to itself: see the docstring
 @pytest.mark.integration
 def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path, proc_reaper) -> None:
+    """Each node stopped for 0.5 s in turn is ridden through, then SIGTERM is a clean stop.
+
+    Exclusive because a stall is ridden through only when the rig gets the CPU it needs to
+    catch up. Beside two background workers it failed once in five runs: after the sim's own
+    0.5 s stop it ran its missed physics back to back (it keeps pace with the wall clock), and
+    the fc, sharing the cores, then answered each state 20-30 ms late for 0.3 s (measured from
+    the recording: actuator log time against its state's). PX4's attitude loop does not take
+    that much delay, so the vehicle tipped over and fell. On an idle machine the fc is back
+    within a few ms. The ESCs get 1 s here (AM32's is 0.5 s, rig/physics/esc.py) to show
+    that every node itself recovers from its own 0.5 s stop."""
     run = start(proc_reaper, tmp_path, 30, "--set", "nodes.sim.esc_timeout_s=1.0")
     _wait_running(run)
     time.sleep(1.0)
