@@ -35,6 +35,10 @@ def main() -> None:
     print(f"length_probe.yaml, cable {args.length} m, 45 s lockstep flights; estimates against the true length\n")
     print("| hook below the CoM | swing peak | fixed pivot g/w^2 | free-floating formula (thesis) | corrected for the hook |")
     print("|---|---|---|---|---|")
+
+    def rel(x: float | None) -> str:
+        return "-" if x is None else f"{x:.3f} m ({100 * (x / args.length - 1):+.1f} %)"
+
     with tempfile.TemporaryDirectory(prefix="rig-hook-") as tmp:
         for h in args.hooks:
             prof = load_profile(REPO / "profiles" / "length_probe.yaml",
@@ -43,10 +47,6 @@ def main() -> None:
             fly(prof, run, "lockstep", analyze=False, compute_delay=False)
             rep = estimate_length_from_recording(run / "run.mcap", hook_below_m=h)
             e = rep.estimate
-
-            def rel(x: float | None) -> str:
-                return "-" if x is None else f"{x:.3f} m ({100 * (x / args.length - 1):+.1f} %)"
-
             print(f"| {100 * h:.0f} cm | {e.freq_hz:.4f} Hz | {rel(e.naive_length_m)} | {rel(e.length_m)} "
                   f"| {rel(rep.hooked_length_m)} |", flush=True)
 

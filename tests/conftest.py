@@ -8,7 +8,9 @@ are identified by (pid, create_time), so a recycled PID is never hit.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import io
 import json
 import os
 import signal
@@ -16,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,12 +63,7 @@ def run_cli_in_process(args: Sequence[str]) -> CliResult:
     exception that escapes main() is returned as a traceback on stderr, exit 1, so a test that
     asserts one line and no traceback still fails on it. The real process is exercised by
     run_cli and by every `rig up` test."""
-    import contextlib
-    import io
-    import signal
-    import traceback
-
-    from rig.cli import main
+    from rig.cli import main  # noqa: PLC0415 - after `import rig` above, like every rig import here
 
     out, err = io.StringIO(), io.StringIO()
     handler = signal.getsignal(signal.SIGTERM)  # main() sets its own
@@ -289,6 +287,8 @@ def pytest_unconfigure(config: pytest.Config) -> None:
         if p.poll() is None:
             p.kill()
         p.wait()
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The real-time tests first (the longest unit of work starts first), each kept in its

@@ -398,11 +398,9 @@ def test_fuzz_profiles_and_overrides_exit_0_or_one_line(tmp_path: Path, cli) -> 
     (["replay", "x.mcap", "--speed", "abc"], "error: rig replay: argument --speed: invalid float value"),
     (["nosuch"], "error: rig: argument cmd: invalid choice: 'nosuch'"),
 ], ids=["missing_profile", "speed_not_a_number", "unknown_command"])
-def test_usage_errors_are_one_line(args: list[str], needle: str) -> None:
+def test_usage_errors_are_one_line(cli, args: list[str], needle: str) -> None:
     """argparse's own errors print its usage block first; the rig's parser says what was wrong
     in one line and where the usage is (rig/cli.py `_Parser.error`), exit 2."""
-    r = subprocess.run([sys.executable, "-m", "rig.cli", *args], capture_output=True, text=True,
-                       cwd=REPO_ROOT, timeout=60)
-    assert r.returncode == 2, r
-    assert r.stderr.count("\n") == 1 and r.stderr.startswith(needle), r.stderr
-    assert r.stderr.rstrip().endswith("--help`)") and r.stdout == "", r
+    res = cli(args)
+    line = _one_line(res)
+    assert line.startswith(needle) and line.endswith("--help`)") and res.stdout == "", res

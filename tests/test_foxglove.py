@@ -318,24 +318,19 @@ def _leaves(node: str | dict) -> list[str]:
     return _leaves(node["first"]) + _leaves(node["second"])
 
 
-def test_rig_render_draws_the_recorded_scene(lockstep_run: Path, tmp_path: Path) -> None:
+def test_rig_render_draws_the_recorded_scene(cli, lockstep_run: Path, tmp_path: Path) -> None:
     """`rig render` (the tool that made docs/scene.png) through the CLI: a PNG of the recorded
-    scene, not blank (the vehicle, cable and payload drawn in colour), and a time with no scene
-    is one line, exit 2."""
-    import subprocess
-    import sys
-
-    import matplotlib.image as mpimg
+    scene, not blank (the vehicle, cable and payload drawn in colour), and a bad `--span` is
+    one line, exit 2."""
+    import matplotlib.image as mpimg  # noqa: PLC0415 - only this test needs matplotlib
 
     out = tmp_path / "scene.png"
-    r = subprocess.run([sys.executable, "-m", "rig.cli", "render", str(lockstep_run), "--out", str(out)],
-                       capture_output=True, text=True, cwd=REPO_ROOT, timeout=120)
+    r = cli(["render", lockstep_run, "--out", out], timeout=120)
     assert r.returncode == 0 and f"written: {out}" in r.stdout, r.stderr
     img = mpimg.imread(out)
     assert img.shape[0] >= 300 and img.shape[1] >= 300, img.shape
     rgb = img[..., :3].reshape(-1, 3)
     colourful = (rgb.max(axis=1) - rgb.min(axis=1)) > 0.2  # not grey: the drawn scene's colours
     assert colourful.mean() > 0.002, colourful.mean()
-    r = subprocess.run([sys.executable, "-m", "rig.cli", "render", str(lockstep_run), "--span", "0"],
-                       capture_output=True, text=True, cwd=REPO_ROOT, timeout=60)
+    r = cli(["render", lockstep_run, "--span", "0"])
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--span" in r.stderr, r.stderr
