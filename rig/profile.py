@@ -320,7 +320,13 @@ class ExpectCfg(_Cfg):
 
     verdict: Annotated[VERDICTS, Meta(description=(
         "verdict this run is expected to reach (exit 1 if not); any: any verdict of a flight "
-        "that stayed in the air (a crash is never as expected)"))] = "any"
+        "that stayed in the air and under control (a crash, lost control, a fly-away or "
+        "non-finite state is never as expected)"))] = "any"
+    flyaway_m: Annotated[float, Meta(gt=0, le=10000, description=(
+        "fly-away bound, m: a vehicle farther than this from where its reference would have "
+        "put it (the start point plus the integrated velocity reference) is lost, never as "
+        "expected. Controlled flights of these profiles stay within a few m (tracking lag); "
+        "a fly-away at 5 m/s passes 50 m in 10 s"))] = 50.0
 
 
 class Profile(_Cfg):

@@ -39,7 +39,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
     prof = profile or recorded_profile(rec)
     tr = trace_from_recording(rec, prof)
     cm = compute_metrics(tr.solve_s, tr.deadline_met, tr.period_s, tr.ts_s)
-    v = verdict(tr, compute=cm)
+    v = verdict(tr, compute=cm, flyaway_m=prof.expect.flyaway_m)
     res = resource_metrics(tr.cpu_percent, tr.ram_percent, tr.rss_bytes)
     topics = topic_metrics(tr.seq, tr.latency_s, tr.topic_duration_s)
     s2a = state_to_actuator_latency_s(rec)
@@ -49,7 +49,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
     status = rec.get("fc/status")
     stats = rec.get("companion/stats")
     expected = prof.expect.verdict
-    ok = verdict_matches(v.label, expected, crashed=v.crashed)
+    ok = verdict_matches(v.label, expected, crashed=v.lost)
     summary = {
         "recording": str(rec.path),
         "profile": prof.name,
@@ -62,6 +62,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
         "expected_verdict": expected,
         "verdict_as_expected": ok,
         "crashed": v.crashed,
+        "lost": v.lost,
         "step": dataclasses.asdict(v.step) if v.step else None,
         "swing": dataclasses.asdict(v.swing) if v.swing else None,
         "compute": dataclasses.asdict(cm),

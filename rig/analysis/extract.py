@@ -97,6 +97,7 @@ def trace_from_recording(rec: Recording, profile: Profile | None = None) -> Trac
 
     return Trace(
         t=t, vel_n=vel[:, 0], vel_ref=vel_ref, alt=-pos[:, 2], tilt_deg=_tilt_deg(q), swing_n=swing,
+        pos_n=pos[:, 0], pos_e=pos[:, 1],
         t_acc=t_acc, acc_sp_n=acc_n,
         step_time_s=prof.scenario.step_time_s if step else None,
         step_from=0.0 if step else None,

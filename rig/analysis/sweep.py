@@ -257,7 +257,7 @@ def done_row(cfg: SweepCfg, out: Path, point: dict[str, Any]) -> dict[str, Any] 
            "verdict_reasons": "; ".join(s.get("verdict_reasons") or [])}
     if want:
         row["expected"] = want
-        row["as_expected"] = verdict_matches(s["verdict"], want, s.get("crashed", False))
+        row["as_expected"] = verdict_matches(s["verdict"], want, s.get("lost", s.get("crashed", False)))
     return row
 
 

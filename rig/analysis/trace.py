@@ -51,6 +51,10 @@ class Trace:
     """(N,) deg, angle between body z and world z."""
     swing_n: np.ndarray
     """(N,) rad, payload swing angle towards North (conventions.md)."""
+    pos_n: np.ndarray = field(default_factory=_empty_f)
+    """(N,) m, North position (NED), or empty (no fly-away check)."""
+    pos_e: np.ndarray = field(default_factory=_empty_f)
+    """(N,) m, East position (NED), or empty."""
     # --- acceleration setpoint, M samples, sim time ---
     t_acc: np.ndarray = field(default_factory=_empty_f)
     """(M,) s, sim time of each applied acceleration setpoint."""
@@ -97,12 +101,15 @@ class Trace:
 
     def __post_init__(self) -> None:
         n_group = ("t", "vel_n", "vel_ref", "alt", "tilt_deg", "swing_n")
-        for name in n_group + ("t_acc", "acc_sp_n", "solve_s", "period_s", "t_tick"):
+        for name in n_group + ("pos_n", "pos_e", "t_acc", "acc_sp_n", "solve_s", "period_s", "t_tick"):
             setattr(self, name, _as_1d(name, getattr(self, name), float))
         self.deadline_met = _as_1d("deadline_met", self.deadline_met, bool)
         n = self.t.shape[0]
         for name in n_group[1:]:
             _check_len(name, getattr(self, name), n, "t")
+        for name in ("pos_n", "pos_e"):
+            if getattr(self, name).size:
+                _check_len(name, getattr(self, name), n, "t")
         _check_len("acc_sp_n", self.acc_sp_n, self.t_acc.shape[0], "t_acc")
         if self.deadline_met.size and self.solve_s.size:
             _check_len("deadline_met", self.deadline_met, self.solve_s.shape[0], "solve_s")

@@ -11,6 +11,9 @@ Rules, checked in this order (constants below, each with its reason):
 **unstable** if any of
   * the trace is empty, or any of t, vel_n, vel_ref, alt, tilt_deg, swing_n is non-finite;
   * crash: altitude below `CRASH_ALT_M` or tilt above `CRASH_TILT_DEG` at any time;
+  * fly-away: the vehicle farther than `flyaway_m` (the profile's `expect.flyaway_m`,
+    default `FLYAWAY_M`) from its reference position (start point + integrated velocity
+    reference, altitude held) at any time;
   * stale data: a gap between successive samples longer than `STALE_GAP_S`, or the trace
     ending more than `STALE_GAP_S` before `trace.expected_end_s`;
   * lost control: at the end (last `SETTLE_HOLD_S`), velocity error above
@@ -31,6 +34,9 @@ Rules, checked in this order (constants below, each with its reason):
   * deadline misses on more than `MAX_DEADLINE_MISS_FRAC` of the controller ticks.
 
 **stable** otherwise.
+
+A crash, a fly-away, lost control and non-finite state make the vehicle *lost*
+(`Verdict.lost`): such a flight never meets `expect: any`, so it is never exit 0.
 
 "After the step" means `t >= trace.step_time_s` (the whole trace if there is no step).
 """
@@ -94,6 +100,10 @@ the band (a few samples of ripple, e.g. from sensor noise through the loop, do n
 settled step; a sustained oscillation does)."""
 LOST_VEL_ERROR_MPS = 1.0
 """m/s. A velocity error this large at the end of a 1 m/s step is not a slow settle."""
+FLYAWAY_M = 50.0
+"""m. Default fly-away bound (profile `expect.flyaway_m`). A controlled flight of these
+profiles stays within a few m of its integrated reference (the velocity loop's tracking
+lag: about 1 m after a 1 m/s step); a fly-away at 5 m/s passes 50 m in 10 s."""
 LOST_SWING_DEG = 30.0
 """deg. A swing this large at the end is a payload out of control."""
 MAX_DEADLINE_MISS_FRAC = 0.05
@@ -121,35 +131,42 @@ class Verdict:
     marginal_reasons: list[str] = field(default_factory=list)
     crashed: bool = False
     """The vehicle hit the ground or tipped over (altitude / tilt limits): never as `expect: any`."""
+    lost: bool = False
+    """Crashed, flew away, lost control or non-finite state: never as `expect: any`."""
 
 
 def verdict_matches(label: str, expected: str, crashed: bool = False) -> bool:
     """Whether a verdict label meets a profile's `expect.verdict` (any, a label, not_stable,
-    not_unstable). `any` means any verdict of a flight that stayed in the air: a crash never
-    meets it (so a crash is never exit 0)."""
+    not_unstable). `any` means any verdict of a flight that stayed in the air and under
+    control: pass `crashed=Verdict.lost`, and a lost vehicle never meets it (never exit 0)."""
     if expected == "any":
         return not crashed
     return (label == expected or (expected == "not_stable" and label != "stable")
             or (expected == "not_unstable" and label != "unstable"))
 
 
-def verdict(trace: Trace, *, compute: ComputeMetrics | None = None) -> Verdict:
+def verdict(trace: Trace, *, compute: ComputeMetrics | None = None,
+            flyaway_m: float = FLYAWAY_M) -> Verdict:
     """Judge one run by the rules in the module docstring."""
     if compute is None and (trace.solve_s.size or trace.deadline_met.size):
         compute = compute_metrics(trace.solve_s, trace.deadline_met, trace.period_s, trace.ts_s)
     if trace.t.size == 0:
         return Verdict("unstable", ["no data: the trace is empty"], compute=compute,
-                       unstable_reasons=["no data: the trace is empty"])
+                       unstable_reasons=["no data: the trace is empty"], lost=True)
 
     unstable: list[str] = []
     finite = _check_finite(trace, unstable)
     crash = _check_crash(trace)
     unstable += crash
+    away = _check_flyaway(trace, flyaway_m) if finite else []
+    unstable += away
     unstable += _check_stale(trace)
     out = Verdict("unstable", [], compute=compute, crashed=bool(crash))
+    lost: list[str] = []
     if finite:
         unstable += _check_growth(trace, out)
-        unstable += _check_lost_control(trace)
+        lost = _check_lost_control(trace)
+        unstable += lost
         marginal = _check_marginal(trace, out)
     else:
         marginal = []
@@ -160,6 +177,7 @@ def verdict(trace: Trace, *, compute: ComputeMetrics | None = None) -> Verdict:
     else:
         out.label, out.reasons = "stable", [_summary(out)]
     out.unstable_reasons, out.marginal_reasons = unstable, marginal
+    out.lost = bool(crash or away or lost or not finite)
     return out
 
 
@@ -176,6 +194,23 @@ def _check_finite(tr: Trace, reasons: list[str]) -> bool:
             reasons.append(f"non-finite {name} ({int(bad.sum())} samples, first at {at})")
             ok = False
     return ok
+
+
+def _check_flyaway(tr: Trace, bound_m: float) -> list[str]:
+    """Farther than `bound_m` from the reference position at any time (needs positions)."""
+    if tr.pos_n.size == 0 or tr.pos_e.size == 0:
+        return []
+    # the reference position: where the vehicle started, moved by the integrated reference
+    ref_n = tr.pos_n[0] + np.concatenate(([0.0], np.cumsum(0.5 * (tr.vel_ref[1:] + tr.vel_ref[:-1])
+                                                           * np.diff(tr.t))))
+    dist = np.sqrt((tr.pos_n - ref_n) ** 2 + (tr.pos_e - tr.pos_e[0]) ** 2 + (tr.alt - tr.alt[0]) ** 2)
+    far = dist > bound_m
+    if not far.any():
+        return []
+    i = int(np.argmax(far))
+    why = (f"fly-away: {np.max(dist):.0f} m from the reference position, first beyond "
+           f"{bound_m:g} m at t={tr.t[i]:.2f} s (expect.flyaway_m)")
+    return [why]
 
 
 def _check_crash(tr: Trace) -> list[str]:
