@@ -41,8 +41,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
         ps = parse_range(args.p, "--p") if args.p else None
         out_dir = args.output or Path("models")
 
-        def progress(i: int, n: int, point: object) -> None:
-            print(f"\r[{i}/{n}] {point}", end="", flush=True)
+        done = [0]
+
+        def progress(pt: object) -> None:  # pareto_search calls it with each fitted point
+            done[0] += 1
+            print(f"\r[{done[0]}] q={pt.q} p={pt.p} NMAE mean {pt.nmae_mean * 100:.2f} %",  # type: ignore[attr-defined]
+                  end="", flush=True)
 
         res = pareto(args.recordings, method=args.method, qs=qs, ps=ps, ts_s=args.ts,
                      out_dir=out_dir, test_s=args.test_s, progress=progress)

@@ -206,6 +206,26 @@ def fc_attitude_loop(vehicle_name: str) -> AttitudeLoop:
                         alpha_ref=ALPHA_REF_RP)
 
 
+MIN_SWING_EXTREMA = 6
+"""Alternating swing extrema (three cycles) of at least MIN_SWING_PP_DEG peak to peak: fewer,
+and the recording has no free swing to read a frequency from (a controller that damps the
+payload, as the MPC does within a cycle or two, leaves only its own closed-loop wiggle)."""
+MIN_SWING_PP_DEG = 1.0
+"""deg, peak to peak: the cable-angle sensor's noise and the loop's ripple stay below it."""
+
+
+def _check_swings(path: Path, t: np.ndarray, theta: np.ndarray) -> None:
+    """One line, not a traceback, when the recording has no swing to read a length from."""
+    from rig.analysis.metrics import find_extrema  # noqa: PLC0415 - only this check needs it
+
+    n = len(find_extrema(t, np.degrees(theta), MIN_SWING_PP_DEG).t) if theta.size >= 3 else 0
+    if n < MIN_SWING_EXTREMA:
+        raise RigError(f"{path}: the recording has no swing to read a length from ({n} swing "
+                       f"extrema of {MIN_SWING_PP_DEG:g} deg peak to peak, need "
+                       f"{MIN_SWING_EXTREMA}: the payload is damped); a free-swinging run "
+                       "would: `rig up profiles/length_probe.yaml`")
+
+
 def estimate_length_from_recording(path: Path, hook_below_m: float | None = None) -> LengthReport:
     """The FFT cable-length estimate from a recording's cable-angle sensor (fc/odometry);
     with `hook_below_m`, also the length corrected for a hook that far below the CoM."""
@@ -219,12 +239,17 @@ def estimate_length_from_recording(path: Path, hook_below_m: float | None = None
     fs = 1.0 / float(np.median(np.diff(t)))
     keep = t >= t[0] + 1.0
     theta = np.array([m.swing_n for m in odom])[keep]
+    _check_swings(path, t[keep], theta)
     M = VEHICLES[prof.vehicle.name].mass_kg
     pl = prof.payload
     m = {"none": 0.0, "single": pl.mass_kg, "double": pl.mass_kg + pl.mass2_kg}[pl.kind]
-    est = estimate_length(theta, fs, M, m)
     windows = [w for w in (10, 20, 30, 45, 60, 90, 120) if w <= len(theta) / fs]
-    conv = convergence(theta, fs, M, m, windows)
+    try:
+        est = estimate_length(theta, fs, M, m)
+        conv = convergence(theta, fs, M, m, windows)
+    except ValueError as exc:  # a window without a peak in the band: say so in one line
+        raise RigError(f"{path}: no length from this swing ({exc}); a free-swinging run would "
+                       "give one: `rig up profiles/length_probe.yaml`") from None
     true_l = pl.length_m if pl.kind == "single" else (None if pl.kind == "none" else pl.length_m + pl.length2_m)
     note = ""
     if pl.kind == "double":
