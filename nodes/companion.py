@@ -51,13 +51,13 @@ class _MavlinkLink:
         log(f"mavlink: companion on {urls.companion}")
 
     def receive(self) -> VehicleOdometry | None:
-        wall = time.time_ns()
+        now_ns = time.monotonic_ns()  # its timers and TIMESYNC round trips: never the wall clock
         newest = None
         for msg in self.io.poll():
-            od = self.core.handle(msg, wall)
+            od = self.core.handle(msg, now_ns)
             if od is not None:
                 newest = od
-        self.io.send_all(self.core.tick(wall))
+        self.io.send_all(self.core.tick(now_ns))
         if newest is not None:
             self.pub_odom.put(newest)
         now = time.monotonic()

@@ -14,6 +14,7 @@ malformed payload or an implausible seq is dropped and counted per reason
     sub = Subscription("sim/state", SimState, maxsize=4)   # Bus.subscribe makes these
     msg = sub.wait(timeout=0.1)     # the next valid message, or None
     msgs = sub.drain()              # every valid one waiting, oldest first
+    pairs = sub.drain_keyed()       # the same as (zenoh key, message): who put it
     newest = sub.latest()           # the newest, discarding the older ones
 """
 
@@ -83,6 +84,11 @@ class Subscription(Generic[M]):
 
     def _take(self, sample: Any) -> M | None:
         """Decode (which validates) and gate one sample; None if it was dropped."""
+        got = self._take_keyed(sample)
+        return None if got is None else got[1]
+
+    def _take_keyed(self, sample: Any) -> tuple[str, M] | None:
+        """(key, message) of one sample, decoded and gated; None if it was dropped."""
         if self.stamped:
             sample = sample[0]
         self.received += 1
@@ -97,7 +103,7 @@ class Subscription(Generic[M]):
         if reason:
             self._drop(reason, f"{key_expr}: seq {msg.seq} from {source or 'no source id'}")
             return None
-        return msg
+        return key_expr, msg
 
     def wait(self, timeout: float | None) -> M | None:
         """Block up to `timeout` s for the next valid message (None on timeout)."""
@@ -124,6 +130,21 @@ class Subscription(Generic[M]):
             msg = self._take(sample)
             if msg is not None:
                 out.append(msg)
+
+    def drain_keyed(self) -> list[tuple[str, M]]:
+        """Like `drain`, with each message's zenoh key: the key a publisher put on is what the
+        router's access control let it put on (rig/access.py), so it names the publisher's
+        authenticated role, where a field inside the message is only what it says it is."""
+        out: list[tuple[str, M]] = []
+        get = self._queue.get_nowait
+        while True:
+            try:
+                sample = get()
+            except queue.Empty:
+                return out
+            got = self._take_keyed(sample)
+            if got is not None:
+                out.append(got)
 
     def drain_stamped(self) -> list[tuple[int, M]]:
         """Like `drain`, with each message's arrival time (monotonic ns); needs `stamped`."""

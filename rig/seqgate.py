@@ -14,9 +14,15 @@ Rules, for a sample with a source id, per (topic, source):
   is `stale_seq` (not newer) or `seq_implausible` (too far ahead);
 - a new source: its first seq must be at most MAX_FIRST_SEQ (a late subscriber may join a
   publisher that has run for a while, but not for days);
-- either way its `sent_ns` may be at most REPLAY_WINDOW_NS older than the newest message
-  accepted on the topic from anyone, else `stale_seq`: a replay of earlier messages under
-  another publisher's id cannot start a stream of its own.
+- and a new source's first message may be at most REPLAY_WINDOW_NS older (`sent_ns`) than
+  the message accepted last on the topic, from anyone, else `stale_seq`: a replay of earlier
+  messages under another publisher's id cannot start a stream of its own.
+
+No rule measures time on the wall clock. A known publisher's stream is judged by its seq
+alone, so a step of the host's clock (NTP: -1 s, +5 s) drops none of it; the replay rule
+compares two publishers' stamps, anchored on the one accepted *last* (arrival order, not the
+largest stamp), so after a step both are on the stepped clock and nothing is refused for the
+step's length (tests/test_clock_step.py).
 
 A sample without a source id (`Bus.put_raw`: replay, fault injection; a foreign client)
 has no stream of its own: it must move the topic's highest accepted seq forward (the
@@ -49,7 +55,7 @@ class SeqGate:
         self.window_ns = window_ns
         self.last: dict[tuple[str, str], tuple[int, int]] = {}  # (topic, source) -> (seq, sent_ns)
         self.top: dict[str, tuple[int, int]] = {}  # topic -> (highest seq, its sent_ns), any source
-        self.newest: dict[str, int] = {}  # topic -> newest accepted sent_ns, any source
+        self.newest: dict[str, int] = {}  # topic -> sent_ns of the last accepted, any source
 
     def _follows(self, prev: tuple[int, int] | None, seq: int, sent_ns: int) -> str:
         if prev is None:
@@ -63,9 +69,10 @@ class SeqGate:
         if not source:
             reason = self._follows(self.top.get(topic), seq, sent_ns)
         else:
-            reason = self._follows(self.last.get((topic, source)), seq, sent_ns)
-            if not reason and sent_ns < self.newest.get(topic, sent_ns) - self.window_ns:
-                reason = "stale_seq"  # older than what another publisher sent: a replay
+            prev = self.last.get((topic, source))
+            reason = self._follows(prev, seq, sent_ns)
+            if not reason and prev is None and sent_ns < self.newest.get(topic, sent_ns) - self.window_ns:
+                reason = "stale_seq"  # a new stream older than what is flowing: a replay
         if reason:
             return reason
         if source:
@@ -73,8 +80,7 @@ class SeqGate:
         top = self.top.get(topic)
         if top is None or seq > top[0] or not source:
             self.top[topic] = (seq, sent_ns)
-        if sent_ns > self.newest.get(topic, -1):
-            self.newest[topic] = sent_ns
+        self.newest[topic] = sent_ns  # the last accepted, whatever a clock step did to it
         return ""
 
     def sources(self, topic: str) -> list[str]:

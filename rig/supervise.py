@@ -22,7 +22,7 @@ from rig.bus import Bus
 from rig.messages import Event
 from rig.nodeproc import NodeProc
 from rig.profile import Profile
-from rig.watchdog import Watchdog
+from rig.watchdog import Watchdog, role_of_key
 
 EXIT_OK, EXIT_VERDICT, EXIT_USAGE, EXIT_NODE_FAILED = 0, 1, 2, 3
 
@@ -97,7 +97,7 @@ def journal_line(path: Path | None, line: str) -> None:
 def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult,
               interrupted: dict[str, bool], clock, stats, mon, say, t_start: float,
               events=None, restart=None, journal: Path | None = None, beats=None,
-              dog: Watchdog | None = None) -> None:
+              dog: Watchdog | None = None, ns: str = "") -> None:
     """Watch the run. A node's death is seen within one loop (50 ms) and handled by the
     profile's `supervise` policy: restart (on-failure), continue, or (default) end the run
     with exit 3 -- for the companion only after the fc's offboard timeout + 0.5 s, so that
@@ -174,8 +174,8 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
             cpu[m.node] = m.cpu_percent
         now = time.monotonic()
         if dog is not None and beats is not None:
-            for hb in beats.drain():
-                dog.beat(hb.node, hb.ticks, now)
+            for key, hb in beats.drain_keyed():  # by the key's authenticated role, not hb.node
+                dog.beat(role_of_key(key, ns), hb.ticks, now)
             alive = {n for n, p in procs.items() if p.proc.poll() is None}
             for name, silent in dog.check(now, alive):
                 line = (f"node {name} stalled: no progress for {silent:.2f} s (limit "

@@ -2,7 +2,7 @@
 flagged, even though its process is alive and its liveliness token stays.
 
     dog = Watchdog(stall_limits(profile, nodes), now=time.monotonic())
-    dog.beat("fc", hb.ticks, now)          # every heartbeat the launcher receives
+    dog.beat(role_of_key(key, ns), hb.ticks, now)   # every heartbeat, by the key it came on
     for name, silent_s in dog.check(now, alive):
         ...                                # a stall: event, exit 3
 
@@ -12,6 +12,12 @@ limit: `STALL_LIMIT_S` (5 heartbeat periods), or 5 of the node's own periods whe
 are longer (a 1 s companion Ts, a 1 Hz monitor). When the launcher itself was not scheduled
 for a while (this VM's vCPUs stall for 0.1-0.3 s at times), it cannot tell who stalled, so
 it starts every node's clock again instead of blaming the first one it looks at.
+
+A heartbeat counts for the node whose key it arrived on (`role_of_key`), never for the name
+written inside it: the router lets each role put only on its own keys (rig/access.py), so
+the key is authenticated and the name is not (the companion's credentials can write
+"monitor" in a heartbeat, but only on companion/heartbeat). A monitor on a tagged host
+(`--host-tag b`: monitor_b/heartbeat) is the monitor.
 """
 
 from __future__ import annotations
@@ -31,6 +37,16 @@ past the Zenoh lease (3 s), after which its link would be closed anyway."""
 
 SELF_LATE_S = 0.25
 """A gap this long between the launcher's own checks means the launcher was stalled."""
+
+
+def role_of_key(key: str, ns: str) -> str:
+    """The role a sample's key belongs to: `rig/<ns>/<role>/...` -> role ('' if not ours);
+    `monitor_<tag>` -> monitor."""
+    prefix = f"rig/{ns}/"
+    if not key.startswith(prefix):
+        return ""
+    role = key[len(prefix):].split("/", 1)[0]
+    return "monitor" if role.startswith("monitor_") else role
 
 
 def stall_limits(profile: Any, nodes: tuple[str, ...] | list[str]) -> dict[str, float]:

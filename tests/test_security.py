@@ -309,10 +309,12 @@ def test_seq_gate_per_publisher() -> None:
     assert g.check("k", 2, t + 8 * ms, "a") == "stale_seq"     # a duplicate
     assert g.check("k", 3 + 1_000_001, t + 9 * ms, "a") == "seq_implausible"
     assert g.check("k", 0, t + 10 * ms, "a") == ""             # a restart: seq 0, newer sent_ns
-    # a replay under a new publisher id, and one after a fresh message under that id
+    # a replay under a new publisher id cannot start a stream; a known publisher's stream is
+    # judged by its seq alone (stamped 300 ms older is what a wall-clock step back looks like)
     assert g.check("k", 1, t + 4 * ms - 300 * ms, "c") == "stale_seq"
     assert g.check("k", 5, t + 11 * ms, "d") == ""
-    assert g.check("k", 6, t - 300 * ms, "d") == "stale_seq"
+    assert g.check("k", 6, t - 300 * ms, "d") == ""
+    assert g.check("k", 7, t - 299 * ms, "d") == ""
     # no source id (put_raw): the key's highest seq must move forward
     assert g.check("k", 2, t + 12 * ms, "") == "stale_seq"
     assert g.check("k", 999_002, t + 12 * ms, "") == ""
