@@ -30,6 +30,22 @@ def check_out(out: Path) -> None:
         raise RigError(f"--out {out}: {probe} is not writable")
 
 
+HOST_TAG_PATTERN = re.compile(r"^[A-Za-z0-9_]{1,32}$")
+"""A host tag names a key segment (`monitor_<tag>/...`): letters, digits and _, no wildcard."""
+
+
+def check_writable(folder: Path, flag: str) -> None:
+    """An output folder must be (or become) a writable directory: checked before any work, so
+    a read-only place is one line and nothing half-written."""
+    if folder.exists() and not folder.is_dir():
+        raise RigError(f"{flag} {folder}: not a directory")
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise RigError(f"{flag} {folder}: {probe} is not writable")
+
+
 def check_ns(ns: str, flag: str = "--ns") -> None:
     if not NS_PATTERN.match(ns):
         raise RigError(f"{flag} {ns!r}: expected 1-64 letters, digits, _ or - (one key segment, "
@@ -48,6 +64,9 @@ def check_endpoint_syntax(endpoints: list[str], what: str) -> None:
 def check_up_flags(args: argparse.Namespace) -> None:
     if args.ns:
         check_ns(args.ns)
+    if args.host_tag and not HOST_TAG_PATTERN.match(args.host_tag):
+        raise RigError(f"--host-tag {args.host_tag!r}: expected 1-32 letters, digits or _ (it names "
+                       "the key segment monitor_<tag>)")
     check_endpoint_syntax(args.listen, "--listen")
     check_endpoint_syntax(args.connect, "--connect")
     if args.lockstep:

@@ -216,6 +216,10 @@ def main(argv: list[str] | None = None) -> None:
     except RigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = exc.exit_code
+    except OSError as exc:  # a read-only, full or failing output place: one line, not a traceback
+        where = f" {exc.filename}:" if exc.filename else ""
+        print(f"error: rig {args.cmd}:{where} {exc.strerror or exc}", file=sys.stderr)
+        code = 2
     except KeyboardInterrupt:
         print("stopped by the user (SIGINT)", file=sys.stderr)
         code = 128 + signal.SIGINT

@@ -363,6 +363,8 @@ def _usable_cpus() -> set[int]:
 
 
 def _check_cross_fields(p: Profile) -> None:
+    from rig.linkcheck import check_link_fields  # noqa: PLC0415 - one module for the link's rules
+
     """Rules between keys (the per-key bounds are in the schema)."""
     sim = p.nodes.sim
     if not (1e9 / sim.physics_hz).is_integer():
@@ -397,6 +399,7 @@ def _check_cross_fields(p: Profile) -> None:
     if mpc.solver == "daqp" and mpc.formulation != "condensed":
         raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
                            "set solver: osqp for formulation: sparse")
+    check_link_fields(p)
     emu = p.nodes.companion.emulation
     if emu.isolate and not emu.cpu_affinity:
         raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")

@@ -339,55 +339,65 @@ def recover(part_path: str | Path, out_path: str | Path | None = None) -> Recove
                              "exists; will not overwrite it (remove it or choose another -o)"))
     if not dst.parent.is_dir():
         raise RecordingError(f"{dst.parent}: no such directory")
+    if not os.access(dst.parent, os.W_OK | os.X_OK):
+        raise RecordingError(f"-o {dst}: {dst.parent} is not writable; give another place: "
+                             f"rig recover {src} -o OTHER")
     tmp = dst.with_name(dst.name + ".tmp")
-    messages = 0
-    truncated = False
-    damaged = ""
     size = src.stat().st_size
-    schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     try:
-        with open(src, "rb") as fin, open(tmp, "wb") as fout:
-            writer = LeanWriter(fout, compression=CompressionType.ZSTD)
-            writer.start(profile="", library=f"hitl-rig/{__version__} (recovered)")
-            pending_channels: dict[int, Channel] = {}
-            try:
-                for record in StreamReader(fin, skip_magic=False).records:
-                    if isinstance(record, Schema):
-                        schemas[record.id] = writer.register_schema(
-                            name=record.name, encoding=record.encoding, data=record.data)
-                    elif isinstance(record, Channel):
-                        pending_channels[record.id] = record
-                        channels[record.id] = writer.register_channel(
-                            topic=record.topic, message_encoding=record.message_encoding,
-                            schema_id=schemas.get(record.schema_id, 0), metadata=dict(record.metadata))
-                    elif isinstance(record, McapMessage):
-                        if record.channel_id in channels:
-                            writer.add_message(channels[record.channel_id], log_time=record.log_time,
-                                               data=record.data, publish_time=record.publish_time,
-                                               sequence=record.sequence)
-                            messages += 1
-                    elif type(record).__name__ == "Metadata":
-                        writer.add_metadata(record.name, dict(record.metadata))
-                    elif type(record).__name__ == "Attachment":
-                        writer.add_attachment(create_time=record.create_time, log_time=record.log_time,
-                                              name=record.name, media_type=record.media_type,
-                                              data=record.data)
-            except Exception as exc:  # noqa: BLE001 - the truncated tail of a killed recorder
-                at = fin.tell()
-                if at >= size:
-                    truncated = True
-                else:
-                    damaged = (f"{src} is damaged: a corrupt record ending near byte {at} of {size} (not a "
-                               f"truncated tail: {type(exc).__name__}); the {size - at} bytes after "
-                               "it are not recovered")
-            writer.finish()
+        messages, truncated, damaged = _recover_into(src, tmp, size, channels)
         os.replace(tmp, dst)
+    except OSError as exc:  # a full disk, a read-only or failing one: one line, nothing left
+        raise RecordingError(f"{dst}: cannot write the recovered file ({exc.strerror}); nothing was "
+                             f"written: give another place: rig recover {src} -o OTHER") from None
     finally:
         if tmp.exists():
             tmp.unlink()
     return RecoverResult(out_path=dst, messages=messages, channels=len(channels), truncated=truncated,
                          damaged=damaged)
+
+
+def _recover_into(src: Path, tmp: Path, size: int, channels: dict[int, int]) -> tuple[int, bool, str]:
+    """The records of `src` that read whole, written into `tmp`: (messages, truncated, damaged)."""
+    messages, truncated, damaged = 0, False, ""
+    schemas: dict[int, int] = {}
+    with open(src, "rb") as fin, open(tmp, "wb") as fout:
+        writer = LeanWriter(fout, compression=CompressionType.ZSTD)
+        writer.start(profile="", library=f"hitl-rig/{__version__} (recovered)")
+        try:
+            for record in StreamReader(fin, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = writer.register_schema(
+                        name=record.name, encoding=record.encoding, data=record.data)
+                elif isinstance(record, Channel):
+                    channels[record.id] = writer.register_channel(
+                        topic=record.topic, message_encoding=record.message_encoding,
+                        schema_id=schemas.get(record.schema_id, 0), metadata=dict(record.metadata))
+                elif isinstance(record, McapMessage):
+                    if record.channel_id in channels:
+                        writer.add_message(channels[record.channel_id], log_time=record.log_time,
+                                           data=record.data, publish_time=record.publish_time,
+                                           sequence=record.sequence)
+                        messages += 1
+                elif type(record).__name__ == "Metadata":
+                    writer.add_metadata(record.name, dict(record.metadata))
+                elif type(record).__name__ == "Attachment":
+                    writer.add_attachment(create_time=record.create_time, log_time=record.log_time,
+                                          name=record.name, media_type=record.media_type,
+                                          data=record.data)
+        except OSError:  # writing (a full disk) or reading failed: not the file's damage
+            raise
+        except Exception as exc:  # noqa: BLE001 - the truncated tail of a killed recorder
+            at = fin.tell()
+            if at >= size:
+                truncated = True
+            else:
+                damaged = (f"{src} is damaged: a corrupt record ending near byte {at} of {size} (not a "
+                           f"truncated tail: {type(exc).__name__}); the {size - at} bytes after "
+                           "it are not recovered")
+        writer.finish()
+    return messages, truncated, damaged
 
 
 def decode_payload(topic: str, data: bytes) -> Message | None:

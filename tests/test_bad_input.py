@@ -404,3 +404,77 @@ def test_usage_errors_are_one_line(cli, args: list[str], needle: str) -> None:
     res = cli(args)
     line = _one_line(res)
     assert line.startswith(needle) and line.endswith("--help`)") and res.stdout == "", res
+
+
+# -- the last bad inputs: refused before anything starts ----------------------------------
+FIVE = ["recorder", "monitor", "sim", "fc", "companion"]
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    ([a for n in FIVE for a in ("--except", n)], "leaves no node to start on this host"),
+    (["--set", "link.baud=12345"], "link.baud: 12345 is not a standard baud rate"),
+    (["--set", "link.mode=mavlink", "--set", "link.transport=uart", "--set", "link.device=/nonexistent/tty"],
+     "link.device /nonexistent/tty: No such file or directory"),
+    (["--set", "link.mode=mavlink", "--set", "link.transport=uart", "--set", "link.device={file}"],
+     "not a serial device (a regular file)"),
+    (["--set", "link.mode=mavlink", "--set", "link.transport=uart", "--set", "link.device=/dev/null"],
+     "link.device /dev/null: a character device but not a terminal"),
+    (["--set", "link.mode=mavlink", "--set", "link.gcs_url=udpout:127.0.0.1:99999"],
+     "link.gcs_url: port 99999"),
+    (["--host-tag", "a/b"], "--host-tag 'a/b': expected 1-32 letters, digits or _"),
+    (["--host-tag", "**"], "--host-tag '**'"),
+], ids=["except_all_five", "baud_12345", "device_missing", "device_regular_file", "device_dev_null",
+        "gcs_port_99999", "host_tag_slash", "host_tag_wildcard"])
+def test_up_last_bad_inputs_nothing_started(args: list[str], needle: str, tmp_path: Path,
+                                            proc_reaper) -> None:
+    """Real `rig up`: "nothing started" is the point (these used to start the five nodes and
+    end in exit 3, or a traceback after 39 s for --except naming all five)."""
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    out = tmp_path / "out"
+    res, nodes = _up(proc_reaper, [*[a.replace("{file}", str(afile)) for a in args], "--out", str(out)])
+    _one_line(res, needle)
+    assert not nodes and not out.exists(), (nodes, out)
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path):
+    """A read-only filesystem (a tmpfs mounted ro): refused even to root, as a user's
+    read-only folder is to them. Unmounted at the end."""
+    d = tmp_path / "ro"
+    d.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "none", str(d)],
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a read-only tmpfs here (needs root): {res.stderr.strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", str(d)], check=False)
+
+
+@pytest.mark.parametrize("cmd", [
+    ["recover", "{rec}", "-o", "{ro}/x.mcap"],
+    ["identify", "{rec}", "-o", "{ro}/m.npz"],
+    ["identify", "{rec}", "-o", "{ro}/m.npz", "--no-plot"],
+    ["compare", "{run}", "{run}", "-o", "{ro}/cmp"],
+    ["render", "{run}", "--out", "{ro}/scene.png"],
+    ["sweep", str(REPO_ROOT / "profiles" / "sweep_q.yaml"), "--out", "{ro}/sw"],
+], ids=["recover", "identify", "identify_no_plot", "compare", "render", "sweep"])
+def test_output_to_read_only_folder_is_one_line(cmd: list[str], recording: Path, read_only_dir: Path) -> None:
+    from conftest import run_cli_in_process
+
+    argv = [a.replace("{rec}", str(recording)).replace("{run}", str(recording.parent))
+            .replace("{ro}", str(read_only_dir)) for a in cmd]
+    _one_line(run_cli_in_process(argv), str(read_only_dir), "is not writable")
+    assert not any(read_only_dir.iterdir())
+
+
+@pytest.mark.integration
+def test_valid_host_tag_flies(tmp_path: Path, proc_reaper) -> None:
+    """`--host-tag b` on one host: the monitor reports as monitor_b, and the watchdog knows it
+    as the monitor by the key it publishes on (it used to wait for "monitor" and exit 3)."""
+    out = tmp_path / "out"
+    res, nodes = _up(proc_reaper, ["--host-tag", "b", "--set", "duration_s=3", "--out", str(out)])
+    assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
+    assert "stalled" not in res.stderr and len({c.split("-m nodes.")[1].split()[0] for c in nodes}) == 5

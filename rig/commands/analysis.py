@@ -16,7 +16,7 @@ import yaml
 
 from rig.analysis.extract import recorded_profile
 from rig.control.compute import fit_work_model
-from rig.checks import check_finite
+from rig.checks import check_finite, check_writable
 from rig.errors import RigError
 from rig.record import load_recording, payload_hash, recover
 from rig.summary import analyze_path
@@ -40,6 +40,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         qs = parse_range(args.q, "--q")
         ps = parse_range(args.p, "--p") if args.p else None
         out_dir = args.output or Path("models")
+        check_writable(out_dir, "--output")
 
         done = [0]
 
@@ -62,6 +63,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise RigError(f"--q: expected one whole number without --pareto, got {args.q!r}")
     p = int(args.p) if args.p else None
     out = args.output or Path("models") / f"{args.method}_q{q[0]}_ts{round(args.ts * 1e3)}.npz"
+    check_writable(out.parent, "--output")  # the model and its plot
     res = identify(args.recordings, method=args.method, q=q[0], p=p, ts_s=args.ts, out=out,
                    test_s=args.test_s, axes=args.axes, plot=not args.no_plot)
     m = res.model
@@ -115,6 +117,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     # of start-up that analyze, identify, recover and hash never need
     from rig.analysis.compare import compare
 
+    check_writable(args.output, "-o")
     res = compare(args.runs, args.output)
     print(res.table)
     print(f"report: {res.report}")
@@ -164,6 +167,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.span <= 0:
         raise RigError(f"--span: expected a number > 0, got {args.span:g}")
     run_dir = args.run if args.run.is_dir() else args.run.parent
-    out = render_run(args.run, args.out or run_dir / "plots" / "scene.png", t_s=args.t, span_m=args.span)
+    target = args.out or run_dir / "plots" / "scene.png"
+    check_writable(target.parent, "--out")
+    out = render_run(args.run, target, t_s=args.t, span_m=args.span)
     print(f"written: {out}")
     return 0

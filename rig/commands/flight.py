@@ -13,7 +13,7 @@ import time
 from rig import bench, fuzz
 from rig.analysis.sweep_run import run_sweep
 from rig.bus import Bus, free_port, open_router
-from rig.checks import check_endpoint_syntax, check_finite, check_ns
+from rig.checks import check_endpoint_syntax, check_finite, check_ns, check_writable
 from rig.commands.up import _check_zenoh, cmd_up  # noqa: F401 - re-exported: `rig up` lives there
 from rig.errors import RigError
 from rig.profile import load_profile
@@ -26,6 +26,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise RigError(f"--workers: expected 1 or more, got {args.workers}")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://")):
         raise RigError(f"--scheduler {args.scheduler}: expected tcp://HOST:PORT or tls://HOST:PORT")
+    if args.out is not None:
+        check_writable(args.out, "--out")
     res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True), workers=args.workers,
                     scheduler=args.scheduler, grid=args.grid, live=sys.stdout.isatty(), quiet=args.quiet)
     bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]

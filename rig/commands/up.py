@@ -15,6 +15,7 @@ from rig.bus import check_endpoints, make_config
 from rig.checks import check_endpoint_syntax, check_out, check_up_flags
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
+from rig.linkcheck import check_link_host
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.profile import Profile, load_profile
 from rig.summary import EXIT_VERDICT, format_summary
@@ -46,11 +47,15 @@ def cmd_up(args: argparse.Namespace) -> int:
         if name not in ALL_NODES + (VIEWER,):
             raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)}, {VIEWER})")
     nodes = tuple(n for n in ALL_NODES if (not args.only or n in args.only) and n not in args.except_)
+    if not nodes:
+        raise RigError(f"--except: {', '.join(args.except_)} leaves no node to start on this host")
     if (profile.foxglove.enabled and not args.only and VIEWER not in args.except_
             and not args.lockstep) or VIEWER in args.only:
         nodes += (VIEWER,)
         check_port(profile.foxglove.port)
     _check_zenoh(profile, args)
+    if not args.lockstep:
+        check_link_host(profile, nodes)
     check_out(args.out)
     run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()
