@@ -11,8 +11,10 @@ reported as a `recorder/event` "bad_input" (rig/fuzz.py describes the policy).
 
 from __future__ import annotations
 
+import errno
 import json
 import queue
+import sys
 import time
 
 import msgspec
@@ -25,6 +27,7 @@ from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
 from rig.record import McapRecorder
 from rig.seqgate import ChannelOwner
+from rig.supervise import NODE_IO_EXIT
 from rig.sysinfo import git_commit, host_facts
 from rig.viz.recording import scene_for
 
@@ -54,6 +57,23 @@ def classify(topic: str, payload: bytes, gate: SeqGate, source: str = "") -> tup
 
 
 def run(ctx: NodeContext) -> None:
+    """Record until stopped. An I/O error (a full disk: ENOSPC) ends the recorder with exit
+    NODE_IO_EXIT + errno, so the launcher names the errno without reading our log (which may
+    be on that full disk); the `.part` is left as it is, recoverable elsewhere."""
+    try:
+        _record(ctx)
+    except OSError as exc:
+        code = exc.errno if exc.errno and 0 < exc.errno < 128 else errno.EIO
+        detail = f"{errno.errorcode.get(code, code)} ({exc.strerror or exc}) writing {exc.filename or 'run.mcap.part'}"
+        try:
+            ctx.event("io_error", detail)
+            log(f"error: {detail}")
+        except Exception:  # noqa: BLE001 - the log is on the full disk too: the exit code says it
+            pass
+        sys.exit(NODE_IO_EXIT + code)
+
+
+def _record(ctx: NodeContext) -> None:
     prof = ctx.profile
     cfg = prof.nodes.recorder
     prefix = f"rig/{ctx.ns}/"

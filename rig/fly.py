@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import secrets
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -106,6 +107,22 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
     return res
 
 
+def write_summary(run_dir: Path, s: dict[str, Any]) -> Path:
+    """`summary.json` in the run folder, or, when that cannot be written (a full disk), in the
+    temporary folder as `<run folder name>.summary.json`; where it went is returned."""
+    text = json.dumps(s, indent=2)
+    path = run_dir / "summary.json"
+    try:
+        path.write_text(text)
+        return path
+    except OSError as exc:
+        other = Path(tempfile.gettempdir()) / f"{run_dir.name}.summary.json"
+        s.setdefault("verdict_reasons", []).append(
+            f"summary.json could not be written in the run folder ({exc.strerror}): it is {other}")
+        other.write_text(json.dumps(s, indent=2))
+        return other
+
+
 def _summarize(res: RunResult, profile: Profile, plots: bool, written: Recording | None = None
                ) -> dict[str, Any]:
     rec = written
@@ -129,7 +146,10 @@ def _summarize(res: RunResult, profile: Profile, plots: bool, written: Recording
     elif res.stopped_by_user:  # a clean stop: the metrics, but no verdict
         s["verdict"], s["verdict_as_expected"] = "stopped", None
         s["verdict_reasons"] = [f"{res.reason}: no verdict"]
-    (res.run_dir / "summary.json").write_text(json.dumps(s, indent=2))
+    s["summary_path"] = str(write_summary(res.run_dir, s))
     if plots and rec is not None and "no_analysis" not in s:
-        write_plots(rec, res.run_dir / "plots")
+        try:
+            write_plots(rec, res.run_dir / "plots")
+        except OSError as exc:  # a full disk: the summary is what matters; say it
+            s.setdefault("verdict_reasons", []).append(f"plots not written ({exc.strerror})")
     return s

@@ -36,6 +36,7 @@ from pathlib import Path
 
 from rig.access import SECRETS_ENV, RunSecrets, router_security
 from rig.bus import Bus, config_has, free_port, open_router
+from rig.errors import RigError
 from rig.messages import CompanionStats, Event, Heartbeat, ProcessStats, RunControl, SimClock
 from rig.nodeproc import RUN_CPUS, NodeProc, isolate_companion, raise_priority, start_node, stop_nodes
 from rig.profile import Profile
@@ -180,12 +181,27 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         except (OSError, PermissionError):
             pass
         result.wall_s = time.monotonic() - t_start
-        part = run_dir / ("run.mcap" + PART_SUFFIX)
-        if part.exists() and not (run_dir / "run.mcap").exists():
-            rr = recover(part)
-            say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
-            journal_line(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
-            part.unlink(missing_ok=True)
+        _recover_part(run_dir, result, say)
+
+
+def _recover_part(run_dir: Path, result: LaunchResult, say: Callable[[str], None]) -> None:
+    """A recorder that did not finish left `run.mcap.part`: made valid here, or, when that
+    cannot be written (the disk that stopped the recorder is full), kept as it is, with how
+    to recover it elsewhere in the result's reason."""
+    part = run_dir / ("run.mcap" + PART_SUFFIX)
+    if not part.exists() or (run_dir / "run.mcap").exists():
+        return
+    try:
+        rr = recover(part)
+    except RigError as exc:
+        hint = (f"the recording stays in {part} (recover it onto a disk with room: "
+                f"rig recover {part} -o OTHER)")
+        say(f"recorder did not finish, and {exc}; {hint}")
+        result.reason = f"{result.reason}; {hint}"
+        return
+    say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
+    journal_line(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
+    part.unlink(missing_ok=True)
 
 
 def _viewer_url(run_dir: Path) -> str:

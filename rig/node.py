@@ -85,7 +85,10 @@ class NodeContext:
 
 def log(text: str) -> None:
     """A timestamped line on stdout (the node's log file)."""
-    print(f"{time.strftime('%H:%M:%S')} {text}", flush=True)
+    try:
+        print(f"{time.strftime('%H:%M:%S')} {text}", flush=True)
+    except OSError:  # the log's disk is full: control must not stop for its log
+        pass
 
 
 def _die_with_parent() -> None:

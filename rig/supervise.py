@@ -13,6 +13,8 @@ What the launcher saw, and when, goes to `logs/rig.log`. Both fill a `LaunchResu
 
 from __future__ import annotations
 
+import errno
+import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -25,6 +27,19 @@ from rig.profile import Profile
 from rig.watchdog import Watchdog, role_of_key
 
 EXIT_OK, EXIT_VERDICT, EXIT_USAGE, EXIT_NODE_FAILED = 0, 1, 2, 3
+NODE_IO_EXIT = 64
+"""A node that ends on an I/O error (the recorder on a full disk) exits NODE_IO_EXIT + errno:
+the launcher names the errno from the exit code alone (the node's log may be on that disk)."""
+
+
+def exit_how(code: int) -> str:
+    """How a node's process ended, in words (its errno for an I/O error exit)."""
+    if code < 0:
+        return f"killed by signal {-code}"
+    e = code - NODE_IO_EXIT
+    if 0 < e < 64 and e in errno.errorcode:
+        return f"failed on an I/O error: {errno.errorcode[e]} ({os.strerror(e)})"
+    return f"exited with code {code}"
 
 
 @dataclass
@@ -130,7 +145,7 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
                 continue
             p.failed_seen = True
             code = p.proc.returncode
-            how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
+            how = exit_how(code)
             line = f"node {name} {how} at sim t={sim_t:.2f} s"
             result.failures.append(line)
             journal_line(journal, "failed " + line)

@@ -19,6 +19,7 @@ from rig.linkcheck import check_link_host
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.profile import Profile, load_profile
 from rig.summary import EXIT_VERDICT, format_summary
+from rig.supervise import EXIT_NODE_FAILED
 from rig.viz.live import check_port
 
 
@@ -79,10 +80,15 @@ def cmd_up(args: argparse.Namespace) -> int:
                   plots=args.plots and not args.no_plots, compute_delay=not args.no_compute_delay,
                   say=lambda m: print(m, flush=True))
     except (RigError, OSError) as exc:
-        if not any((run_dir / "logs").glob("*.log")):  # nothing started: leave nothing behind
+        started = any((run_dir / "logs").glob("*.log"))
+        if not started:  # nothing started: leave nothing behind
             shutil.rmtree(run_dir, ignore_errors=True)
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError) and not started:
             raise RigError(f"--out {args.out}: cannot create the run folder there ({exc.strerror})") from None
+        if isinstance(exc, OSError):  # while flying: an I/O error of the launcher's own, named
+            err = RigError(f"I/O error while flying: {exc.filename or run_dir}: {exc.strerror}")
+            err.exit_code = EXIT_NODE_FAILED
+            raise err from None
         raise
     if tty and not args.quiet and mode == "realtime":
         print()
@@ -98,10 +104,10 @@ def cmd_up(args: argparse.Namespace) -> int:
         return res.exit_code
     s = res.summary
     if "no_analysis" in s:
-        print(f"no summary: {s['no_analysis']}")
+        print(f"no summary: {s['no_analysis']} (what is known: {s.get('summary_path')})")
         return res.exit_code or EXIT_VERDICT
     print(format_summary(s))
-    print(f"summary: {run_dir / 'summary.json'}")
+    print(f"summary: {s.get('summary_path', run_dir / 'summary.json')}")
     if s["verdict_as_expected"] is None:  # stopped by the user: no verdict
         return res.exit_code
     return res.exit_code or (0 if s["verdict_as_expected"] else EXIT_VERDICT)
