@@ -46,6 +46,46 @@ def check_writable(folder: Path, flag: str) -> None:
         raise RigError(f"{flag} {folder}: {probe} is not writable")
 
 
+MIN_OPEN_FILES = 256
+"""RLIMIT_NOFILE `rig up` needs. Measured: the launcher (with its router) holds 32 file
+descriptors while flying, each node 18-19; 256 leaves room for the live view, the MAVLink
+link and a multi-host rig's links. Below it the Zenoh runtime panics (exit 134) at some
+socket; the default limit (1024) is above it."""
+
+
+def check_open_files(minimum: int = MIN_OPEN_FILES) -> None:
+    """Raise the soft RLIMIT_NOFILE to `minimum` if the hard limit allows, else one line."""
+    import resource  # noqa: PLC0415 - Unix only, and only rig up needs it
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft >= minimum or soft == resource.RLIM_INFINITY:
+        return
+    if hard == resource.RLIM_INFINITY or hard >= minimum:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (minimum, hard))
+        return
+    raise RigError(f"open files limit {soft} (ulimit -n): rig up needs at least {minimum}; "
+                   f"raise it (ulimit -n {minimum})")
+
+
+def check_reachable(endpoints: list[str], flag: str, timeout_s: float = 2.0) -> None:
+    """A `--connect` endpoint over TCP (tcp/, tls/, ws/) must answer a TCP connect: a router
+    nobody runs is one line before anything starts, not a Zenoh timeout after the nodes."""
+    import socket  # noqa: PLC0415
+
+    for ep in endpoints:
+        m = ENDPOINT_PATTERN.match(ep)
+        if not m or m.group(1) not in ("tcp", "tls", "ws"):
+            continue  # udp/quic/unix: no cheap probe; Zenoh says it
+        host, port = m.group(2).strip("[]"), int(m.group(3))
+        try:
+            with socket.create_connection((host, port), timeout=timeout_s):
+                pass
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__.replace("Error", "").lower() or "no answer"
+            raise RigError(f"{flag} {ep}: no router answers there ({why}); start the other host's "
+                           "rig up first") from None
+
+
 def check_ns(ns: str, flag: str = "--ns") -> None:
     if not NS_PATTERN.match(ns):
         raise RigError(f"{flag} {ns!r}: expected 1-64 letters, digits, _ or - (one key segment, "

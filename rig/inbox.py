@@ -176,20 +176,24 @@ class RawSample:
 
 
 class RawInbox:
-    """Every sample under a key pattern, undecoded, stamped with its receive wall time in the
-    callback (the recorder's MCAP log time). Reads like a `queue.Queue` of `RawSample`:
+    """Every sample under a key pattern, undecoded, stamped with its receive time in the
+    callback (the recorder's MCAP log time: wall time that does not jump, see __init__). Reads like a `queue.Queue` of `RawSample`:
     `get_nowait()` (raises queue.Empty), `get(timeout=...)`, `empty()`, `qsize()`.
     Unbounded unless `maxsize` > 0 (then the oldest is dropped and counted in `overflow`)."""
 
     def __init__(self, maxsize: int = 0) -> None:
         self.maxsize = maxsize
         self.overflow = 0
+        # the receive time: the wall clock as of now, advanced on CLOCK_MONOTONIC, so a step
+        # of the host's clock (NTP) neither reorders the recording (MCAP log time) nor opens
+        # a hole in it; only the latency against the senders' `sent_ns` shows the step
+        self._wall_base_ns = time.time_ns() - time.monotonic_ns()
         self._queue: queue.SimpleQueue[tuple[Any, int]] = queue.SimpleQueue()
 
     def on_sample(self, sample: Any) -> None:
         """The zenoh callback: the sample and when it arrived."""
         q = self._queue
-        q.put((sample, time.time_ns()))
+        q.put((sample, self._wall_base_ns + time.monotonic_ns()))
         if 0 < self.maxsize < q.qsize():
             try:
                 q.get_nowait()

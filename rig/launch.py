@@ -163,6 +163,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         supervise(profile, procs, result, interrupted, clock, stats, mon, say, t_start,
                   events=events, restart=restart, journal=run_dir / "logs" / "rig.log",
                   beats=beats, dog=dog, ns=ns)
+        result.name_router_stalls()
         return result
     finally:
         stop_nodes(procs, opts.grace_s)

@@ -124,6 +124,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _remove_run_secrets(run_dir: Path) -> None:
+    """The launcher died (SIGKILL) without removing the run's credentials: whoever outlives it
+    removes them -- only the run's own `secrets/` (a shared RIG_SECRETS folder is kept)."""
+    own = run_dir / "secrets"
+    cred = os.environ.get("RIG_ZENOH_CREDENTIALS", "")
+    if not cred or Path(cred).parent != own:
+        return
+    for p in own.glob("*"):
+        p.unlink(missing_ok=True)
+    try:
+        own.rmdir()
+        log(f"removed {own} (the launcher could not)")
+    except OSError:
+        pass  # another survivor did
+
+
 def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | None = None) -> None:
     """Set up a node process, run `body(ctx)`, and exit 0 on a clean stop, 3 on failure."""
     _die_with_parent()
@@ -151,6 +167,7 @@ def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | N
             body(ctx)
             if os.getppid() != ppid:
                 log("launcher gone; stopped")
+                _remove_run_secrets(args.run_dir)
             log(f"{name} stopped")
     except RigError as exc:
         log(f"error: {exc}")

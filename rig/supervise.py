@@ -32,6 +32,13 @@ NODE_IO_EXIT = 64
 the launcher names the errno from the exit code alone (the node's log may be on that disk)."""
 
 
+ROUTER_STALL_S = 0.5
+"""A gap this long in the launcher's own 50 ms loop: the launcher, and the Zenoh router it
+hosts, did not run (SIGSTOP of `rig up`, a host stall): every message between the nodes
+waited for it. Named as such (a `router_stalled` event, the journal, the failure's reason),
+so what follows is not blamed on a node alone. The watchdog already forgives its stalls."""
+
+
 def exit_how(code: int) -> str:
     """How a node's process ended, in words (its errno for an I/O error exit)."""
     if code < 0:
@@ -56,6 +63,12 @@ class LaunchResult:
     restarts: dict[str, int] = field(default_factory=dict)  # node -> times restarted
     failures: list[str] = field(default_factory=list)  # every node failure seen, one line each
     stopped_by_user: bool = False  # SIGINT / SIGTERM: a clean stop, no verdict
+    router_stalls: list[str] = field(default_factory=list)  # the launcher's own stalls (ROUTER_STALL_S)
+
+    def name_router_stalls(self) -> None:
+        """A failure after the router stalled says so: the stall may be its cause."""
+        if self.router_stalls and self.exit_code not in (EXIT_OK,) and not self.stopped_by_user:
+            self.reason = f"{self.reason} (after {'; '.join(self.router_stalls)})"
 
 
 def wait_ready(router: Bus, procs: dict[str, NodeProc], timeout_s: float,
@@ -131,7 +144,18 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
     solve_ms = 0.0
     cpu: dict[str, float] = {}
     last_clock = time.monotonic()
+    last_loop = time.monotonic()
     while True:
+        gap = time.monotonic() - last_loop
+        last_loop = time.monotonic()
+        if gap > ROUTER_STALL_S:
+            line = (f"the launcher and its Zenoh router did not run for {gap:.2f} s at sim t={sim_t:.2f} s "
+                    "(rig up stopped, or the host stalled): the nodes' messages waited")
+            result.router_stalls.append(f"the router stalled for {gap:.2f} s at sim t={sim_t:.2f} s")
+            say(line)
+            journal_line(journal, line)
+            if events is not None:
+                events.put(Event(stamp_ns=round(sim_t * 1e9), node="rig", kind="router_stalled", detail=line))
         if interrupted["flag"]:
             _stopped(result, interrupted["signum"], f"at sim t={sim_t:.2f} s")
             journal_line(journal, result.reason)

@@ -423,8 +423,9 @@ FIVE = ["recorder", "monitor", "sim", "fc", "companion"]
      "link.gcs_url: port 99999"),
     (["--host-tag", "a/b"], "--host-tag 'a/b': expected 1-32 letters, digits or _"),
     (["--host-tag", "**"], "--host-tag '**'"),
+    (["--connect", "tcp/127.0.0.1:1"], "--connect tcp/127.0.0.1:1: no router answers there"),
 ], ids=["except_all_five", "baud_12345", "device_missing", "device_regular_file", "device_dev_null",
-        "gcs_port_99999", "host_tag_slash", "host_tag_wildcard"])
+        "gcs_port_99999", "host_tag_slash", "host_tag_wildcard", "connect_to_nobody"])
 def test_up_last_bad_inputs_nothing_started(args: list[str], needle: str, tmp_path: Path,
                                             proc_reaper) -> None:
     """Real `rig up`: "nothing started" is the point (these used to start the five nodes and
@@ -433,8 +434,21 @@ def test_up_last_bad_inputs_nothing_started(args: list[str], needle: str, tmp_pa
     afile.write_text("x")
     out = tmp_path / "out"
     res, nodes = _up(proc_reaper, [*[a.replace("{file}", str(afile)) for a in args], "--out", str(out)])
-    _one_line(res, needle)
+    line = _one_line(res, needle)
+    assert ".rs" not in line, line  # no Rust source path
     assert not nodes and not out.exists(), (nodes, out)
+
+
+def test_too_few_open_files_is_one_line(tmp_path: Path) -> None:
+    """`ulimit -n 12`: one line naming the limit and the minimum, not a Rust panic (134)."""
+    import resource
+
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "rig.cli", "up", str(OK), "--out", str(out), "--quiet"],
+                         cwd=REPO_ROOT, capture_output=True, text=True, timeout=60,
+                         preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (12, 12)))
+    _one_line(res, "open files limit 12 (ulimit -n): rig up needs at least 256")
+    assert not out.exists()
 
 
 @pytest.fixture

@@ -245,6 +245,7 @@ def test_launcher_sigkill_leaves_no_orphan(tmp_path: Path, proc_reaper) -> None:
     # the recorder stopped on its SIGTERM and finished its file (no launcher to recover it)
     d = run.run_dir()
     assert (d / "run.mcap").is_file(), sorted(p.name for p in d.iterdir())
+    assert not (d / "secrets").exists(), "the run's credentials outlived it"  # the survivors remove them
 
 
 def test_a_crash_never_meets_expect_any() -> None:

@@ -71,3 +71,32 @@ def test_spoofed_heartbeats_do_not_hide_a_stopped_monitor(tmp_path: Path, proc_r
     assert "node monitor stalled: no progress for" in run.stderr, run.stderr[-2000:]
     s = json.loads((d / "summary.json").read_text())
     assert s["launch"]["failed_node"] == "monitor", s["launch"]
+
+
+@pytest.mark.realtime
+@pytest.mark.integration
+def test_router_stall_is_named(tmp_path: Path, proc_reaper) -> None:
+    """A 1 s SIGSTOP of `rig up` itself (the launcher hosts the Zenoh router): named as the
+    router's stall in the journal and the recording, whatever the flight then does."""
+    from rig.record import load_recording
+
+    run = start(proc_reaper, tmp_path, 8)
+    _wait_running(run)
+    time.sleep(1.0)
+    os.kill(run.tree.root.pid, signal.SIGSTOP)
+    try:
+        time.sleep(1.0)
+    finally:
+        os.kill(run.tree.root.pid, signal.SIGCONT)
+    code = run.wait(40.0)
+    d = run.run_dir()
+    journal = (d / "logs" / "rig.log").read_text()
+    assert "the launcher and its Zenoh router did not run for 1." in journal, journal
+    events = [e for e in load_recording(d).get("rig/event") if e.kind == "router_stalled"]
+    assert events and "did not run for 1." in events[0].detail, events
+    # what followed (measured: the ESCs cut at their 0.5 s signal-loss timeout and the vehicle
+    # fell, exit 1) is told after the stall, in the summary's events or the failure's reason
+    if code == 3:
+        assert "after the router stalled for 1." in run.stderr, run.stderr[-2000:]
+    else:
+        assert "rig: router_stalled the launcher and its Zenoh router did not run" in run.stdout

@@ -12,7 +12,7 @@ import shutil
 import sys
 
 from rig.bus import check_endpoints, make_config
-from rig.checks import check_endpoint_syntax, check_out, check_up_flags
+from rig.checks import check_endpoint_syntax, check_open_files, check_out, check_reachable, check_up_flags
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
 from rig.linkcheck import check_link_host
@@ -44,6 +44,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         viewer.append(f"foxglove.port={args.foxglove_port}")
     profile = load_profile(args.profile, args.set + viewer)
     check_up_flags(args)  # every check before anything starts
+    check_open_files()
     for name in args.only + args.except_:
         if name not in ALL_NODES + (VIEWER,):
             raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)}, {VIEWER})")
@@ -57,6 +58,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     _check_zenoh(profile, args)
     if not args.lockstep:
         check_link_host(profile, nodes)
+        check_reachable(args.connect or profile.zenoh.connect, "--connect")
     check_out(args.out)
     run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()
