@@ -492,3 +492,12 @@ def test_valid_host_tag_flies(tmp_path: Path, proc_reaper) -> None:
     res, nodes = _up(proc_reaper, ["--host-tag", "b", "--set", "duration_s=3", "--out", str(out)])
     assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
     assert "stalled" not in res.stderr and len({c.split("-m nodes.")[1].split()[0] for c in nodes}) == 5
+
+
+def test_estimate_length_without_a_swing_is_one_line(recording: Path) -> None:
+    """A recording whose payload does not swing (3 s of hover: the step comes at 5 s; any
+    step_mpc run, whose swing the MPC damps): one line naming the run that would do."""
+    from conftest import run_cli_in_process
+
+    _one_line(run_cli_in_process(["estimate-length", recording.parent]),
+              "the recording has no swing to read a length from", "profiles/length_probe.yaml")
