@@ -16,10 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT, wait_until
 
 from rig.seqgate import SeqGate
-
-from conftest import REPO_ROOT, wait_until
 
 MS = 1_000_000
 
@@ -29,11 +28,9 @@ def test_seq_gate_rides_through_wall_clock_steps() -> None:
     that starts after the step back is not refused for the step's length."""
     g = SeqGate()
     t = 1_000_000 * MS
-    seq = 0
     for i in range(100):  # 250 Hz, then back 1 s, then forward 5 s
         sent = t + i * 4 * MS - (1000 * MS if i >= 30 else 0) + (5000 * MS if i >= 60 else 0)
-        assert g.check("sim/state", seq, sent, "sim") == "", i
-        seq += 1
+        assert g.check("sim/state", i, sent, "sim") == "", i
     back = t + 100 * 4 * MS + 4000 * MS
     assert g.check("sim/state", 0, back, "restarted") == ""  # a new stream on the stepped clock
     assert g.check("sim/state", 0, back - 1000 * MS, "replay") == "stale_seq"  # still no replays

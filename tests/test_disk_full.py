@@ -15,7 +15,6 @@ import tempfile
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO_ROOT, run_cli_in_process
 
 SIZE = "1m"  # the run folder's logs and profile take ~40 KB; the recording ~150 KB/s
@@ -26,7 +25,7 @@ def small_disk(tmp_path: Path):
     d = tmp_path / "disk"
     d.mkdir()
     res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={SIZE}", "none", str(d)],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, check=False)
     if res.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here (needs root): {res.stderr.strip()}")
     try:

@@ -7,11 +7,10 @@ exit code.
 from __future__ import annotations
 
 import numpy as np
+from conftest import REPO_ROOT, run_cli_in_process
 
 from rig.analysis.trace import Trace
 from rig.analysis.verdict import FLYAWAY_M, verdict, verdict_matches
-
-from conftest import REPO_ROOT, run_cli_in_process
 
 
 def _trace(vel_n: np.ndarray | None = None, pos_e_rate: float = 0.0) -> Trace:

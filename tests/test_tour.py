@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO_ROOT, run_cli_in_process
 
 UP_S = 2.0  # s of sim time per tour flight...
@@ -36,15 +35,15 @@ SKIP = [  # (what the command line matches, why it is not run here)
     (r"^rig results", "regenerates docs/results.md from every benchmark (minutes)"),
     (r"--scheduler", "needs a Dask cluster (tests/test_sweep_parallel.py starts a local one)"),
     (r"^rig sweep profiles/ci_stability\.yaml", "tests/test_ci_stability.py runs this sweep"),
-    (r"^rig sweep profiles/sweep_q\.yaml", "real-time flights of 20 s per point (tests/test_sweep.py "
-     "sweeps a short grid)"),
+    (r"^rig sweep profiles/sweep_q\.yaml",
+     "real-time flights of 20 s per point (tests/test_sweep.py sweeps a short grid)"),
 ]
 
 
 def tour_commands(readme: Path) -> list[str]:
     """The quick tour's commands: comments dropped, `A | B` split, `[opt]` expanded."""
     text = readme.read_text()
-    m = re.search(r"^#+[^\n]*quick tour[^\n]*\n.*?```bash\n(.*?)```", text, re.I | re.M | re.S)
+    m = re.search(r"^#+[^\n]*quick tour[^\n]*\n.*?```bash\n(.*?)```", text, re.IGNORECASE | re.MULTILINE | re.DOTALL)
     assert m, f"{readme}: no ```bash block under a 'quick tour' heading"
     out: list[str] = []
     for line in m.group(1).splitlines():
@@ -74,9 +73,9 @@ def _run(argv: list[str]) -> None:
 
 @pytest.mark.integration
 def test_quick_tour(tmp_path: Path, monkeypatch) -> None:
-    from rig.fly import fly  # noqa: PLC0415
-    from rig.models import training_recording  # noqa: PLC0415
-    from rig.profile import load_profile  # noqa: PLC0415
+    from rig.fly import fly
+    from rig.models import training_recording
+    from rig.profile import load_profile
 
     cmds = tour_commands(REPO_ROOT / "README.md")
     monkeypatch.chdir(tmp_path)
