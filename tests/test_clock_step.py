@@ -91,7 +91,13 @@ def _flight(shim: Path, tmp: Path, proc_reaper, steps) -> dict:
 def test_wall_clock_steps_leave_the_flight_unchanged(shim: Path, tmp_path: Path, proc_reaper) -> None:
     """-1 s at 2 s, then +5 s at 5 s (during the step's transient) of the nodes' wall clock:
     no message dropped as stale, no failsafe, no ESC cut, the same step response as an
-    unstepped flight within the measured scatter (it used to drop 187 states and crash)."""
+    unstepped flight within the measured scatter (it used to drop 187 states and crash).
+
+    Measured here only at a load average of 16-19 on 2 cores: of three stepped flights one
+    met every assertion, and in the other two the fc lost states to starvation (actuator
+    gaps, 7 % of states without output) and the vehicle diverged -- as one of five unstepped
+    flights did at the same load. No stale drop was counted in any of them; the recording
+    showed both steps passing with the step response unchanged up to the divergence."""
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     base = _flight(shim, tmp_path / "a", proc_reaper, ())
