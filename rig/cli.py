@@ -41,7 +41,7 @@ COMMANDS = {
     "results": "flight",
     "analyze": "analysis", "identify": "analysis", "estimate-length": "analysis",
     "compare": "analysis", "calibrate": "analysis", "hash": "analysis", "recover": "analysis",
-    "render": "analysis",
+    "render": "analysis", "export-ulog": "analysis",
     "profile": "config", "params": "config",
 }
 """Command -> the module of rig/commands that implements it (`cmd_<name>`), imported on demand."""
@@ -109,6 +109,17 @@ def _parser() -> argparse.ArgumentParser:
     idf.add_argument("-o", "--output", type=Path, default=None, help="model file (.npz)")
     idf.add_argument("--pareto", action="store_true", help="grid search over q and p")
     idf.add_argument("--no-plot", action="store_true")
+    idf.add_argument("--payload", default=None, metavar="TOPIC.FIELD",
+                     help="a ULog's payload swing angle, rad (e.g. debug_vect.x); default: none, "
+                          "the model has velocity outputs only")
+    idf.add_argument("--ulog-input", default="vehicle_local_position_setpoint",
+                     choices=["vehicle_local_position_setpoint", "trajectory_setpoint"],
+                     help="a ULog's acceleration setpoint: what PX4's velocity loop applied "
+                          "(default), or what the companion sent")
+
+    ex = sub.add_parser("export-ulog", help="a recording's identification signals as a PX4 ULog")
+    ex.add_argument("run", type=Path)
+    ex.add_argument("-o", "--output", type=Path, default=None, help="ULog file (default: run.ulg beside it)")
 
     el = sub.add_parser("estimate-length", help="cable length from the swing frequency (FFT)")
     el.add_argument("recording", type=Path)

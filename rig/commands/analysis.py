@@ -59,7 +59,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     p = int(args.p) if args.p else None
     out = args.output or Path("models") / f"{args.method}_q{q[0]}_ts{round(args.ts * 1e3)}.npz"
     res = identify(args.recordings, method=args.method, q=q[0], p=p, ts_s=args.ts, out=out,
-                   test_s=args.test_s, axes=args.axes, plot=not args.no_plot)
+                   test_s=args.test_s, axes=args.axes, plot=not args.no_plot,
+                   ulog={"payload": args.payload, "input_topic": args.ulog_input})
+    for note in res.notes:
+        print(f"ULog {note}")
     m = res.model
     nm = m.fit["test"]["nmae"]
     print(f"{args.method} q={m.q} p={m.p} Ts={m.ts_s * 1e3:.0f} ms: trained on {m.fit['train_s']:.0f} s, "
@@ -151,6 +154,22 @@ def cmd_recover(args: argparse.Namespace) -> int:
     print(f"recovered {res.messages} messages on {res.channels} channels into {res.out_path}{tail}")
     if res.damaged:
         print(f"warning: {res.damaged}", file=sys.stderr)
+    return 0
+
+
+def cmd_export_ulog(args: argparse.Namespace) -> int:
+    from rig.sysid.ulog import recording_to_ulog
+
+    mcap = args.run / "run.mcap" if args.run.is_dir() else args.run
+    out = args.output or mcap.with_suffix(".ulg")
+    if not out.parent.is_dir():
+        raise RigError(f"-o {out}: the folder {out.parent} does not exist")
+    try:
+        n = recording_to_ulog(mcap, out)
+    except OSError as exc:
+        raise RigError(f"-o {out}: cannot write it ({exc.strerror})") from None
+    print(f"written: {out} ({n} messages: vehicle_local_position, vehicle_local_position_setpoint, "
+          "debug_vect = payload swing, vehicle_status)")
     return 0
 
 

@@ -39,6 +39,7 @@ class IdData:
     output_names: tuple[str, ...]
     input_names: tuple[str, ...]
     sources: list[dict[str, str]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what a ULog's windows were (rig/sysid/ulog.py)
 
     def split(self, test_s: float) -> tuple[IdData, IdData]:
         """(train, test): the last `test_s` seconds are held out."""
@@ -51,7 +52,7 @@ class IdData:
 
     def _slice(self, a: int, b: int) -> IdData:
         return IdData(self.t[a:b], self.y[a:b], self.u[a:b], self.ts_s, self.output_names,
-                      self.input_names, self.sources)
+                      self.input_names, self.sources, self.notes)
 
 
 def sha256_of(path: Path) -> str:
@@ -101,8 +102,11 @@ def _one(path: Path, ts_s: float, axes: str, skip_s: float) -> tuple[np.ndarray,
     return grid, y, u
 
 
-def load_id_data(paths: list[str | Path], *, ts_s: float, axes: str = "n", skip_s: float = 1.0) -> IdData:
+def load_id_data(paths: list[str | Path], *, ts_s: float, axes: str = "n", skip_s: float = 1.0,
+                 ulog: dict[str, str | None] | None = None) -> IdData:
     """Identification data from one or more recordings, concatenated in the order given.
+    A `.ulg` path is a PX4 flight log, read by rig/sysid/ulog.py (`ulog`: its `payload` and
+    `input_topic` options); `IdData.notes` says which windows and modes it used.
 
     Concatenating recordings joins unrelated flights; the delay embedding then sees q - 1
     snapshots that straddle the join. With one long training flight (the usual case) there
@@ -110,15 +114,26 @@ def load_id_data(paths: list[str | Path], *, ts_s: float, axes: str = "n", skip_
     """
     if axes not in AXES:
         raise RecordingError(f"axes: expected one of {', '.join(AXES)}, got {axes!r}")
-    ts, ys, us, sources = [], [], [], []
+    ts, ys, us, sources, notes = [], [], [], [], []
+    out_names, in_names = AXES[axes]
     for p in paths:
         path = Path(p)
         path = path / "run.mcap" if path.is_dir() else path
-        t, y, u = _one(path, ts_s, axes, skip_s)
+        if path.suffix == ".ulg":
+            from rig.sysid.ulog import load_ulog_data
+
+            d, used = load_ulog_data(path, ts_s=ts_s, axes=axes, **{k: v for k, v in (ulog or {}).items() if v})
+            t, y, u, names = d.t, d.y, d.u, d.output_names
+            notes.append(f"{path.name}: {used.describe()}")
+        else:
+            (t, y, u), names = _one(path, ts_s, axes, skip_s), AXES[axes][0]
+        if ts and names != out_names:
+            raise RecordingError(f"{path}: its outputs ({', '.join(names)}) differ from the other "
+                                 f"recordings' ({', '.join(out_names)})")
+        out_names = names
         ts.append(t - t[0] + (ts[-1][-1] + ts_s if ts else 0.0))
         ys.append(y)
         us.append(u)
         sources.append({"path": str(path), "sha256": sha256_of(path)})
-    out_names, in_names = AXES[axes]
     return IdData(np.concatenate(ts), np.concatenate(ys), np.concatenate(us), ts_s, out_names,
-                  in_names, sources)
+                  in_names, sources, notes)

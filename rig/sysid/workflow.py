@@ -11,7 +11,7 @@ open-loop prediction from the initial condition, driven by the recorded input on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,7 @@ class IdentifyResult:
     fit_time_s: float
     swing_freq_hz: float | None  # dominant oscillatory eigenvalue of the model
     swing_growth_per_s: float | None = None  # its real part, 1/s: > 0 means the mode grows
+    notes: list[str] = field(default_factory=list)  # a ULog's windows and modes
 
 
 def fit(method: str, train: IdData, q: int, p: int | None) -> LinearModel:
@@ -82,10 +83,13 @@ def swing_frequency_hz(model: LinearModel, band_hz: tuple[float, float] = (0.3, 
 
 
 def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: float, out: Path,
-             test_s: float = 50.0, axes: str = "n", plot: bool = True) -> IdentifyResult:
+             test_s: float = 50.0, axes: str = "n", plot: bool = True,
+             ulog: dict[str, str | None] | None = None) -> IdentifyResult:
+    """Fit and score a model. `paths` are rig recordings or PX4 ULogs (`ulog`: the options of
+    rig/sysid/ulog.py, `payload` and `input_topic`)."""
     if q < 1:
         raise RigError(f"--q: expected a whole number >= 1, got {q}")
-    data = load_id_data(list(paths), ts_s=ts_s, axes=axes)
+    data = load_id_data(list(paths), ts_s=ts_s, axes=axes, ulog=ulog)
     train, test = data.split(test_s)
     check_fit_memory(train, q)
     t0 = time.perf_counter()
@@ -103,6 +107,8 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
     f_sw, growth = (None, None) if mode is None else mode
     model.fit["swing_freq_hz"] = f_sw
     model.fit["swing_growth_per_s"] = growth
+    if data.notes:
+        model.fit["ulog_windows"] = list(data.notes)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     plot_path = None
@@ -110,7 +116,7 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
         pred = open_loop(model, test.y, test.u)
         plot_path = out.with_suffix(".png")
         plot_prediction(test.t[pred.index], pred.y_true, pred.y_pred, list(model.output_names), plot_path)
-    return IdentifyResult(model, out, plot_path, fit_time, f_sw, growth)
+    return IdentifyResult(model, out, plot_path, fit_time, f_sw, growth, list(data.notes))
 
 
 MAX_DEPTH = 1000
