@@ -20,6 +20,7 @@ from rig.checks import check_finite
 from rig.errors import RigError
 from rig.record import load_recording, payload_hash, recover
 from rig.summary import analyze_path
+from rig.sysid.ulog import recording_to_ulog
 from rig.sysid.workflow import (
     estimate_length_from_recording,
     identify,
@@ -158,8 +159,6 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_export_ulog(args: argparse.Namespace) -> int:
-    from rig.sysid.ulog import recording_to_ulog
-
     mcap = args.run / "run.mcap" if args.run.is_dir() else args.run
     out = args.output or mcap.with_suffix(".ulg")
     if not out.parent.is_dir():

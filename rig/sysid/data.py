@@ -15,60 +15,19 @@ Means are *not* removed here: `fit_dmdc` removes and stores them.
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from rig.errors import RecordingError
 from rig.record import load_recording
+from rig.sysid.iddata import IdData, resample, sha256_of
+from rig.sysid.ulog import load_ulog_data
 
 AXES = {
     "n": (("v_n", "swing_n"), ("acc_sp_n",)),
     "ne": (("v_n", "v_e", "swing_n", "swing_e"), ("acc_sp_n", "acc_sp_e")),
 }
-
-
-@dataclass
-class IdData:
-    t: np.ndarray  # (N,) s, sim time on the Ts grid
-    y: np.ndarray  # (N, ny)
-    u: np.ndarray  # (N, nu)
-    ts_s: float
-    output_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    sources: list[dict[str, str]] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)  # what a ULog's windows were (rig/sysid/ulog.py)
-
-    def split(self, test_s: float) -> tuple[IdData, IdData]:
-        """(train, test): the last `test_s` seconds are held out."""
-        n_test = int(round(test_s / self.ts_s))
-        if n_test <= 0 or n_test >= len(self.t) - 10:
-            raise RecordingError(f"identification data: {len(self.t) * self.ts_s:.1f} s is too short "
-                                 f"for a {test_s:g} s test window")
-        cut = len(self.t) - n_test
-        return self._slice(0, cut), self._slice(cut, len(self.t))
-
-    def _slice(self, a: int, b: int) -> IdData:
-        return IdData(self.t[a:b], self.y[a:b], self.u[a:b], self.ts_s, self.output_names,
-                      self.input_names, self.sources, self.notes)
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def resample(t_src: np.ndarray, x_src: np.ndarray, t_grid: np.ndarray, *, hold: bool) -> np.ndarray:
-    """Values at `t_grid`: zero-order hold (the last sample at or before) or linear."""
-    if hold:
-        idx = np.searchsorted(t_src, t_grid, side="right") - 1
-        return x_src[np.clip(idx, 0, len(t_src) - 1)]
-    return np.interp(t_grid, t_src, x_src)
 
 
 def _one(path: Path, ts_s: float, axes: str, skip_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -120,8 +79,6 @@ def load_id_data(paths: list[str | Path], *, ts_s: float, axes: str = "n", skip_
         path = Path(p)
         path = path / "run.mcap" if path.is_dir() else path
         if path.suffix == ".ulg":
-            from rig.sysid.ulog import load_ulog_data
-
             d, used = load_ulog_data(path, ts_s=ts_s, axes=axes, **{k: v for k, v in (ulog or {}).items() if v})
             t, y, u, names = d.t, d.y, d.u, d.output_names
             notes.append(f"{path.name}: {used.describe()}")

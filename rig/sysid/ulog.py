@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from rig.errors import RecordingError
-from rig.sysid.data import IdData, resample, sha256_of
+from rig.record import load_recording
+from rig.sysid.iddata import IdData, resample, sha256_of
 
 NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER",
               5: "AUTO_RTL", 10: "ACRO", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD",
@@ -208,8 +209,6 @@ def recording_to_ulog(mcap: Path, out: Path) -> int:
     """A rig recording's identification signals as a ULog in PX4's topics (see the module
     docstring); the payload angle goes to `debug_vect` x (North) and y (East). Returns the
     number of data messages written."""
-    from rig.record import load_recording
-
     rec = load_recording(mcap, topics=["fc/odometry", "fc/acc_setpoint"])
     odom, acc = rec.get("fc/odometry"), rec.get("fc/acc_setpoint")
     if len(odom) < 10 or len(acc) < 10:
