@@ -25,13 +25,14 @@ import time
 import msgspec
 import psutil
 
+from rig import registry
 from rig.clock import Ticker
 from rig.badinput import BadInputReporter, bad_input_report
 from rig.messages import Heartbeat, HostStats, ProcessStats, decoder_for
 from rig.node import NodeContext, run_node
 from rig.sysinfo import process_cpu_ns
 
-KNOWN_NODES = ("sim", "fc", "companion", "monitor", "recorder", "foxglove")
+KNOWN_NODES = registry.PROCESS_NODES
 
 CPU_WINDOW_S = 0.2
 """%CPU is CPU time over the last 0.2 s of wall time (a sliding window, updated every sample).

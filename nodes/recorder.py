@@ -20,7 +20,8 @@ import yaml
 
 from rig import __version__
 from rig.badinput import BadInputReporter, SeqGate
-from rig.messages import Message, decoder_for, type_for_topic
+from rig.messages import Message, decoder_for
+from rig.registry import type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
 from rig.record import McapRecorder

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rig import registry
 from rig.errors import RigError
 
 CREDENTIALS_ENV = "RIG_ZENOH_CREDENTIALS"
@@ -47,30 +48,19 @@ SECRETS_ENV = "RIG_SECRETS"
 the desktop run's `secrets/` folder (copied over); for the desktop's `rig up`, a folder made
 once with `python -m rig.access DIR` and shared with the other hosts (kept after the run)."""
 
-PUBLISHES: dict[str, tuple[str, ...]] = {
-    "sim": ("sim/**",),
-    "fc": ("fc/actuators", "fc/odometry", "fc/acc_setpoint", "fc/status", "fc/event",
-           "fc/heartbeat", "mavlink/setpoint", "mavlink/fc", "mavlink/gcs"),
-    "companion": ("fc/setpoint", "companion/**", "mavlink/companion"),
-    "monitor": ("monitor/**", "monitor_$*/**"),
-    "recorder": ("recorder/heartbeat", "recorder/event"),
-    "foxglove": ("foxglove/heartbeat", "foxglove/event"),
-    "rig": ("ctl", "rig/**", "mavlink/uart"),
-    "fuzz": ("**",),
-    "replay": ("**",),
-    "viewer": (),
-}
-"""THE table of who publishes what (keys under `rig/<ns>/`). `rig` is the launcher (start
-command, its events, the emulated UART's stats). `fuzz` (rig/fuzz.py) and `replay`
-(`rig replay --connect`) are the user's own fault-injection and playback tools: they may put
-anywhere, but only with the run's credentials, which only the user can read. `viewer`
-(a live view, a test's observer) reads everything and puts nothing."""
+PUBLISHES: dict[str, tuple[str, ...]] = registry.acl_table()
+"""Who may put what (keys under `rig/<ns>/`), from rig/registry.py: each node its own topics,
+event and heartbeat. `rig` is the launcher (start command, its events, the emulated UART's
+stats). `fuzz` (rig/fuzz.py) and `replay` (`rig replay --connect`) are the user's own
+fault-injection and playback tools: they may put anywhere, but only with the run's
+credentials, which only the user can read. `viewer` (a live view, a test's observer) reads
+everything and puts nothing."""
 
 ROLES = tuple(PUBLISHES)
 OFF_PATH_RCVBUF = 4 * 1024 * 1024
 """SO_RCVBUF of the recorder's and live view's links (Linux doubles it; capped by
 net.core.rmem_max): ~10 s of a normal run's traffic."""
-OFF_CONTROL_PATH = ("recorder", "foxglove")
+OFF_CONTROL_PATH = registry.OFF_CONTROL_PATH
 """Consumers of every topic that must never slow the others down: the router drops toward
 them when they do not keep up (`drop_qos`), keyed on the zenoh id the launcher fixes for them."""
 

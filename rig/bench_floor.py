@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
+from rig import registry
 from rig.bus import free_port, open_router
 from rig.cores.fc import FcCore, FcInputs
 from rig.models import REPO_ROOT
@@ -40,19 +41,11 @@ from rig.record import load_recording
 from rig.sysinfo import process_cpu_ns
 
 PIPELINE = ("sim", "fc", "monitor", "recorder")
-OWNER = {"fc/setpoint": "companion"}
-"""A topic's publisher is its first path element, except these."""
+SUBSCRIPTIONS: dict[str, list[str]] = {r: list(registry.node(r).subscribes) for r in registry.RIG_NODES}
+"""What each node subscribes to (rig/registry.py); the typed ones decode as the nodes do, the
+patterns (the monitor's */heartbeat, the recorder's **) raw."""
 
-SUBSCRIPTIONS: dict[str, list[str]] = {
-    "sim": ["fc/actuators"],
-    "fc": ["sim/state", "sim/payload", "fc/setpoint"],
-    "companion": ["fc/odometry"],
-    "monitor": ["*/heartbeat"],  # raw, as nodes/monitor.py
-    "recorder": ["**"],  # raw
-}
-"""What each node subscribes to (nodes/*.py); the typed ones decode as the nodes do."""
-
-WAKE = {"fc": "state", "sim": "tick", "companion": "tick", "monitor": "poll", "recorder": "poll"}
+WAKE = {r: registry.node(r).wake for r in registry.RIG_NODES}
 
 
 def _messages(run_dir: Path) -> tuple[dict[str, bytes], dict[str, float]]:
@@ -77,7 +70,7 @@ def pipeline_floor(run_dir: Path, duration_s: float = 10.0, warm_s: float = 2.0)
     payloads, rates = _messages(run_dir)
     roles: dict[str, dict[str, Any]] = {r: {"pubs": {}} for r in (*PIPELINE, "companion")}
     for topic, rate in rates.items():
-        owner = OWNER.get(topic, topic.split("/", 1)[0])
+        owner = registry.publisher_of(topic)
         if owner in roles:
             roles[owner]["pubs"][topic] = [rate, payloads[topic].decode()]
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -155,8 +148,8 @@ def fc_step_hot(run_dir: Path, repeats: int = 3) -> dict[str, float]:
 _ROLE = """
 import json, sys, time
 from rig.bus import Bus
-from rig.messages import decoder_for, type_for_topic
-CONTROL = {"sim/state", "sim/payload", "fc/actuators", "fc/odometry", "fc/setpoint"}
+from rig.messages import decoder_for
+from rig.registry import CONTROL_TOPICS as CONTROL, type_for_topic
 spec = json.load(open(sys.argv[1]))
 with Bus(spec["ns"], spec["role"], connect=[spec["ep"]]) as bus:
     pubs = []

@@ -67,13 +67,16 @@ from rig.badinput import (  # noqa: F401
 )
 from rig.bus import Bus
 from rig.errors import RigError
-from rig.messages import decoder_for, type_for_topic
+from rig import registry
+from rig.messages import decoder_for
+from rig.registry import type_for_topic
 
-NODES = ("recorder", "monitor", "sim", "fc", "companion")
+NODES = registry.RIG_NODES
 FUZZ_KEYS: tuple[str, ...] = (
-    "sim/state", "sim/payload", "fc/actuators", "fc/setpoint", "fc/odometry", "ctl",
+    *sorted(registry.CONTROL_TOPICS), "ctl",  # what the control path subscribes to, and start/stop
     *(f"{n}/heartbeat" for n in NODES), *(f"monitor/{n}" for n in NODES), "monitor/host",
 )
+"""Every key a node subscribes to, concretely (rig/registry.py's patterns, one key per node)."""
 KINDS = ("random_bytes", "bad_json", "wrong_types", "non_finite", "absurd", "oversize", "replay",
          "future_seq")
 OVERSIZE_BYTES = 80 * 1024  # above every node's limit (64 KiB), small enough for a test

@@ -34,6 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rig import registry
 from rig.access import SECRETS_ENV, RunSecrets, router_security
 from rig.bus import Bus, config_has, free_port, open_router
 from rig.messages import CompanionStats, Event, Heartbeat, ProcessStats, RunControl, SimClock
@@ -43,8 +44,8 @@ from rig.record import PART_SUFFIX, recover
 from rig.supervise import EXIT_OK, LaunchResult, journal_line, supervise, wait_ready
 from rig.watchdog import Watchdog, stall_limits
 
-ALL_NODES = ("recorder", "monitor", "sim", "fc", "companion")
-VIEWER = "foxglove"  # the live view's node (profile foxglove.enabled / rig up --foxglove)
+ALL_NODES = registry.RIG_NODES  # in start order (rig/registry.py)
+VIEWER = registry.VIEWER  # the live view's node (profile foxglove.enabled / rig up --foxglove)
 
 
 @dataclass

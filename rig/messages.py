@@ -6,7 +6,8 @@ Every message carries
 - `seq`: a per-publisher counter (for loss accounting).
 `Publisher.put` fills `sent_ns` and `seq`. Field names follow px4_msgs where a counterpart
 exists (VehicleOdometry, TrajectorySetpoint, ActuatorMotors); units SI, frame NED, body FRD,
-quaternions w-first.
+quaternions w-first. Which topic carries which struct, who publishes it and how often is
+rig/registry.py's table.
 
 JSON has no NaN: a setpoint field that is "not controlled" (NaN in px4_msgs) is `null` here.
 
@@ -218,27 +219,7 @@ class RunControl(Message, kw_only=True):
     command: str  # "start" or "stop"
 
 
-#: topic (relative to rig/<ns>/) -> message type; `*` matches one key segment
-TOPICS: dict[str, type[Message]] = {
-    "sim/state": SimState,
-    "sim/payload": PayloadState,
-    "sim/clock": SimClock,
-    "fc/actuators": ActuatorMotors,
-    "fc/odometry": VehicleOdometry,
-    "fc/setpoint": TrajectorySetpoint,
-    "fc/status": FcStatus,
-    "fc/acc_setpoint": AccSetpoint,
-    "companion/stats": CompanionStats,
-    "monitor/host": HostStats,
-    "*/event": Event,
-    "*/heartbeat": Heartbeat,
-    "*/host": HostStats,  # monitor/host, and a second host's monitor_<tag>/host
-    "monitor/*": ProcessStats,  # after */event and */heartbeat: the monitor has those too
-    "ctl": RunControl,
-}
-
-
-# -- mavlink link (issue 6): appended; see rig/mavlink/ -----------------------------------
+# -- mavlink link: see rig/mavlink/ -------------------------------------------------------
 class LinkStats(Message, kw_only=True):
     """`mavlink/<side>` once a second: one end of a MAVLink link (fc, gcs, companion) or the
     emulated UART between them (uart). Rates are over the last `window_s` of wall time."""
@@ -278,28 +259,6 @@ class MavlinkSetpoint(Message, kw_only=True):
     accepted: bool = True
     reason: str = ""  # why it was refused (type_mask / frame / range)
     sender: str = ""  # "companion" or "gcs": the endpoint it came in on
-
-
-TOPICS["mavlink/setpoint"] = MavlinkSetpoint
-TOPICS["mavlink/*"] = LinkStats
-TOPICS["companion/odometry"] = VehicleOdometry  # what the companion got over the link
-
-
-@lru_cache(maxsize=4096)
-def type_for_topic(topic: str) -> type[Message] | None:
-    """The message type of a topic, or None if the rig does not know it.
-
-    Cached: the recorder asks for every message it receives (~1300 a second), and wildcard
-    topics (`monitor/<node>`, `<node>/heartbeat`) would otherwise scan every pattern. TOPICS
-    is complete once this module is imported. Bounded, since fuzzed keys are unbounded."""
-    if topic in TOPICS:
-        return TOPICS[topic]
-    parts = topic.split("/")
-    for pattern, msg_type in TOPICS.items():
-        pp = pattern.split("/")
-        if len(pp) == len(parts) and all(a == "*" or a == b for a, b in zip(pp, parts)):
-            return msg_type
-    return None
 
 
 def _enc_hook(obj: Any) -> Any:

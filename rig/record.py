@@ -42,7 +42,8 @@ from mcap.writer import CompressionType
 from rig import __version__
 from rig.errors import RecordingError
 from rig.mcap_lean import LeanWriter, gc_paused
-from rig.messages import Message, decoder_for, json_schema, type_for_topic
+from rig.messages import Message, decoder_for, json_schema
+from rig.registry import type_for_topic
 
 PART_SUFFIX = ".part"
 PROFILE_ATTACHMENT = "profile.yaml"

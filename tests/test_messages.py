@@ -12,9 +12,10 @@ import msgspec
 import pytest
 
 from rig import messages as m
-from rig.messages import TOPICS, decoder_for, encode, json_schema, type_for_topic
+from rig.messages import decoder_for, encode, json_schema
+from rig.registry import TOPICS, type_for_topic
 
-ALL_TYPES = sorted(set(TOPICS.values()), key=lambda t: t.__name__)
+ALL_TYPES = sorted({t.type for t in TOPICS}, key=lambda t: t.__name__)
 IDS = [t.__name__ for t in ALL_TYPES]
 LENGTHS = m._LENGTHS  # field name -> required list length
 

@@ -23,9 +23,10 @@ from typing import Any
 
 import foxglove.layouts as fl
 
+from rig import registry
 from rig.viz.scene import LOG_TOPIC, SCENE_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC
 
-NODES = ("sim", "fc", "companion", "recorder", "monitor", "foxglove")
+NODES = registry.PROCESS_NODES
 LAYOUT_PATH = Path(__file__).resolve().parents[2] / "docs" / "foxglove" / "layout.json"
 
 

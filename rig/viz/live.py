@@ -4,7 +4,7 @@
     bridge.on_raw("sim/state", payload, log_time_ns)   # every rig message, as received
     bridge.close()
 
-Every topic the rig knows (rig.messages.TOPICS) is republished under its own name as JSON
+Every topic the rig knows (rig/registry.py) is republished under its own name as JSON
 with its JSON Schema (schema name `hitl_rig.<Type>`, as in the MCAP), after it decodes as its
 type; what does not decode, or is not a rig topic, is not forwarded. The scene builder's
 output (viz/tf, viz/scene, ...) goes out on its own channels with Foxglove's schemas. The
@@ -25,7 +25,8 @@ from typing import Any
 import foxglove
 
 from rig.errors import RigError
-from rig.messages import TOPICS, decoder_for, json_schema, type_for_topic
+from rig.messages import decoder_for, json_schema
+from rig.registry import TOPICS, type_for_topic
 from rig.viz.scene import VIZ_TOPICS, SceneBuilder
 from rig.viz.schemas import foxglove_schema
 
@@ -48,10 +49,10 @@ class FoxgloveBridge:
         """A bridge with its own WebSocket server on 127.0.0.1:`port` (0: a free port)."""
         bridge = cls(scene)
         # every rig topic with a fixed name too (wildcard ones, e.g. */heartbeat, on first use)
-        for topic, msg_type in TOPICS.items():
-            if "*" not in topic:
-                bridge._channel(topic, f"hitl_rig.{msg_type.__name__}",
-                                lambda t=msg_type: json_schema(t))
+        for t in TOPICS:
+            if "*" not in t.key:
+                bridge._channel(t.key, f"hitl_rig.{t.type.__name__}",
+                                lambda m=t.type: json_schema(m))
         if scene is not None:
             # the scene's channels exist before the server does, so a client sees them in the
             # advertisement it gets on connecting. Made on their first message instead, one of
