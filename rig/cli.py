@@ -32,10 +32,6 @@ from rig.errors import RigError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
-SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
-            "sysid", "mpc_tuning", "hook", "payload")
-"""rig/results.py's sections (checked there too), named here so `--help` needs no import."""
-
 COMMANDS = {
     "up": "up", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
     "results": "flight",
@@ -175,7 +171,8 @@ def _parser() -> argparse.ArgumentParser:
 
     rs = sub.add_parser("results", help="run the benchmarks and sweeps; write docs/results.md")
     rs.add_argument("--only", nargs="+", default=None, metavar="SECTION",
-                    help=f"re-run only these sections ({', '.join(SECTIONS)})")
+                    help="re-run only these sections (their names are the headings' tags in "
+                         "docs/results.md; a wrong one is named with the list)")
 
     hs = sub.add_parser("hash", help="sha256 over a recording's messages (lockstep: bit-identical)")
     hs.add_argument("recordings", type=Path, nargs="+")

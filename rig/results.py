@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rig.cli import SECTIONS as CLI_SECTIONS
 from rig.sysinfo import cpu_model, git_commit
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -121,15 +120,8 @@ def _block(sec: Section) -> str:
         "```", *lines, "```", *extra, f"<!-- end:{sec.name} -->", ""])
 
 
-def _check_names() -> None:
-    from_cli = set(CLI_SECTIONS)
-    here = {s.name for s in SECTIONS}
-    assert from_cli == here, f"rig/cli.py SECTIONS {sorted(from_cli)} != rig/results.py {sorted(here)}"
-
-
 def write_results(only: list[str] | None = None, path: Path = RESULTS,
                   say=print) -> Path:  # type: ignore[no-untyped-def]
-    _check_names()
     names = [s.name for s in SECTIONS]
     for n in only or []:
         if n not in names:
