@@ -22,7 +22,6 @@ from collections import deque
 
 from rig.badinput import BadInputReporter, bad_input_report
 from rig.bus import Subscription
-from rig.control.px4 import FlightController
 from rig.cores.fc import FcCore, FcInputs, event_msg
 from rig.messages import (
     AccSetpoint,
@@ -42,21 +41,25 @@ from rig.physics import PlantState
 class _MavlinkSide:
     """The fc's MAVLink endpoints wired to pymavlink connections (link.mode mavlink)."""
 
-    def __init__(self, ctx: NodeContext, fc: FlightController) -> None:
+    def __init__(self, ctx: NodeContext, core: FcCore) -> None:
         from rig.mavlink import px4  # noqa: PLC0415 - pymavlink only when asked
         from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415
         from rig.mavlink.io import MavIO  # noqa: PLC0415
         from rig.mavlink.link import resolve  # noqa: PLC0415
+        from rig.mavlink.telemetry import Home  # noqa: PLC0415
+
+        fc, fcfg = core.fc, ctx.profile.nodes.fc
+        ends = {"commander": core.commander, "home": Home(fcfg.home_lat_deg, fcfg.home_lon_deg, fcfg.home_alt_m)}
 
         urls = resolve(ctx.profile, ctx.run_dir)
         self.ends = []
         cap = urls.capacity_bytes_per_s
         io = MavIO.open(urls.fc, source_system=px4.SYSID, source_component=px4.COMPID, side="fc",
                         baud=urls.baud, capacity_bytes_per_s=cap)
-        self.ends.append((FcEndpoint(fc, name="companion"), io))
+        self.ends.append((FcEndpoint(fc, name="companion", **ends), io))
         if urls.gcs:
             gio = MavIO.open(urls.gcs, source_system=px4.SYSID, source_component=px4.COMPID, side="gcs")
-            self.ends.append((FcEndpoint(fc, name="gcs", rates_hz=dict(px4.GCS_RATES_HZ)), gio))
+            self.ends.append((FcEndpoint(fc, name="gcs", rates_hz=dict(px4.GCS_RATES_HZ), **ends), gio))
         log(f"mavlink: fc on {urls.fc}" + (f", ground station on {urls.gcs}" if urls.gcs else ""))
         self.pub_sp = ctx.bus.publisher("mavlink/setpoint", MavlinkSetpoint)
         self.pub_stats = {io.side: ctx.bus.publisher(f"mavlink/{io.side}", LinkStats) for _, io in self.ends}
@@ -129,7 +132,7 @@ def run(ctx: NodeContext) -> None:
     # Over MAVLink offboard is requested explicitly (DO_SET_MODE), as on PX4.
     core = FcCore(prof, auto_offboard=prof.link.mode != "mavlink",
                   bad_messages=lambda: sum(bus.bad_counts().values()))
-    mav = _MavlinkSide(ctx, core.fc) if prof.link.mode == "mavlink" else None
+    mav = _MavlinkSide(ctx, core) if prof.link.mode == "mavlink" else None
     states = bus.subscribe("sim/state", SimState, maxsize=4)
     payloads = bus.subscribe("sim/payload", PayloadState, maxsize=4)
     setpoints = bus.subscribe("fc/setpoint", TrajectorySetpoint, maxsize=32)

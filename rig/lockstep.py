@@ -141,7 +141,7 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
     if mavlink_mode:
         from rig.mavlink.virtual import LockstepMavlink  # noqa: PLC0415 - pymavlink only over MAVLink
 
-        mav = LockstepMavlink(prof, fc.fc)
+        mav = LockstepMavlink(prof, fc.fc, fc.commander)
     compute = ComputeModel.from_profile(prof, lockstep=True)
     companion = CompanionCore(prof, model_file, compute)
     ticker = Ticker(prof.nodes.companion.ts_s, t0_ns=0)

@@ -100,6 +100,9 @@ class ScenarioCfg(_Cfg):
         "scenario driven by the companion; accel_pulse: a North acceleration pulse, then zero "
         "acceleration (a force-driven free swing, for rig estimate-length)"))] = "step"
     hover_alt_m: Annotated[float, Meta(gt=0, le=100, description="hover altitude above the start, m")] = 2.0
+    start: Annotated[Literal["air", "ground"], Meta(description=(
+        "air: the vehicle starts armed, hovering at hover_alt_m; ground: landed and disarmed on "
+        "the ground, for a script that arms and takes off (to MIS_TAKEOFF_ALT = hover_alt_m)"))] = "air"
     step_time_s: Annotated[Seconds, Meta(ge=0, le=7200, description="step: time of the North step, s")] = 5.0
     step_velocity_mps: Annotated[float, Meta(ge=-12, le=12, description="step: North velocity after the step, m/s")] = 1.0
     amplitude_mps: Annotated[float, Meta(gt=0, le=12, description="random_steps: max |velocity|, m/s")] = 1.5
@@ -132,6 +135,12 @@ class FcNodeCfg(_Cfg):
     offboard_timeout_s: Annotated[Seconds, Meta(ge=0.05, le=60, description="COM_OF_LOSS_T: setpoint loss -> hold, s")] = 1.0
     status_hz: Annotated[Hz, Meta(ge=0.1, le=100, description="fc/status rate, Hz")] = 10.0
     odometry_hz: Annotated[Hz, Meta(ge=1, le=1000, description="fc/odometry rate to the companion, Hz (divides publish_hz)")] = 125.0
+    params_file: Annotated[str, Meta(max_length=1024, description=(
+        "PX4 parameter file (QGroundControl's format) setting the fc's parameters by PX4 name, "
+        "relative to the profile's folder; empty: PX4 defaults fitted to the vehicle"))] = ""
+    home_lat_deg: Annotated[float, Meta(ge=-90, le=90, description="home (the local origin) latitude, deg")] = 47.397742
+    home_lon_deg: Annotated[float, Meta(ge=-180, le=180, description="home longitude, deg")] = 8.545594
+    home_alt_m: Annotated[float, Meta(ge=-500, le=9000, description="home altitude AMSL, m")] = 488.0
 
 
 Std = Annotated[float, Meta(ge=0, le=10)]
@@ -383,6 +392,9 @@ def _check_cross_fields(p: Profile) -> None:
     if sim.time_scale != 1.0 and p.nodes.companion.controller != "pid":
         raise ProfileError("nodes.sim.time_scale: only the pid pass-through may run faster than "
                            "real time (the MPC's compute is measured in real time)")
+    if p.scenario.start == "ground" and p.payload.kind != "none":
+        raise ProfileError("scenario.start: ground needs payload.kind none (the cable model is "
+                           "rigid links: a payload cannot rest on the ground)")
     if p.scenario.hold_min_s > p.scenario.hold_max_s:
         raise ProfileError("scenario.hold_min_s: must not exceed scenario.hold_max_s")
     mpc = p.nodes.companion.mpc
@@ -421,6 +433,14 @@ def safe_name(text: str) -> str:
     return name if re.match(NAME_PATTERN, name) else ("p" + name)[:64]
 
 
+def _resolve_params_file(data: Any, folder: Path) -> None:
+    """nodes.fc.params_file relative to the profile's folder (nodes read the resolved copy)."""
+    fc = data.get("nodes", {}).get("fc", {}) if isinstance(data.get("nodes"), dict) else {}
+    pf = fc.get("params_file") if isinstance(fc, dict) else None
+    if isinstance(pf, str) and pf and not Path(pf).is_absolute():
+        fc["params_file"] = str((folder / pf).resolve())
+
+
 def load_profile(path: str | Path, overrides: list[str] | None = None) -> Profile:
     """Read, override and validate a profile YAML file (the check `rig up` makes before
     anything starts)."""
@@ -431,6 +451,7 @@ def load_profile(path: str | Path, overrides: list[str] | None = None) -> Profil
         data = apply_overrides(data, overrides or [])
     except ProfileError as exc:
         raise ProfileError(f"{p}: {exc}") from None
+    _resolve_params_file(data, p.parent)
     return profile_from_dict(data, source=str(p))
 
 

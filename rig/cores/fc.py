@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint
+from rig.control.px4.commander import COMMANDER_PARAMS, Commander
+from rig.control.px4.params_file import ParamsFile, apply_params_file, read_params_file
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -37,6 +39,7 @@ from rig.messages import (
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
 from rig.errors import ProfileError
 from rig.profile import Profile, to_dict
+from rig.cores.sim import start_pos_ned
 
 NAN = math.nan
 MAX_STAMP_STEP_NS = 1_000_000_000
@@ -52,10 +55,22 @@ def fc_params(p: Profile) -> FcParams:
         raise ProfileError(f"payload.mass_kg: the {p.vehicle.name} cannot hover with a "
                            f"{payload.total_mass_kg:g} kg payload (it needs {hover * 100:.0f} % of "
                            "its full thrust)")
-    return FcParams.for_vehicle(hover, v.inertia_kgm2, v.arm_length_m,
-                                v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
-                                of_loss_t_s=p.nodes.fc.offboard_timeout_s,
-                                rate_loop_hz=p.nodes.sim.publish_hz)
+    params = FcParams.for_vehicle(hover, v.inertia_kgm2, v.arm_length_m,
+                                  v.thrust_max_n, v.k_yaw_m, velocity_dt_s=1.0 / p.nodes.fc.velocity_hz,
+                                  of_loss_t_s=p.nodes.fc.offboard_timeout_s,
+                                  rate_loop_hz=p.nodes.sim.publish_hz)
+    pf = params_file(p)
+    if pf is not None:
+        apply_params_file(params, pf)
+    return params
+
+
+def params_file(p: Profile) -> ParamsFile | None:
+    """The profile's PX4 parameter file, read and range-checked (ParamsFileError: bad input)."""
+    if not p.nodes.fc.params_file:
+        return None
+    extra = {n: (lo, hi) for n, (_, lo, hi) in COMMANDER_PARAMS.items()}
+    return read_params_file(p.nodes.fc.params_file, extra_names=extra)
 
 
 def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
@@ -134,6 +149,7 @@ class FcCore:
     auto_offboard: bool = True  # over MAVLink, offboard is requested explicitly (DO_SET_MODE)
     bad_messages: Callable[[], int] = lambda: 0  # dropped by the transport (in fc/status)
     fc: FlightController = field(init=False)
+    commander: Commander = field(init=False)  # arming, takeoff, land, the land detector
     rejected: dict[str, int] = field(init=False, default_factory=dict)  # sim/state, by reason
     _noise: SensorNoise = field(init=False)
     _k: int = field(init=False, default=0)
@@ -142,8 +158,13 @@ class FcCore:
 
     def __post_init__(self) -> None:
         p = self.profile
-        self.fc = FlightController(fc_params(p), initial_pos_ned=(0.0, 0.0, -p.scenario.hover_alt_m),
+        self.fc = FlightController(fc_params(p), initial_pos_ned=start_pos_ned(p),
                                    auto_offboard=self.auto_offboard)
+        self.commander = Commander(self.fc, on_ground=p.scenario.start == "ground",
+                                   takeoff_alt_m=p.scenario.hover_alt_m)
+        pf = params_file(p)
+        for name, value in (pf.extra.items() if pf is not None else ()):
+            self.commander.set_param(name, value)
         n = p.noise
         self._noise = SensorNoise(pos_m=n.pos_m, vel_mps=n.vel_mps, att_rad=n.att_rad,
                                   rate_radps=n.rate_radps, swing_rad=n.swing_rad, seed=p.seed + 1)
@@ -164,9 +185,12 @@ class FcCore:
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
         est = self._noise.apply(to_plant_state(state, inputs.payload))
-        motors = fc.update_f(t_ns, est.pos_ned.tolist(), est.vel_ned.tolist(), est.quat.tolist(),
-                             est.omega_frd.tolist())
-        velocity_ran = fc.velocity_loop_ran
+        pos, vel = est.pos_ned.tolist(), est.vel_ned.tolist()
+        if self.commander.before_update(t_ns, pos, vel):
+            motors = fc.update_f(t_ns, pos, vel, est.quat.tolist(), est.omega_frd.tolist())
+            velocity_ran = fc.velocity_loop_ran
+        else:  # disarmed, or armed and idle on the ground: motors off, loops at rest
+            motors, velocity_ran = (0.0, 0.0, 0.0, 0.0), False
         odom = odometry_msg(t_ns, est) if self._k % self._odom_every == 0 else None
         self._k += 1
         status = None
@@ -177,5 +201,5 @@ class FcCore:
             actuators=ActuatorMotors(stamp_ns=t_ns, control=list(motors), state_seq=state.seq),
             odometry=odom, acc_setpoint=acc_setpoint_msg(t_ns, fc) if velocity_ran else None,
             status=status,
-            events=fc.pop_events(),
+            events=fc.pop_events() + self.commander.pop_events(),
             estimate=est, velocity_ran=velocity_ran)

@@ -25,6 +25,7 @@ import numpy as np
 from rig.messages import ActuatorMotors, Event, PayloadState, SimClock, SimState
 from rig.physics import VEHICLES, Payload, Plant, PlantState, Wind
 from rig.physics.esc import Esc
+from rig.physics.mjcf import LEG_HEIGHT_M
 from rig.profile import Profile, to_dict
 
 CLOCK_HZ = 10
@@ -35,7 +36,15 @@ def build_plant(p: Profile) -> Plant:
     payload = Payload(**to_dict(p.payload))  # PayloadCfg's fields are Payload's
     wind = Wind(tuple(p.wind.mean_ned_mps), p.wind.gust_std_mps, p.wind.gust_tau_s, seed=p.seed)
     return Plant(VEHICLES[p.vehicle.name], payload, physics_dt_s=1.0 / p.nodes.sim.physics_hz,
-                 wind=wind, initial_pos_ned=(0.0, 0.0, -p.scenario.hover_alt_m), seed=p.seed)
+                 wind=wind, initial_pos_ned=start_pos_ned(p), seed=p.seed,
+                 ground=p.scenario.start == "ground")
+
+
+def start_pos_ned(p: Profile) -> tuple[float, float, float]:
+    """Where the vehicle starts: hovering at hover_alt_m above home, or landed on the floor."""
+    if p.scenario.start == "ground":
+        return (0.0, 0.0, -LEG_HEIGHT_M)
+    return (0.0, 0.0, -p.scenario.hover_alt_m)
 
 
 def state_msgs(s: PlantState) -> tuple[SimState, PayloadState]:

@@ -27,9 +27,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rig.control.px4 import FcEvent, FlightController, Mode, Setpoint
+from rig.control.px4.commander import Commander
 from rig.geometry import euler_from_quat, rotate_world_to_body
 from rig.mavlink import px4
+from rig.mavlink.commands import custom_mode, vehicle_command
+from rig.mavlink.params_protocol import ParamServer
 from rig.mavlink.px4 import mavlink
+from rig.mavlink.telemetry import Home, Telemetry, sys_status_bits
 
 NAN = math.nan
 _OFFBOARD = (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL)
@@ -144,6 +148,9 @@ class FcEndpoint:
     setpoints_refused: dict[str, int] = field(default_factory=dict)
     drop_rate_permille: int = 0  # the node sets it from the link's seq gaps (SYS_STATUS)
     errors_comm: int = 0  # the node sets it from the link's bad frames (SYS_STATUS)
+    commander: Commander | None = None  # arming, takeoff, land (FcCore.commander); None: air only
+    home: Home = field(default_factory=lambda: Home(47.397742, 8.545594, 488.0))
+    pings_answered: int = 0
 
     def __post_init__(self) -> None:
         self._streams: dict[int, _Stream] = {}
@@ -156,15 +163,13 @@ class FcEndpoint:
         self._asked_position = False
         self.setpoint_log: list[SetpointRecord] = []
         self.peer_seen = False
+        self.telemetry = Telemetry(self.home)
+        self.params = ParamServer(self.fc, self.commander)
+        self._ping_seq = 0
 
     # ------------------------------------------------------------------ helpers
     def custom_mode(self) -> int:
-        mode = self.fc.mode
-        if mode in _OFFBOARD:
-            return px4.CUSTOM_OFFBOARD
-        if mode == Mode.HOLD and self._asked_position:
-            return px4.CUSTOM_POSITION
-        return px4.CUSTOM_HOLD
+        return custom_mode(self.fc, self.commander, self._asked_position)
 
     def interval_us(self, msg_id: int) -> int:
         """Current interval of a stream, µs (-1 off, 0 unknown id), like MESSAGE_INTERVAL."""
@@ -217,6 +222,14 @@ class FcEndpoint:
         elif mtype == "SET_MODE":
             self._set_mode(t_ns, int(msg.base_mode), int(msg.custom_mode) >> 16 & 0xFF,
                            int(msg.custom_mode) >> 24 & 0xFF, None, sender)
+        elif self.params.handle(t_ns, msg):
+            for text in self.params.texts:
+                self._text(t_ns, mavlink.MAV_SEVERITY_WARNING, text)
+            self.params.texts.clear()
+        elif mtype == "PING":
+            if int(msg.target_system) == 0:  # a request: answer it to the sender (PX4 does)
+                self.pings_answered += 1
+                self._out.append(mavlink.MAVLink_ping_message(int(msg.time_usec), int(msg.seq), *sender))
         elif mtype == "TIMESYNC":
             if int(msg.tc1) == 0:  # a request: answer with our time (PX4 does; ns)
                 self._out.append(mavlink.MAVLink_timesync_message(max(1, t_ns), int(msg.ts1)))
@@ -260,6 +273,8 @@ class FcEndpoint:
             self._text(t_ns, mavlink.MAV_SEVERITY_CRITICAL, f"Offboard not available: {reason}")
             return done(mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
         if main == px4.MAIN_POSCTL or (main == px4.MAIN_AUTO and sub == px4.SUB_AUTO_LOITER):
+            if self.commander is not None:
+                self.commander.hold(t_ns)
             self.fc.request_mode(t_ns, Mode.HOLD)
             self._asked_position = main == px4.MAIN_POSCTL
             return done(mavlink.MAV_RESULT_ACCEPTED)
@@ -268,6 +283,12 @@ class FcEndpoint:
 
     def _command(self, t_ns: int, cmd: int, p: tuple[float, ...], sender: tuple[int, int]) -> None:
         A = mavlink
+        if self.commander is not None:
+            res = vehicle_command(self.commander, t_ns, cmd, p, self.home.alt_m)
+            if res is not None:
+                if res.text:
+                    self._text(t_ns, res.severity, res.text)
+                return self._ack(cmd, res.result, sender)
         if cmd == px4.CMD_ARM_DISARM:
             if p[0] >= 0.5:
                 self.fc.armed = True  # already armed and flying: PX4 ACKs that as accepted
@@ -319,6 +340,11 @@ class FcEndpoint:
                 self._text(ev.t_ns, A.MAV_SEVERITY_INFO, "Offboard engaged")
             elif ev.kind == "mode_changed":
                 self._text(ev.t_ns, A.MAV_SEVERITY_INFO, f"Mode: {ev.detail}")
+            elif ev.kind in ("takeoff", "land", "landed", "disarmed", "in_air"):
+                self._text(ev.t_ns, A.MAV_SEVERITY_INFO, {  # PX4's words where it has them
+                    "takeoff": f"Takeoff {ev.detail}",
+                    "land": "Landing at current position", "landed": "Landing detected",
+                    "disarmed": f"Disarmed: {ev.detail}", "in_air": "Takeoff detected"}[ev.kind])
             # mode_refused: the refusal was answered where it was asked (ACK + STATUSTEXT);
             # failsafe_hold duplicates offboard_lost.
 
@@ -328,6 +354,7 @@ class FcEndpoint:
         t_ns = int(t_ns)
         self._sample = sample
         out, self._out = self._out, []
+        out += self.params.pending()
         for mid, s in self._streams.items():
             if s.interval_ns == 0 or t_ns < s.next_ns:
                 continue
@@ -347,29 +374,27 @@ class FcEndpoint:
         us = t_ns // 1000
         if name == "HEARTBEAT":
             base = px4.BASE_CUSTOM | px4.BASE_STABILIZE | (px4.BASE_ARMED if self.fc.armed else 0)
-            state = A.MAV_STATE_CRITICAL if self.fc.failsafe else A.MAV_STATE_ACTIVE
+            state = (A.MAV_STATE_CRITICAL if self.fc.failsafe
+                     else A.MAV_STATE_ACTIVE if self.fc.armed else A.MAV_STATE_STANDBY)
             return A.MAVLink_heartbeat_message(px4.MAV_TYPE_QUADROTOR, px4.MAV_AUTOPILOT_PX4, base,
                                                self.custom_mode(), state, 3)
         if name == "SYS_STATUS":
-            S = A
-            sensors = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                       | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                       | S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-                       | S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                       | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
-            return A.MAVLink_sys_status_message(sensors, sensors, sensors, 0, 16200, -1, -1,
+            present, enabled, health = sys_status_bits(armable=not self.fc.failsafe)
+            return A.MAVLink_sys_status_message(present, enabled, health, 0, 16200, -1, -1,
                                                 min(10000, int(self.drop_rate_permille) * 10),
                                                 min(65535, int(self.errors_comm)), 0, 0, 0, 0)
         if name == "EXTENDED_SYS_STATE":
-            return A.MAVLink_extended_sys_state_message(A.MAV_VTOL_STATE_UNDEFINED, A.MAV_LANDED_STATE_IN_AIR)
+            landed = A.MAV_LANDED_STATE_IN_AIR if self.commander is None else self.commander.landed
+            return A.MAVLink_extended_sys_state_message(A.MAV_VTOL_STATE_UNDEFINED, landed)
         if name == "AUTOPILOT_VERSION":
             caps = (A.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | A.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | A.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
             return A.MAVLink_autopilot_version_message(caps, (1 << 24) | (16 << 16) | 255, 0, 0, 0,
                                                        [0] * 8, [0] * 8, [0] * 8, 0, 0, 1)
-        if name == "HOME_POSITION":
-            return A.MAVLink_home_position_message(0, 0, 0, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-                                                   0.0, 0.0, 0.0, us)
+        if name in Telemetry.NAMES:
+            if name == "PING":
+                self._ping_seq += 1
+            return self.telemetry.build(name, t_ns, s, self._ping_seq)
         if s is None:
             return None  # no estimate yet
         q = [float(v) for v in s.quat]

@@ -25,14 +25,17 @@ BASE_CUSTOM, BASE_STABILIZE, BASE_ARMED = 1, 16, 128
 
 # custom_mode = main_mode << 16 | sub_mode << 24
 MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = 3, 4, 6
-SUB_AUTO_LOITER = 3
+SUB_AUTO_TAKEOFF, SUB_AUTO_LOITER, SUB_AUTO_LAND = 2, 3, 6
 CUSTOM_POSITION = MAIN_POSCTL << 16  # 0x00030000
 CUSTOM_HOLD = (MAIN_AUTO << 16) | (SUB_AUTO_LOITER << 24)  # 0x03040000
 CUSTOM_OFFBOARD = MAIN_OFFBOARD << 16  # 0x00060000
+CUSTOM_TAKEOFF = (MAIN_AUTO << 16) | (SUB_AUTO_TAKEOFF << 24)  # 0x02040000
+CUSTOM_LAND = (MAIN_AUTO << 16) | (SUB_AUTO_LAND << 24)  # 0x06040000
 
 
 def custom_mode_name(custom_mode: int) -> str:
-    return {CUSTOM_POSITION: "position", CUSTOM_HOLD: "hold", CUSTOM_OFFBOARD: "offboard"}.get(
+    return {CUSTOM_POSITION: "position", CUSTOM_HOLD: "hold", CUSTOM_OFFBOARD: "offboard",
+            CUSTOM_TAKEOFF: "takeoff", CUSTOM_LAND: "land"}.get(
         int(custom_mode), f"0x{int(custom_mode):08x}")
 
 
@@ -68,6 +71,10 @@ ID = {
     "HOME_POSITION": mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     "DEBUG_VECT": mavlink.MAVLINK_MSG_ID_DEBUG_VECT,
     "AUTOPILOT_VERSION": mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    "GLOBAL_POSITION_INT": mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "GPS_RAW_INT": mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    "BATTERY_STATUS": mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
+    "PING": mavlink.MAVLINK_MSG_ID_PING,
 }
 NAME = {v: k for k, v in ID.items()}
 
@@ -75,10 +82,15 @@ NAME = {v: k for k, v in ID.items()}
 #: ODOMETRY at the same rate, so an odometry carries the swing of the same sample
 ONBOARD_RATES_HZ = {"HEARTBEAT": 1.0, "SYS_STATUS": 5.0, "EXTENDED_SYS_STATE": 5.0,
                     "ATTITUDE": 100.0, "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 30.0,
-                    "DEBUG_VECT": 30.0, "ODOMETRY": 30.0, "HOME_POSITION": 0.5}
+                    "DEBUG_VECT": 30.0, "ODOMETRY": 30.0, "HOME_POSITION": 0.5,
+                    # mavlink_main.cpp streams_mode_onboard; GPS_RAW_INT is "unlimited" there,
+                    # i.e. every GPS update: PX4 SITL's GPS runs at 10 Hz
+                    "GLOBAL_POSITION_INT": 50.0, "GPS_RAW_INT": 10.0, "BATTERY_STATUS": 0.5, "PING": 1.0}
 #: a ground-station link: lighter (PX4's "normal" mode is in this range)
 GCS_RATES_HZ = {"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,
                 "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "LOCAL_POSITION_NED": 10.0,
-                "DEBUG_VECT": 10.0, "ODOMETRY": 0.0, "HOME_POSITION": 0.5}
+                "DEBUG_VECT": 10.0, "ODOMETRY": 0.0, "HOME_POSITION": 0.5,
+                # streams_mode_normal
+                "GLOBAL_POSITION_INT": 5.0, "GPS_RAW_INT": 5.0, "BATTERY_STATUS": 0.5, "PING": 0.1}
 
 SWING_NAME = "SWING"  # DEBUG_VECT name: x = swing_n, y = swing_e (rad), z = 0

@@ -99,9 +99,13 @@ class LockstepMavlink:
     and the wire between them. The same endpoint cores the processes run (nodes/fc.py,
     nodes/companion.py), on sim time."""
 
-    def __init__(self, profile: Profile, fc_controller: Any) -> None:
+    def __init__(self, profile: Profile, fc_controller: Any, commander: Any = None) -> None:
+        from rig.mavlink.telemetry import Home  # noqa: PLC0415
+
+        fcfg = profile.nodes.fc
         self.wire = VirtualLink.for_profile(profile)
-        self.fc_end = FcEndpoint(fc_controller, name="companion")
+        self.fc_end = FcEndpoint(fc_controller, name="companion", commander=commander,
+                                 home=Home(fcfg.home_lat_deg, fcfg.home_lon_deg, fcfg.home_alt_m))
         self.companion = CompanionLink(odometry_hz=profile.link.odometry_hz)
 
     def fc_receive(self, t_ns: int) -> None:

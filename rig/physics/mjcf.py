@@ -29,7 +29,10 @@ Model contents
   the system stiff) and an inertial point `length` below. Hinge "cableK_f" (axis -y FLU) moves
   the mass towards the frame's front for a positive angle, "cableK_r" (axis -x FLU) towards
   its right. Link 2 hangs from mass 1 the same way.
-- no collisions: every geom has contype=0 conaffinity=0, contacts are disabled.
+- no collisions: every geom has contype=0 conaffinity=0, contacts are disabled; except with
+  `ground=True` (a run that starts landed): a floor plane at the local origin's height
+  (NED z = 0) and four landing-gear spheres on the frame collide with each other only, their
+  lowest point LEG_HEIGHT_M below the frame's CoM (so the vehicle rests at z = -LEG_HEIGHT_M).
 - gravity 9.81 m/s^2, RK4 integrator (explicit, 4th order: keeps the pendulum frequency errors
   far below 0.01 % at 1 kHz; the stiffest term, cable damping on a point mass, is well inside
   its stability region because the hinge inertia is m l^2, not the tiny point inertia).
@@ -43,6 +46,8 @@ from typing import Literal
 from rig.physics.vehicles import GRAVITY_MPS2, Payload, Vehicle
 
 FrameJoint = Literal["free", "slide", "fixed"]
+LEG_HEIGHT_M = 0.05  # ground=True: the frame's CoM this far above the floor when landed
+_LEG_R = 0.01
 
 # Point-mass inertia as a fraction of m l^2: the compound-pendulum frequency error is about
 # half of this ratio, i.e. 5e-6 -- far below the 0.1 % budget, yet numerically harmless.
@@ -96,6 +101,7 @@ def build_mjcf(
     *,
     frame_joint: FrameJoint = "free",
     initial_pos_ned: tuple[float, float, float] = (0.0, 0.0, -2.0),
+    ground: bool = False,
 ) -> str:
     """Return the MJCF XML for `vehicle` carrying `payload` (see module docstring)."""
     if not physics_dt_s > 0:
@@ -185,22 +191,33 @@ def build_mjcf(
         f'      <geom name="arm24" type="capsule" fromto="{_vec(a, -a, 0, -a, a, 0)}" size="0.008" rgba="0.3 0.3 0.3 1"/>\n'
     )
 
+    floor = legs = ""
+    contact = '    <flag contact="disable"/>\n'
+    if ground:
+        contact = ""
+        floor = '    <geom name="floor" type="plane" size="0 0 1" contype="1" conaffinity="1" rgba="0.4 0.5 0.4 1"/>\n'
+        lz = -(LEG_HEIGHT_M - _LEG_R)
+        legs = "".join(
+            f'      <geom name="leg{k}" type="sphere" pos="{_vec(sx * a, sy * a, lz)}" size="{_f(_LEG_R)}" '
+            'contype="1" conaffinity="1" friction="1 0.005 0.0001" rgba="0.2 0.2 0.2 1"/>\n'
+            for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1)), start=1))
     return (
         f'<mujoco model="{vehicle.name}_{payload.kind}">\n'
         '  <compiler angle="radian" inertiafromgeom="false"/>\n'
         f'  <option timestep="{_f(physics_dt_s)}" gravity="0 0 {_f(-GRAVITY_MPS2)}" integrator="RK4">\n'
-        '    <flag contact="disable"/>\n'
+        f"{contact}"
         '  </option>\n'
         '  <default>\n'
         '    <geom contype="0" conaffinity="0"/>\n'
         '  </default>\n'
         '  <worldbody>\n'
         '    <light pos="0 0 10" dir="0 0 -1"/>\n'
+        f"{floor}"
         '    <site name="ref" pos="0 0 0" size="0.001"/>\n'
         f'    <body name="frame" pos="{_vec(*pos_enu)}" quat="{_vec(*quat_enu)}">\n'
         f"{joint_xml}"
         f'      <inertial pos="0 0 0" mass="{_f(vehicle.mass_kg)}" diaginertia="{_vec(ixx, iyy, izz)}"/>\n'
-        f"{arm_geoms}"
+        f"{arm_geoms}{legs}"
         f'      <geom name="hub" type="box" size="{_vec(0.3 * a, 0.2 * a, 0.02)}" rgba="0.8 0.1 0.1 1"/>\n'
         f"{''.join(rotors)}"
         '      <site name="com" pos="0 0 0" size="0.002"/>\n'

@@ -91,6 +91,7 @@ class Plant:
         seed: int = 0,
         lock_attitude: bool = False,
         fixed_frame: bool = False,
+        ground: bool = False,
     ) -> None:
         if lock_attitude and fixed_frame:
             raise ValueError("plant: lock_attitude and fixed_frame are exclusive")
@@ -107,7 +108,8 @@ class Plant:
         self._frame_joint = "fixed" if fixed_frame else ("slide" if lock_attitude else "free")
 
         self.xml = build_mjcf(
-            vehicle, payload, physics_dt_s, frame_joint=self._frame_joint, initial_pos_ned=self.initial_pos_ned
+            vehicle, payload, physics_dt_s, frame_joint=self._frame_joint, initial_pos_ned=self.initial_pos_ned,
+            ground=ground,
         )
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
