@@ -30,6 +30,7 @@ land_detector, as a MAVSDK script sees them), on top of a FlightController.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from rig.control.px4.flight_controller import FlightController
@@ -127,7 +128,7 @@ class Commander:
         if self.landed in (IN_AIR, LANDING) and self.nav != "land":
             self.hold(t_ns)
             return True, "already in the air: holding"
-        alt = self.takeoff_alt_m if alt_m is None or alt_m != alt_m else float(alt_m)
+        alt = self.takeoff_alt_m if alt_m is None or math.isnan(alt_m) else float(alt_m)
         ground = self._z if self._ground_z is None else self._ground_z
         self._target_z = ground - alt
         self._xy = (self._pos[0], self._pos[1])
@@ -156,9 +157,7 @@ class Commander:
         self.fc.request_mode(t_ns, Mode.HOLD)
         if self.nav != "hold":
             self.nav = "hold"
-            if self.landed == TAKEOFF:
-                self.landed = IN_AIR
-            elif self.landed == LANDING:
+            if self.landed in (TAKEOFF, LANDING):
                 self.landed = IN_AIR
 
     # ------------------------------------------------------------ every step
