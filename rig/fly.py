@@ -23,7 +23,7 @@ import yaml
 
 from rig import __version__
 from rig.errors import RigError
-from rig.cores.fc import fc_params
+from rig.cores.fc import fc_params, params_file
 from rig.launch import LaunchOptions, LaunchResult, launch
 from rig.lockstep import run_lockstep
 from rig.models import ensure_model, stage_model
@@ -83,6 +83,9 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
     """Fly `profile` into `run_dir` (created if needed) and summarize it; see the module doc."""
     opts = options or LaunchOptions()
     fc_params(profile)  # a vehicle that cannot hover its payload: bad input, before anything
+    pf = params_file(profile)  # a bad PX4 parameter file too; its unknown names are warnings
+    for warning in pf.warnings() if pf is not None else ():
+        say(f"warning: {warning}")
     # the model first: a missing or incompatible one is an error before anything is written
     src = ensure_model(profile, fly, say) if "companion" in opts.nodes else None
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)

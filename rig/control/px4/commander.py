@@ -201,10 +201,11 @@ class Commander:
     def _detect(self, t_ns: int, pos: tuple[float, float, float]) -> None:
         ground = self._ground_z
         if self.landed in (ON_GROUND, TAKEOFF) and ground is not None and pos[2] < ground - AIRBORNE_M:
+            if not self._has_flown:
+                self._emit(t_ns, "in_air", "airborne")
             self._has_flown = True
             if self.landed == ON_GROUND:
                 self.landed = IN_AIR
-                self._emit(t_ns, "in_air", "airborne")
             return
         near = ground is not None and pos[2] > ground - 0.5  # PX4: ground contact needs low altitude
         if near and self.landed in (IN_AIR, LANDING) and (self.nav == "land" or self.fc.mode in _OFFBOARD):
