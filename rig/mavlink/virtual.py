@@ -25,6 +25,7 @@ from rig.mavlink import px4
 from rig.mavlink.companion_link import CompanionLink
 from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample
 from rig.mavlink.px4 import mavlink
+from rig.mavlink.telemetry import Home
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
 
@@ -100,8 +101,6 @@ class LockstepMavlink:
     nodes/companion.py), on sim time."""
 
     def __init__(self, profile: Profile, fc_controller: Any, commander: Any = None) -> None:
-        from rig.mavlink.telemetry import Home  # noqa: PLC0415
-
         fcfg = profile.nodes.fc
         self.wire = VirtualLink.for_profile(profile)
         self.fc_end = FcEndpoint(fc_controller, name="companion", commander=commander,

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from rig.control.px4.airframe import px4_params
 from rig.control.px4.params import FcParams
 
 INT32, REAL32 = 6, 9  # MAV_PARAM_TYPE_INT32 / _REAL32, as PX4 types its parameters
@@ -71,8 +72,6 @@ LIVE = frozenset(n for n in RANGES if not n.startswith("IMU_") and n not in ("MP
 
 def px4_table(p: FcParams) -> dict[str, Px4Param]:
     """Every parameter the fc has, by PX4 name, in `rig params` order."""
-    from rig.control.px4.airframe import px4_params  # noqa: PLC0415 - airframe imports physics
-
     out = {}
     for name, (value, what) in px4_params(p).items():
         lo, hi, is_int = RANGES[name]
