@@ -184,7 +184,7 @@ def test_mavsdk_examples_and_pymavlink_param_fetch(tmp_path: Path, proc_reaper) 
                                        ("takeoff_and_land.py", 60, "-- Disarmed"),
                                        ("offboard_velocity_ned.py", 60, "-- Landed")):
             r = subprocess.run([sys.executable, str(SCRIPTS / script), url], capture_output=True, text=True,
-                               timeout=timeout, cwd=tmp_path)
+                               timeout=timeout, cwd=tmp_path, check=False)
             assert r.returncode == 0 and words in r.stdout, (script, r.stdout[-2000:], r.stderr[-2000:])
             if script == "telemetry.py":
                 assert "num_satellites=10, fix_type=3" in r.stdout and "latitude_deg=47.39774" in r.stdout

@@ -41,7 +41,7 @@ def vehicle_command(cmd: Commander, t_ns: int, command: int, p: tuple[float, ...
             if ok:
                 return CommandResult(A.MAV_RESULT_ACCEPTED, "Armed by external command" if why == "ok" else "")
             return CommandResult(A.MAV_RESULT_DENIED, f"Arming denied: {why}", A.MAV_SEVERITY_CRITICAL)
-        ok, why = cmd.disarm(t_ns, force=int(round(p[1])) == px4.FORCE_DISARM_MAGIC)
+        ok, why = cmd.disarm(t_ns, force=round(p[1]) == px4.FORCE_DISARM_MAGIC)
         if ok:
             return CommandResult(A.MAV_RESULT_ACCEPTED, "Disarmed by external command" if why == "ok" else "")
         return CommandResult(A.MAV_RESULT_DENIED, f"Disarming denied: {why}", A.MAV_SEVERITY_CRITICAL)

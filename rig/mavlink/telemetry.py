@@ -68,7 +68,7 @@ def sys_status_bits(armable: bool) -> tuple[int, int, int]:
 
 
 def _e7(deg: float) -> int:
-    return int(round(deg * 1e7))
+    return round(deg * 1e7)
 
 
 @dataclass
@@ -84,7 +84,7 @@ class Telemetry:
         us = t_ns // 1000
         h = self.home
         if name == "HOME_POSITION":
-            return A.MAVLink_home_position_message(_e7(h.lat_deg), _e7(h.lon_deg), int(round(h.alt_m * 1000)),
+            return A.MAVLink_home_position_message(_e7(h.lat_deg), _e7(h.lon_deg), round(h.alt_m * 1000),
                                                    0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, us)
         if name == "BATTERY_STATUS":
             cells = [CELL_MV] * PACK_CELLS + [0xFFFF] * (10 - PACK_CELLS)
@@ -100,18 +100,18 @@ class Telemetry:
         lat, lon, alt = h.global_of(n, e, d)
         q = [float(v) for v in sample.quat]
         yaw = math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
-        hdg = int(round(math.degrees(yaw) % 360.0 * 100)) % 36000
+        hdg = round(math.degrees(yaw) % 360.0 * 100) % 36000
         if name == "GLOBAL_POSITION_INT":
-            return A.MAVLink_global_position_int_message(ms, _e7(lat), _e7(lon), int(round(alt * 1000)),
-                                                         int(round(-d * 1000)), int(round(vn * 100)),
-                                                         int(round(ve * 100)), int(round(vd * 100)), hdg)
+            return A.MAVLink_global_position_int_message(ms, _e7(lat), _e7(lon), round(alt * 1000),
+                                                         round(-d * 1000), round(vn * 100),
+                                                         round(ve * 100), round(vd * 100), hdg)
         if name == "GPS_RAW_INT":
             gs = math.hypot(vn, ve)
             cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if gs > 0.1 else 0xFFFF
             return A.MAVLink_gps_raw_int_message(us, A.GPS_FIX_TYPE_3D_FIX, _e7(lat), _e7(lon),
-                                                 int(round(alt * 1000)), EPH_CM, EPV_CM,
-                                                 int(round(gs * 100)), cog, SATELLITES,
-                                                 int(round(alt * 1000)), 500, 800, 100, 0, 0)
+                                                 round(alt * 1000), EPH_CM, EPV_CM,
+                                                 round(gs * 100), cog, SATELLITES,
+                                                 round(alt * 1000), 500, 800, 100, 0, 0)
         return None
 
 

@@ -60,9 +60,9 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "IMU_GYRO_RATEMAX": (100.0, 2000.0, False), "COM_OF_LOSS_T": (0.0, 60.0, False),
 }
 for _ax, _lim in (("ROLL", "RR"), ("PITCH", "PR"), ("YAW", "YR")):
-    RANGES[f"MC_{_ax}RATE_P"] = (0.0, 0.6 if _ax != "YAW" else 0.6, False)
+    RANGES[f"MC_{_ax}RATE_P"] = (0.0, 0.6, False)
     RANGES[f"MC_{_ax}RATE_I"] = (0.0, 0.6, False)
-    RANGES[f"MC_{_ax}RATE_D"] = (0.0, 0.01 if _ax != "YAW" else 0.01, False)
+    RANGES[f"MC_{_ax}RATE_D"] = (0.0, 0.01, False)
     RANGES[f"MC_{_ax}RATE_K"] = (0.01, 5.0, False)
     RANGES[f"MC_{_lim}_INT_LIM"] = (0.0, 5.0, False)
 
