@@ -32,16 +32,12 @@ from rig.errors import RigError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
-SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
-            "sysid", "mpc_tuning", "hook", "payload")
-"""rig/results.py's sections (checked there too), named here so `--help` needs no import."""
-
 COMMANDS = {
     "up": "up", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
     "results": "flight",
     "analyze": "analysis", "identify": "analysis", "estimate-length": "analysis",
     "compare": "analysis", "calibrate": "analysis", "hash": "analysis", "recover": "analysis",
-    "render": "analysis",
+    "render": "analysis", "export-ulog": "analysis",
     "profile": "config", "params": "config",
 }
 """Command -> the module of rig/commands that implements it (`cmd_<name>`), imported on demand."""
@@ -109,6 +105,17 @@ def _parser() -> argparse.ArgumentParser:
     idf.add_argument("-o", "--output", type=Path, default=None, help="model file (.npz)")
     idf.add_argument("--pareto", action="store_true", help="grid search over q and p")
     idf.add_argument("--no-plot", action="store_true")
+    idf.add_argument("--payload", default=None, metavar="TOPIC.FIELD",
+                     help="a ULog's payload swing angle, rad (e.g. debug_vect.x); default: none, "
+                          "the model has velocity outputs only")
+    idf.add_argument("--ulog-input", default="vehicle_local_position_setpoint",
+                     choices=["vehicle_local_position_setpoint", "trajectory_setpoint"],
+                     help="a ULog's acceleration setpoint: what PX4's velocity loop applied "
+                          "(default), or what the companion sent")
+
+    ex = sub.add_parser("export-ulog", help="a recording's identification signals as a PX4 ULog")
+    ex.add_argument("run", type=Path)
+    ex.add_argument("-o", "--output", type=Path, default=None, help="ULog file (default: run.ulg beside it)")
 
     el = sub.add_parser("estimate-length", help="cable length from the swing frequency (FFT)")
     el.add_argument("recording", type=Path)
@@ -164,7 +171,8 @@ def _parser() -> argparse.ArgumentParser:
 
     rs = sub.add_parser("results", help="run the benchmarks and sweeps; write docs/results.md")
     rs.add_argument("--only", nargs="+", default=None, metavar="SECTION",
-                    help=f"re-run only these sections ({', '.join(SECTIONS)})")
+                    help="re-run only these sections (their names are the headings' tags in "
+                         "docs/results.md; a wrong one is named with the list)")
 
     hs = sub.add_parser("hash", help="sha256 over a recording's messages (lockstep: bit-identical)")
     hs.add_argument("recordings", type=Path, nargs="+")
