@@ -124,6 +124,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _launcher_gone(ppid: int) -> bool:
+    """Whether the launcher died. Its death signal (PR_SET_PDEATHSIG) comes when the thread
+    that started us exits, which for a SIGKILLed launcher can be before its other threads:
+    we are then still its child for a moment, but its main thread is already a zombie."""
+    if os.getppid() != ppid:
+        return True
+    try:
+        with open(f"/proc/{ppid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True
+    return state in ("Z", "X")
+
+
 def _remove_run_secrets(run_dir: Path) -> None:
     """The launcher died (SIGKILL) without removing the run's credentials: whoever outlives it
     removes them -- only the run's own `secrets/` (a shared RIG_SECRETS folder is kept)."""
@@ -165,7 +179,7 @@ def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | N
             log(f"{name} started (pid {os.getpid()}, ns {args.ns}, router {args.connect})")
             ctx.beat(force=True)
             body(ctx)
-            if os.getppid() != ppid:
+            if _launcher_gone(ppid):
                 log("launcher gone; stopped")
                 _remove_run_secrets(args.run_dir)
             log(f"{name} stopped")
