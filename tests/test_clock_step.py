@@ -81,7 +81,8 @@ def _flight(shim: Path, tmp: Path, proc_reaper, steps) -> dict:
     finally:
         os.close(fd)
     stdout, stderr = tree.root.communicate(timeout=FLIGHT_S + 60)
-    assert tree.root.returncode == 0, (tree.root.returncode, stdout[-2500:], stderr[-2000:])
+    which = "stepped" if steps else "unstepped"
+    assert tree.root.returncode == 0, (which, tree.root.returncode, stdout[-2500:], stderr[-2000:])
     (run,) = out.iterdir()
     return json.loads((run / "summary.json").read_text())
 
