@@ -329,7 +329,13 @@ class ExpectCfg(_Cfg):
 
     verdict: Annotated[VERDICTS, Meta(description=(
         "verdict this run is expected to reach (exit 1 if not); any: any verdict of a flight "
-        "that stayed in the air (a crash is never as expected)"))] = "any"
+        "that stayed in the air and under control (a crash, lost control, a fly-away or "
+        "non-finite state is never as expected)"))] = "any"
+    flyaway_m: Annotated[float, Meta(gt=0, le=10000, description=(
+        "fly-away bound, m: a vehicle farther than this from where its reference would have "
+        "put it (the start point plus the integrated velocity reference) is lost, never as "
+        "expected. Controlled flights of these profiles stay within a few m (tracking lag); "
+        "a fly-away at 5 m/s passes 50 m in 10 s"))] = 50.0
 
 
 class Profile(_Cfg):
@@ -366,6 +372,8 @@ def _usable_cpus() -> set[int]:
 
 
 def _check_cross_fields(p: Profile) -> None:
+    from rig.linkcheck import check_link_fields  # noqa: PLC0415 - one module for the link's rules
+
     """Rules between keys (the per-key bounds are in the schema)."""
     sim = p.nodes.sim
     if not (1e9 / sim.physics_hz).is_integer():
@@ -403,6 +411,7 @@ def _check_cross_fields(p: Profile) -> None:
     if mpc.solver == "daqp" and mpc.formulation != "condensed":
         raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
                            "set solver: osqp for formulation: sparse")
+    check_link_fields(p)
     emu = p.nodes.companion.emulation
     if emu.isolate and not emu.cpu_affinity:
         raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")
