@@ -23,9 +23,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.cores import fc as fc_core  # noqa: E402
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
+from rig.cores import fc as fc_core
+from rig.fly import fly
+from rig.profile import load_profile
 
 
 def record_inputs(profile_path: Path) -> tuple[list[fc_core.FcInputs], list[list[float]]]:

@@ -39,11 +39,11 @@ from dataclasses import dataclass
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-from scipy.linalg import expm  # noqa: E402
+import numpy as np
+from scipy.linalg import expm
 
-from rig.control.mpc import MpcController  # noqa: E402
-from rig.control.mpc_config import MpcConfig  # noqa: E402
+from rig.control.mpc import MpcController
+from rig.control.mpc_config import MpcConfig
 
 G = 9.81
 TS = 0.03
@@ -169,12 +169,12 @@ def run(q: int, formulation: str, ticks: int, solver: str = "daqp") -> Row:
 
 def recorded(run_dir: str) -> None:
     """Solve a recorded flight's QPs with both solvers; print p50/p99 and their ratio."""
-    from pathlib import Path  # noqa: PLC0415 - only for this optional mode
+    from pathlib import Path
 
-    from rig.analysis.extract import recorded_profile  # noqa: PLC0415
-    from rig.control.mpc_companion import mpc_config  # noqa: PLC0415
-    from rig.record import load_recording  # noqa: PLC0415
-    from rig.sysid.model import LinearModel  # noqa: PLC0415
+    from rig.analysis.extract import recorded_profile
+    from rig.control.mpc_companion import mpc_config
+    from rig.record import load_recording
+    from rig.sysid.model import LinearModel
 
     d = Path(run_dir)
     mcap = d / "run.mcap" if d.is_dir() else d

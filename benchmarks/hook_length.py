@@ -22,9 +22,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.sysid.workflow import estimate_length_from_recording  # noqa: E402
+from rig.fly import fly
+from rig.profile import load_profile
+from rig.sysid.workflow import estimate_length_from_recording
 
 
 def main() -> None:

@@ -17,8 +17,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
+from rig.fly import fly
+from rig.profile import load_profile
 
 POINTS = [(base, ts) for base in ("step_mpc", "companion_slow") for ts in (0.02, 0.03, 0.04)]
 

@@ -34,13 +34,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-import rig.cores.fc as fc_core  # noqa: E402
-from rig.analysis.extract import trace_from_recording  # noqa: E402
-from rig.analysis.verdict import Verdict, verdict  # noqa: E402
-from rig.fly import fly as fly_profile  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.record import load_recording  # noqa: E402
-from rig.sysid.workflow import identify  # noqa: E402
+import rig.cores.fc as fc_core
+from rig.analysis.extract import trace_from_recording
+from rig.analysis.verdict import Verdict, verdict
+from rig.fly import fly as fly_profile
+from rig.profile import load_profile
+from rig.record import load_recording
+from rig.sysid.workflow import identify
 
 _FC_PARAMS = fc_core.fc_params
 
@@ -109,10 +109,10 @@ def main() -> int:
 
 
 def plot(rows: list, out: Path) -> None:
-    import matplotlib  # noqa: PLC0415 - heavy, only for the figure
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
     for ctl, color, fmt in (("PID", "tab:red", "s-"), ("MPC", "tab:blue", "o-")):

@@ -30,12 +30,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.analysis.extract import trace_from_recording  # noqa: E402
-from rig.analysis.verdict import Verdict, verdict  # noqa: E402
-from rig.fly import fly as fly_profile  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.record import load_recording  # noqa: E402
-from rig.sysid.workflow import identify  # noqa: E402
+from rig.analysis.extract import trace_from_recording
+from rig.analysis.verdict import Verdict, verdict
+from rig.fly import fly as fly_profile
+from rig.profile import load_profile
+from rig.record import load_recording
+from rig.sysid.workflow import identify
 
 BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # issue 4's bars, each flight against the PID
 

@@ -32,12 +32,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.analysis.extract import trace_from_recording  # noqa: E402
-from rig.analysis.metrics import find_extrema  # noqa: E402
-from rig.analysis.verdict import verdict  # noqa: E402
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.record import load_recording  # noqa: E402
+from rig.analysis.extract import trace_from_recording
+from rig.analysis.metrics import find_extrema
+from rig.analysis.verdict import verdict
+from rig.fly import fly
+from rig.profile import load_profile
+from rig.record import load_recording
 
 PAYLOADS = {
     "cable: air drag 0.012 N s/m (default)": [],

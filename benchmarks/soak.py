@@ -28,10 +28,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from mcap.reader import make_reader  # noqa: E402
+from mcap.reader import make_reader
 
-from rig.profile import load_profile  # noqa: E402
-from rig.record import load_recording  # noqa: E402
+from rig.profile import load_profile
+from rig.record import load_recording
 
 NODES = ("sim", "fc", "companion", "monitor", "recorder")
 

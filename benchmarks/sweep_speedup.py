@@ -24,7 +24,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.analysis.sweep import load_sweep, point_profile, points, prepare_point  # noqa: E402
+from rig.analysis.sweep import load_sweep, point_profile, points, prepare_point
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

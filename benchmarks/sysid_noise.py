@@ -28,14 +28,14 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.sysid.data import load_id_data  # noqa: E402
-from rig.sysid.dmdc import fit_dmdc  # noqa: E402
-from rig.sysid.havokc import fit_havokc  # noqa: E402
-from rig.sysid.length import free_floating_omega  # noqa: E402
-from rig.sysid.metrics import evaluate  # noqa: E402
-from rig.sysid.workflow import swing_frequency_hz  # noqa: E402
+from rig.fly import fly
+from rig.profile import load_profile
+from rig.sysid.data import load_id_data
+from rig.sysid.dmdc import fit_dmdc
+from rig.sysid.havokc import fit_havokc
+from rig.sysid.length import free_floating_omega
+from rig.sysid.metrics import evaluate
+from rig.sysid.workflow import swing_frequency_hz
 
 NOISE_CASES = {
     "default": [],

@@ -16,17 +16,16 @@ publish on the same key. Its liveliness token stays `alive/monitor` (what `rig u
 
 from __future__ import annotations
 
-import json
 import os
-from collections import deque
 import socket
 import time
+from collections import deque
 
 import msgspec
 import psutil
 
-from rig.clock import Ticker
 from rig.badinput import BadInputReporter, bad_input_report
+from rig.clock import Ticker
 from rig.messages import Heartbeat, HostStats, ProcessStats, decoder_for
 from rig.node import NodeContext, run_node
 from rig.sysinfo import process_cpu_ns

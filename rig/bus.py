@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 import time
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 import zenoh
@@ -43,9 +43,20 @@ from rig.access import CREDENTIALS_ENV, load_client_config
 from rig.errors import RigError
 from rig.inbox import RawInbox, RawSample, Subscription
 from rig.messages import Message, encode
-from rig.netconfig import (BLOCK_CLOSE_US, COMPANION_PUBLISHES, LEASE_MS, LOOPBACK, check_endpoints,
-                           companion_acl, free_port, is_loopback_endpoint, key, leaves, tls_config,
-                           write_zenoh_config)
+from rig.netconfig import (
+    BLOCK_CLOSE_US,
+    COMPANION_PUBLISHES,
+    LEASE_MS,
+    LOOPBACK,
+    check_endpoints,
+    companion_acl,
+    free_port,
+    is_loopback_endpoint,
+    key,
+    leaves,
+    tls_config,
+    write_zenoh_config,
+)
 from rig.seqgate import MAX_FIRST_SEQ, MAX_SEQ_JUMP, SeqGate
 
 M = TypeVar("M", bound=Message)

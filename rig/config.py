@@ -37,7 +37,7 @@ T = TypeVar("T")
 class _NoDuplicates:
     """Mixin for a SafeLoader: a key given twice in one mapping is an error, not "last wins"."""
 
-    def construct_mapping(self, node: Any, deep: bool = False) -> Any:  # noqa: D102
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         if isinstance(node, yaml.MappingNode):
             seen: set[Any] = set()
             for key_node, _ in node.value:
@@ -59,7 +59,7 @@ class _StrictLoader(_NoDuplicates, yaml.SafeLoader):
 
     _depth = 0
 
-    def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: D102
+    def compose_node(self, parent: Any, index: Any) -> Any:
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
@@ -76,7 +76,7 @@ class _StrictCLoader(_NoDuplicates, yaml.CSafeLoader if yaml.__with_libyaml__ el
     recursive composer cannot overflow the C stack (C_MAX_CHARS); depth is checked on the
     composed node graph before anything is constructed."""
 
-    def construct_document(self, node: Any) -> Any:  # noqa: D102
+    def construct_document(self, node: Any) -> Any:
         deep = _deeper_than(node, MAX_DEPTH)
         if deep is not None:
             raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels",
@@ -151,7 +151,7 @@ def parse_yaml(text: str, source: str) -> Any:
     """YAML text to plain data, strictly (duplicate keys, depth); errors name line and column."""
     try:
         loader = _StrictCLoader if len(text) <= C_MAX_CHARS else _StrictLoader
-        return yaml.load(text, Loader=loader)  # noqa: S506 - SafeLoader subclasses
+        return yaml.load(text, Loader=loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -15,15 +15,15 @@ import json
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
 
 from rig import __version__
-from rig.errors import RigError
 from rig.cores.fc import fc_params
+from rig.errors import RigError
 from rig.launch import LaunchOptions, LaunchResult, launch
 from rig.lockstep import run_lockstep
 from rig.models import ensure_model, stage_model
@@ -65,7 +65,7 @@ class RunResult:
 def new_run_dir(out: Path, profile: Profile) -> tuple[Path, str]:
     """`out/<UTC time>_<profile>_<id>/` (not created yet: `fly` does) and the run id."""
     run_id = secrets.token_hex(3)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     return out / f"{stamp}_{profile.name}_{run_id}", run_id
 
 

@@ -17,7 +17,7 @@ Two flavours of the same maths:
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

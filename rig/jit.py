@@ -20,8 +20,9 @@ processes (``rig up``, the test suite) calls :func:`warm` once first.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 CACHE_DIR = Path(os.environ.get("NUMBA_CACHE_DIR") or Path.home() / ".cache" / "hitl-rig" / "numba")
 os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))

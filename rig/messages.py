@@ -24,7 +24,7 @@ constraints of the struct, and JSON cannot carry a non-finite number (msgspec re
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import Annotated, Any
 
 import msgspec
@@ -316,7 +316,7 @@ def encode(msg: Message) -> bytes:
     return _ENCODER.encode(msg)
 
 
-@lru_cache(maxsize=None)
+@cache
 def decoder_for(msg_type: type[Any]) -> msgspec.json.Decoder[Any]:
     return msgspec.json.Decoder(msg_type)
 

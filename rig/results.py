@@ -17,7 +17,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from rig.cli import SECTIONS as CLI_SECTIONS
@@ -95,7 +95,7 @@ SECTIONS = (
 
 
 def _stamp() -> str:
-    now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     return f"commit `{git_commit()}`, {now}, host: {cpu_model()}"
 
 

@@ -27,7 +27,7 @@ from typing import Any
 import psutil
 import pytest
 
-import rig  # noqa: F401,E402 - first, so numpy starts with one BLAS thread (rig/__init__.py)
+import rig  # noqa: F401 - first, so numpy starts with one BLAS thread (rig/__init__.py)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -63,7 +63,7 @@ def run_cli_in_process(args: Sequence[str]) -> CliResult:
     exception that escapes main() is returned as a traceback on stderr, exit 1, so a test that
     asserts one line and no traceback still fails on it. The real process is exercised by
     run_cli and by every `rig up` test."""
-    from rig.cli import main  # noqa: PLC0415 - after `import rig` above, like every rig import here
+    from rig.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     handler = signal.getsignal(signal.SIGTERM)  # main() sets its own
@@ -331,7 +331,7 @@ _held: dict[str, list[Any]] = {}
 
 
 def _flock(path: Path, mode: int) -> Any:
-    f = open(path, "a+")  # noqa: SIM115 - released in pytest_runtest_teardown
+    f = open(path, "a+")
     fcntl.flock(f, mode)
     return f
 

@@ -10,8 +10,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rig.analysis.metrics import growth_rate, step_metrics, swing_metrics
-from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.plots import plot_overlay, plot_run
+from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.trace import Trace
 from rig.analysis.verdict import verdict
 from rig.errors import RigError

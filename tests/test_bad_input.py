@@ -20,13 +20,12 @@ from pathlib import Path
 import msgspec
 import pytest
 import yaml
+from conftest import REPO_ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rig.errors import ProfileError
 from rig.profile import Profile, load_profile, to_dict
-
-from conftest import REPO_ROOT
 
 OK = REPO_ROOT / "profiles" / "step_pid.yaml"
 
@@ -263,7 +262,7 @@ RAW = ["", "[]", "false", "0", "~", "- a\n- b", "a: [1, 2", "\tname: x", "name: 
 MANGLES = ("", "", "", "", "unknown", "empty", "moved")
 
 
-def _mangle(p: str, how: str) -> str:  # noqa: D103
+def _mangle(p: str, how: str) -> str:
     if how == "unknown":
         return p + ".x"
     if how == "empty":

@@ -325,12 +325,12 @@ def test_pipeline_floors_replay_the_runs_bus_traffic_and_fc_inputs(tmp_path: Pat
     through a real router. Every role ends cleanly, each pipeline node's bus traffic costs some
     CPU, and the traffic is the run's (~1300 messages a second in all, 250 Hz states among
     them). How much CPU is not asserted: a benchmark's figure, not a test's."""
+    from conftest import REPO_ROOT
+
     from rig.bench_floor import PIPELINE, _messages, fc_step_hot, pipeline_floor
-    from rig.record import load_recording
     from rig.fly import fly
     from rig.profile import load_profile
-
-    from conftest import REPO_ROOT
+    from rig.record import load_recording
 
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", ["duration_s=3"])
     run_dir = fly(prof, tmp_path / "run", "lockstep", analyze=False).run_dir

@@ -26,8 +26,7 @@ from rig.bus import Bus, free_port, open_router
 from rig.cores.fc import FcCore, FcInputs
 from rig.cores.sim import SimCore
 from rig.fly import fly
-from rig.messages import (AccSetpoint, ActuatorMotors, PayloadState, SimState, TrajectorySetpoint,
-                          VehicleOdometry)
+from rig.messages import AccSetpoint, ActuatorMotors, PayloadState, SimState, TrajectorySetpoint, VehicleOdometry
 from rig.profile import load_profile
 from rig.record import load_recording, payload_hash
 

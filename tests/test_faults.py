@@ -20,10 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_rig_up import NODES, Run, _assert_no_survivors, _mcap_readable, _wait_running, start
 
 from rig.record import load_recording
-
-from test_rig_up import NODES, Run, _assert_no_survivors, _mcap_readable, _wait_running, start
 
 pytestmark = pytest.mark.integration
 
@@ -287,10 +286,10 @@ def _no_leftovers(d: Path, before: set[Path]) -> None:
 @pytest.fixture(scope="module")
 def good_mcap(tmp_path_factory: pytest.TempPathFactory) -> bytes:
     """A real recording to damage: a 2 s lockstep step_pid flight."""
+    from conftest import REPO_ROOT
+
     from rig.fly import fly
     from rig.profile import load_profile
-
-    from conftest import REPO_ROOT
 
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", ["duration_s=2"])
     return fly(prof, tmp_path_factory.mktemp("good") / "run", "lockstep", analyze=False).mcap.read_bytes()

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from rig.control.px4 import (
-    G,
     AttitudeP,
     Estimate,
     FcParams,
     FlightController,
+    G,
     Mode,
     RatePid,
     Setpoint,

@@ -15,13 +15,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.signal
+from test_fc_cascade import hb_params, hover_est
 
-from rig.control.px4 import (FAILSAFE_SETPOINT, MIX_PITCH, MIX_ROLL, MIX_YAW, G, Estimate, FcParams,
-                             FlightController, LowPassFilter2p, Mode, Setpoint, mix_quad_x_detail, validity)
+from rig.control.px4 import (
+    FAILSAFE_SETPOINT,
+    MIX_PITCH,
+    MIX_ROLL,
+    MIX_YAW,
+    Estimate,
+    FcParams,
+    FlightController,
+    G,
+    LowPassFilter2p,
+    Mode,
+    Setpoint,
+    mix_quad_x_detail,
+    validity,
+)
 from rig.cores.fc import fc_params
 from rig.cores.sim import build_plant
 from rig.profile import load_profile
-from test_fc_cascade import hb_params, hover_est
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles"
 

@@ -24,7 +24,7 @@ import struct
 import sys
 import threading
 import time
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import jsonschema
@@ -74,7 +74,7 @@ def summary_groups_ok(path: Path) -> list[str]:
     return problems
 
 
-@lru_cache(maxsize=None)
+@cache
 def _validator(schema_text: str) -> jsonschema.protocols.Validator:
     """A validator per schema, checked once (jsonschema.validate re-checks it every call)."""
     schema = json.loads(schema_text)
@@ -106,7 +106,7 @@ async def _collect(url: str, want: set[str], timeout_s: float) -> tuple[dict, di
         while time.monotonic() < deadline and not want <= set(got):
             try:
                 m = await asyncio.wait_for(ws.recv(), timeout=0.5)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             except websockets.exceptions.ConnectionClosed:
                 break  # the run ended: the caller's assertion names what did not arrive
@@ -322,7 +322,7 @@ def test_rig_render_draws_the_recorded_scene(cli, lockstep_run: Path, tmp_path: 
     """`rig render` (the tool that made docs/scene.png) through the CLI: a PNG of the recorded
     scene, not blank (the vehicle, cable and payload drawn in colour), and a bad `--span` is
     one line, exit 2."""
-    import matplotlib.image as mpimg  # noqa: PLC0415 - only this test needs matplotlib
+    import matplotlib.image as mpimg
 
     out = tmp_path / "scene.png"
     r = cli(["render", lockstep_run, "--out", out], timeout=120)

@@ -24,8 +24,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT, ProcReaper
 
 from rig.control.px4 import Estimate, FlightController, Mode
+from rig.fly import fly
 from rig.mavlink import px4
 from rig.mavlink.companion_link import CompanionLink, type_mask_for
 from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample, decode_setpoint
@@ -33,11 +35,8 @@ from rig.mavlink.px4 import mavlink, mavutil
 from rig.mavlink.summary import link_summary
 from rig.mavlink.uart import UartRelay
 from rig.messages import TrajectorySetpoint
-from rig.fly import fly
 from rig.profile import load_profile
 from rig.record import load_recording
-
-from conftest import REPO_ROOT, ProcReaper
 
 NAN = math.nan
 PID = "profiles/step_pid.yaml"
@@ -242,7 +241,7 @@ def _free_udp() -> int:
 
 def _rig_up(reaper: ProcReaper, out: Path, args: list[str], timeout: float | None = None):
     cmd = [sys.executable, "-m", "rig.cli", "up", PID, "--out", str(out), "--quiet", "--no-plots", *args]
-    log = open(out.parent / f"{out.name}.log", "wb")  # noqa: SIM115 - closed with the process
+    log = open(out.parent / f"{out.name}.log", "wb")
     tree = reaper.popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT)
     if timeout is None:
         return tree, log

@@ -22,12 +22,11 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT, wait_until
 
 from rig.access import RunSecrets
 from rig.bus import free_port
 from rig.record import load_recording
-
-from conftest import REPO_ROOT, wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.realtime]
 

@@ -20,8 +20,8 @@ from scipy.linalg import eigh
 from rig.analysis.metrics import growth_rate
 from rig.errors import PhysicsError
 from rig.geometry import quat_from_rotvec, quat_mul
+from rig.physics import GRAVITY_MPS2 as G
 from rig.physics import (
-    GRAVITY_MPS2 as G,
     VEHICLES,
     Payload,
     Plant,

@@ -18,11 +18,10 @@ import jsonschema
 import psutil
 import pytest
 import yaml
+from conftest import REPO_ROOT, run_cli_in_process
 
 from rig.errors import ProfileError
 from rig.profile import Profile, apply_overrides, load_profile, profile_from_dict, profile_schema, to_dict
-
-from conftest import REPO_ROOT, run_cli_in_process
 
 ALL_YAML = sorted((REPO_ROOT / "profiles").glob("*.yaml"))
 # Sweep files (a base profile and a grid) live beside the profiles; they are checked below.

@@ -14,15 +14,14 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from rig.errors import RecordingError
 from rig.mcap_lean import LeanWriter
-from rig.messages import ActuatorMotors, Heartbeat, ProcessStats, SimState, decoder_for, encode
+from rig.messages import ActuatorMotors, ProcessStats, SimState, decoder_for, encode
 from rig.record import PART_SUFFIX, McapRecorder, load_recording, recover
-
-from conftest import REPO_ROOT, wait_until
 
 META = {"profile": {"yaml": "name: t\nseed: 3\n", "name": "t"},
         "rig": {"version": "0.1.0", "git_commit": "abc"},

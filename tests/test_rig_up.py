@@ -12,7 +12,6 @@ import json
 import os
 import re
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -20,11 +19,10 @@ from pathlib import Path
 
 import psutil
 import pytest
+from conftest import REPO_ROOT, ProcessTree, ProcReaper, wait_until
 from mcap.reader import make_reader
 
 from rig.record import load_recording
-
-from conftest import REPO_ROOT, ProcessTree, ProcReaper, wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.realtime]
 

@@ -32,14 +32,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import wait_until
+from test_rig_up import Run, _assert_no_survivors, _mcap_readable, _wait_running, start
 
 from rig.analysis.verdict import verdict_matches
 from rig.physics.esc import Esc
 from rig.record import load_recording
 from rig.watchdog import RECORDER_LIMIT_S, STALL_LIMIT_S, Watchdog
-
-from conftest import wait_until
-from test_rig_up import Run, _assert_no_survivors, _mcap_readable, _wait_running, start
 
 SHORT_S, LONG_S = 0.5, 2.0
 DETECT_SLACK_S = 0.5  # heartbeat period 0.2 s + the launcher's 50 ms loop + scheduling

@@ -187,8 +187,8 @@ def test_a_point_that_cannot_fly_fails_alone_and_is_named(cli, tmp_path: Path) -
 
 
 def test_study_map_figure(tmp_path: Path) -> None:
-    from rig.analysis.study_figures import make_figures  # noqa: PLC0415
-    from rig.analysis.sweep import load_sweep, points  # noqa: PLC0415
+    from rig.analysis.study_figures import make_figures
+    from rig.analysis.sweep import load_sweep, points
 
     cfg = load_sweep(REPO_ROOT / "profiles/study_stability_map.yaml",
                      ["nodes.companion.mpc.q=[20,50]", "nodes.companion.ts_s=[0.02,0.03,0.04]",

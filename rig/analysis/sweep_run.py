@@ -19,9 +19,22 @@ from pathlib import Path
 from typing import Any
 
 from rig.analysis.study_figures import make_figures
-from rig.analysis.sweep import (REPO_ROOT, SweepCfg, SweepResult, done_row, failed_row, fly_point, label,
-                                load_sweep, point_dir, point_profile, points, prepare_point, write_csv,
-                                write_sweep_report)
+from rig.analysis.sweep import (
+    REPO_ROOT,
+    SweepCfg,
+    SweepResult,
+    done_row,
+    failed_row,
+    fly_point,
+    label,
+    load_sweep,
+    point_dir,
+    point_profile,
+    points,
+    prepare_point,
+    write_csv,
+    write_sweep_report,
+)
 from rig.analysis.sweep_exec import LOCAL, Task, make_executor, unpack
 from rig.analysis.sweep_progress import SweepProgress
 

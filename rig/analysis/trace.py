@@ -26,6 +26,7 @@ import numpy as np
 
 from rig.errors import RigError
 
+
 def _empty_f() -> np.ndarray:
     return np.zeros(0, dtype=float)
 

@@ -15,8 +15,8 @@ import numpy as np
 import yaml
 
 from rig.analysis.extract import recorded_profile
-from rig.control.compute import fit_work_model
 from rig.checks import check_finite
+from rig.control.compute import fit_work_model
 from rig.errors import RigError
 from rig.record import load_recording, payload_hash, recover
 from rig.summary import analyze_path
@@ -26,7 +26,6 @@ from rig.sysid.workflow import (
     pareto,
     parse_range,
 )
-
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:

@@ -17,7 +17,6 @@ from rig.physics import VEHICLES, Payload
 from rig.profile import Profile, load_profile, profile_schema, to_dict
 
 
-
 def cmd_profile(args: argparse.Namespace) -> int:
     if args.profile_cmd == "schema":
         print(json.dumps(profile_schema(), indent=2))

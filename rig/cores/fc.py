@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint
+from rig.errors import ProfileError
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -35,7 +36,6 @@ from rig.messages import (
     VehicleOdometry,
 )
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
-from rig.errors import ProfileError
 from rig.profile import Profile, to_dict
 
 NAN = math.nan

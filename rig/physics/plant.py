@@ -43,7 +43,7 @@ from dataclasses import dataclass
 # The rig never renders through MuJoCo's OpenGL: without this, `import mujoco` loads GLFW
 # (~0.1 s of every start-up). A MUJOCO_GL the user set is kept.
 os.environ.setdefault("MUJOCO_GL", "disable")
-import mujoco  # noqa: E402 - after MUJOCO_GL
+import mujoco
 import numpy as np
 
 from rig.errors import PhysicsError

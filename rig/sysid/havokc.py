@@ -23,7 +23,8 @@ At full rank (p = n + nu) and without stabilisation this equals DMDc.
 
 from __future__ import annotations
 
-from typing import Literal, Sequence
+from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray

@@ -27,9 +27,10 @@ import json
 import math
 import os
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,7 +52,7 @@ _META_KEYS = (
 
 
 def _utc_now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def _one_line(text: object) -> str:
@@ -268,7 +269,7 @@ class LinearModel:
         return target
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> "LinearModel":
+    def load(cls, path: str | os.PathLike[str]) -> LinearModel:
         """Read a model file; any problem raises ModelFileError with a one-line message."""
         where = f"model {os.fspath(path)}"
         if not Path(path).is_file():

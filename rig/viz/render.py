@@ -19,13 +19,13 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from rig.errors import RecordingError  # noqa: E402
-from rig.record import iter_raw  # noqa: E402
-from rig.viz.scene import SCENE_TOPIC, TF_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC  # noqa: E402
+from rig.errors import RecordingError
+from rig.record import iter_raw
+from rig.viz.scene import SCENE_TOPIC, TF_TOPIC, TRAIL_TOPIC, VEHICLE_TOPIC
 
 _SCENES = (VEHICLE_TOPIC, TRAIL_TOPIC, SCENE_TOPIC)
 

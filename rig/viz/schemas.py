@@ -14,7 +14,7 @@ schemas follow the installed SDK.
 from __future__ import annotations
 
 import copy
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import foxglove.messages as fm
@@ -84,7 +84,7 @@ def _message(type_name: str, msgs: dict[str, Any], enums: dict[str, Any]) -> dic
             "required": list(props)}
 
 
-@lru_cache(maxsize=None)
+@cache
 def _cached(name: str) -> dict[str, Any]:
     short = name.removeprefix("foxglove.")
     cls = getattr(fm, short, None)

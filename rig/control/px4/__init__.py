@@ -31,9 +31,16 @@ from rig.control.px4.filters import AngularVelocityFilter, LowPassFilter2p
 from rig.control.px4.flight_controller import Estimate, FcSnapshot, FlightController
 from rig.control.px4.mixer import MIX_PITCH, MIX_ROLL, MIX_YAW, MixResult, mix_quad_x, mix_quad_x_detail
 from rig.control.px4.offboard import FAILSAFE_SETPOINT, FcEvent, Mode, Offboard, Setpoint, validity
-from rig.control.px4.params import ALPHA_REF_RP, ALPHA_REF_YAW, FC_BEHAVIOUR, G, NAN, FcParams
-from rig.control.px4.position_control import (PositionControl, ThrustAttitude, VelocityPid, VelSaturation,
-                                              accel_to_attitude, clamp_velocity_sp, position_p)
+from rig.control.px4.params import ALPHA_REF_RP, ALPHA_REF_YAW, FC_BEHAVIOUR, NAN, FcParams, G
+from rig.control.px4.position_control import (
+                                              PositionControl,
+                                              ThrustAttitude,
+                                              VelocityPid,
+                                              VelSaturation,
+                                              accel_to_attitude,
+                                              clamp_velocity_sp,
+                                              position_p,
+)
 from rig.control.px4.rate_control import RatePid
 from rig.geometry import yaw_from_quat
 

@@ -12,8 +12,8 @@ position_control, attitude_control, rate_control, mixer).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -9,8 +9,8 @@ Motor order and signs follow docs/conventions.md: 1 FR (CCW), 2 RL (CCW), 3 FL (
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -64,13 +64,13 @@ class Setpoint:
 
     @classmethod
     def accel(cls, north: float, east: float = NAN, down: float = NAN, yaw: float = NAN,
-              z: float = NAN) -> "Setpoint":
+              z: float = NAN) -> Setpoint:
         """Acceleration setpoint, optionally with an altitude (position z, NED)."""
         return cls(acceleration=(north, east, down), yaw=yaw, position=(NAN, NAN, z))
 
     @classmethod
     def vel(cls, north: float, east: float = NAN, down: float = NAN, yaw: float = NAN,
-            z: float = NAN) -> "Setpoint":
+            z: float = NAN) -> Setpoint:
         """Velocity setpoint, optionally with an altitude (position z, NED)."""
         return cls(velocity=(north, east, down), yaw=yaw, position=(NAN, NAN, z))
 

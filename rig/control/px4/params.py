@@ -35,8 +35,8 @@ Honeybee: torque_scale = (0.123, 0.176, 0.445).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -114,7 +114,7 @@ class FcParams:
         thrust_max_n: float,
         k_yaw_m: float = 0.016,
         **overrides: object,
-    ) -> "FcParams":
+    ) -> FcParams:
         """PX4 defaults with ``hover_thrust`` and ``torque_scale`` fitted to a quad-X vehicle.
 
         ``inertia``: the diagonal (3,) or a 3x3 matrix (kg m^2, FRD). ``torque_scale`` per

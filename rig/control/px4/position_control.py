@@ -12,13 +12,13 @@ an axis with neither is held in position at the point latched when it became unc
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 from rig.control.px4.filters import lp_alpha
-from rig.control.px4.params import G, NAN, FcParams
+from rig.control.px4.params import NAN, FcParams, G
 from rig.geometry import q_from_dcm
 
 
