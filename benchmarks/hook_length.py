@@ -33,7 +33,8 @@ def main() -> None:
     ap.add_argument("--length", type=float, default=0.5, help="cable length, m")
     args = ap.parse_args()
     print(f"length_probe.yaml, cable {args.length} m, 45 s lockstep flights; estimates against the true length\n")
-    print("| hook below the CoM | swing peak | fixed pivot g/w^2 | free-floating formula (thesis) | corrected for the hook |")
+    print("| hook below the CoM | swing peak | fixed pivot g/w^2 | free-floating formula (thesis) "
+          "| corrected for the hook |")
     print("|---|---|---|---|---|")
 
     def rel(x: float | None) -> str:

@@ -47,7 +47,8 @@ TUNINGS = {
 
 
 def fly(name: str, sets: list[str], out: Path) -> Verdict:
-    rec = fly_profile(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out, "lockstep", analyze=False, compute_delay=False).mcap
+    rec = fly_profile(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out, "lockstep", analyze=False,
+                      compute_delay=False).mcap
     tr = trace_from_recording(load_recording(rec))
     return verdict(dataclasses.replace(tr, deadline_met=np.ones_like(tr.deadline_met)))
 

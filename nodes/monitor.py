@@ -9,7 +9,8 @@ and counted (`monitor/event` "bad_input").
 
 Multi-host: a second monitor on the same rig names itself `monitor_<tag>` (environment
 `RIG_HOST_TAG`, or automatically `monitor_<netns inode>` when /proc/1/ns/net is readable
-and differs from ours; in a container it is not, so set RIG_HOST_TAG) for its heartbeat (`monitor_<tag>/heartbeat`), its own stats
+and differs from ours; in a container it is not, so set RIG_HOST_TAG) for its heartbeat
+(`monitor_<tag>/heartbeat`), its own stats
 (`monitor/monitor_<tag>`) and its host stats (`monitor_<tag>/host`), so two monitors never
 publish on the same key. Its liveliness token stays `alive/monitor` (what `rig up` waits for).
 """

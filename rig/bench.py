@@ -313,7 +313,8 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
               "budget_p99_ms": 1.0, **floor, **hop}
     _print(result, [
         ("messages sent / received", f"{st.messages} / {len(got)}"),
-        ("interval error at the sender p50 / p99", f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
+        ("interval error at the sender p50 / p99",
+         f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
         ("interval error at a subscriber p50 / p99",
          f"{result['subscriber_interval_error_p50_ms']:.3f} / {result['subscriber_interval_error_p99_ms']:.3f} ms "
          "(budget p99 < 1 ms)"),
@@ -366,9 +367,10 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
               "cpu_s": cpu, "cpu_median_s": mcpu}
     _print(result, [
         (f"{profile}, {sim_s:g} s of sim time, median of {repeats}", ""),
-        ("plant alone (MuJoCo model, hover command)", f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time "
-         f"(CPU {mcpu['plant']:.3f} s)"),
-        ("lockstep flight (cores + compute model + MCAP)", f"{med['flight']:.3f} s = {result['flight_x_realtime']:.0f}x real time "
+        ("plant alone (MuJoCo model, hover command)",
+         f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time (CPU {mcpu['plant']:.3f} s)"),
+        ("lockstep flight (cores + compute model + MCAP)",
+         f"{med['flight']:.3f} s = {result['flight_x_realtime']:.0f}x real time "
          f"({result['flight_over_plant']:.1f}x the plant alone; CPU {mcpu['flight']:.3f} s with its set-up)"),
         ("rig up --lockstep end to end (start, fly, summary)", f"{med['up']:.2f} s (CPU {mcpu['up']:.2f} s)"),
     ])

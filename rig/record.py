@@ -64,7 +64,7 @@ class McapRecorder:
         """`keep`: also hold every written payload of the rig's own types for `recording()`."""
         self.path = Path(path)
         self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
-        self._file: BinaryIO = open(self.part_path, "wb")
+        self._file: BinaryIO = open(self.part_path, "wb")  # noqa: SIM115 - the recording stays open until finish()
         self._writer = LeanWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"hitl-rig/{__version__}")
         for name, values in (metadata or {}).items():
@@ -197,8 +197,6 @@ class Recording:
     @property
     def profile(self) -> dict[str, Any]:
         text = self.metadata.get("profile", {}).get("yaml", "")
-        import yaml
-
         return yaml.safe_load(text) if text else {}
 
 

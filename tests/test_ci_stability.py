@@ -29,7 +29,8 @@ REALTIME = REPO / "profiles" / "ci_realtime.yaml"
 def _sweep(path: Path, out: Path, timeout_s: float, grid: str | None = None
            ) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
     r = subprocess.run([sys.executable, "-m", "rig.cli", "sweep", str(path), "--out", str(out),
-                        *(["--grid", grid] if grid else [])], capture_output=True, text=True, cwd=REPO, timeout=timeout_s)
+                        *(["--grid", grid] if grid else [])],
+                       capture_output=True, text=True, cwd=REPO, timeout=timeout_s)
     csv_path = out / path.stem / "results.csv"
     assert csv_path.is_file(), f"no results.csv\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
     return r, list(csv.DictReader(open(csv_path)))

@@ -128,7 +128,8 @@ def test_fc_process_driver_matches_the_lockstep_scheduler(lockstep_run, tmp_path
     for topic in FC_OUT:
         want = [_content(m) for m in rec.get(topic)]
         assert len(got[topic]) == len(want), topic
-        diff = [(i, {k: (g[k], w[k]) for k in w if g.get(k) != w[k]}) for i, (g, w) in enumerate(zip(got[topic], want)) if g != w]
+        diff = [(i, {k: (g[k], w[k]) for k in w if g.get(k) != w[k]})
+                for i, (g, w) in enumerate(zip(got[topic], want)) if g != w]
         assert not diff, (topic, diff[:3])
 
 

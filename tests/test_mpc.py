@@ -301,7 +301,7 @@ def test_velocity_only_disturbance_leaves_offset_that_outputs_model_removes(fitt
     errs = {}
     for mode in ("velocity", "outputs"):
         c = MpcController(fitted, MpcConfig(disturbance_model=mode, solve_time_limit_frac=0.0))  # type: ignore[arg-type]
-        Y, _ = run_closed_loop(lambda k, y, r: c.update(k, y, r).u, n, w=0.3)
+        Y, _ = run_closed_loop(lambda k, y, r, c=c: c.update(k, y, r).u, n, w=0.3)
         errs[mode] = abs(Y[-1, 0] - 1.0)
     assert errs["outputs"] < 0.02 < errs["velocity"]
 

@@ -63,8 +63,8 @@ def test_companion_on_second_host_link_cut_and_back(netns, tmp_path: Path, proc_
     port = free_port()
     run_ns = f"mh{os.getpid()}"
     dur = 12.5  # the cut 1.5 s after the step at 2 s, 2.5 s down, then 6.5 s to re-engage
-    common = ["profiles/step_pid.yaml", "--set", f"duration_s={dur}", "--set", "scenario.step_time_s=2.0", "--ns", run_ns, "--quiet",
-              "--no-plots"]
+    common = ["profiles/step_pid.yaml", "--set", f"duration_s={dur}", "--set", "scenario.step_time_s=2.0",
+              "--ns", run_ns, "--quiet", "--no-plots"]
     outa, outb = tmp_path / "a", tmp_path / "b"
     fa, fb = open(tmp_path / "a.txt", "wb"), open(tmp_path / "b.txt", "wb")
     # credentials both hosts share (rig/access.py), made beforehand as a user would
@@ -117,7 +117,8 @@ def test_companion_on_second_host_link_cut_and_back(netns, tmp_path: Path, proc_
     gap_end = max(b - a for a, b in zip(rec.log_times["monitor/companion"][:-1],
                                         rec.log_times["monitor/companion"][1:])) / 1e9
     assert 1.5 < gap_end < 10, f"monitor/companion should pause while the link is down ({gap_end:.1f} s)"
-    assert comp_stats[-1].stamp_ns >= 0 and rec.log_times["monitor/companion"][-1] > rec.log_times["fc/status"][-1] - 2e9
+    assert comp_stats[-1].stamp_ns >= 0
+    assert rec.log_times["monitor/companion"][-1] > rec.log_times["fc/status"][-1] - 2e9
     s = json.loads((d / "summary.json").read_text())
     assert s["fc"]["failsafe_seen"]
     del t_start

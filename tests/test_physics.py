@@ -158,7 +158,8 @@ def test_double_pendulum_fixed_pivot_modes(m1: float, l1: float, m2: float, l2: 
 
 
 # ----------------------------------------------------------------------------- hover, motors
-@pytest.mark.parametrize(("vehicle", "kind"), [("honeybee", "single"), ("honeybee", "none"), ("honeybee", "double"), ("heavy_x", "single")])
+@pytest.mark.parametrize(("vehicle", "kind"), [("honeybee", "single"), ("honeybee", "none"), ("honeybee", "double"),
+                                               ("heavy_x", "single")])
 def test_hover_is_an_equilibrium(vehicle: str, kind: str) -> None:
     # Open loop at hover thrust: reset() is an exact equilibrium, so 2 s drift < 1 cm.
     plant = Plant(VEHICLES[vehicle], Payload(kind))

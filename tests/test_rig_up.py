@@ -193,7 +193,7 @@ def test_normal_end_no_survivors(normal_run: Run) -> None:
 def _raw_by_topic(path: Path) -> dict[str, list[dict]]:
     by: dict[str, list[dict]] = {}
     with open(path, "rb") as f:
-        for sch, ch, m in make_reader(f).iter_messages(log_time_order=True):
+        for _sch, ch, m in make_reader(f).iter_messages(log_time_order=True):
             by.setdefault(ch.topic, []).append(json.loads(m.data))
     return by
 

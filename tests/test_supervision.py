@@ -13,9 +13,9 @@ What must happen (the README's fault matrix names these tests):
 - SIGSTOP of a node for 2 s: a stall. `node_stalled` naming it in the recording (rig/event;
   for the recorder itself only in the journal and summary.json: the bus drops what a stopped
   recorder cannot take, so that it never stalls control) and in the journal within the limit
-  + 0.5 s of the stop, exit 3 naming it (expect: any), nothing left running. fc: the ESCs cut first (esc_cut at ~0.5 s, before the stall
-  event). companion: as for its death, the run lingers past the fc's offboard timeout so
-  the failsafe is recorded.
+  + 0.5 s of the stop, exit 3 naming it (expect: any), nothing left running. fc: the ESCs cut first
+  (esc_cut at ~0.5 s, before the stall event). companion: as for its death, the run lingers
+  past the fc's offboard timeout so the failsafe is recorded.
 - SIGKILL of `rig up` itself: every node gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and
   is gone within seconds; no orphan.
 

@@ -108,7 +108,7 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     # here, not at the top: compare draws plots (matplotlib) and reads sweeps (rig.fly), ~0.45 s
     # of start-up that analyze, identify, recover and hash never need
-    from rig.analysis.compare import compare
+    from rig.analysis.compare import compare  # noqa: PLC0415 - start-up cost, see above
 
     res = compare(args.runs, args.output)
     print(res.table)

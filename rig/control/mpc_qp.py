@@ -177,7 +177,7 @@ class CondensedQp:
         if solver == "daqp":
             self.solver = DaqpSolver(self.H, q0, self.lo, self.hi, settings)
         elif solver == "osqp":
-            import scipy.sparse as sp  # only OSQP takes sparse matrices (see OsqpSolver: ~0.2 s)
+            import scipy.sparse as sp  # noqa: PLC0415 - only OSQP takes sparse matrices (see OsqpSolver: ~0.2 s)
 
             P = sp.csc_matrix(np.triu(self.H))
             self.solver = OsqpSolver(P, q0, sp.identity(self.n_var, format="csc"), self.lo,
@@ -222,7 +222,7 @@ class SparseQp:
     solver_name = "osqp"
 
     def __init__(self, prob: QpProblem, settings: dict) -> None:
-        import scipy.sparse as sp  # the sparse formulation's own (see OsqpSolver: ~0.2 s)
+        import scipy.sparse as sp  # noqa: PLC0415 - the sparse formulation's own (see OsqpSolver: ~0.2 s)
 
         t0 = time.perf_counter()
         A, B, E, Cz = prob.A, prob.B, prob.E, prob.Cz

@@ -75,7 +75,7 @@ def solve_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
         X = X_next
         if done and np.all(np.isfinite(X)):
             return X
-    from scipy.linalg import solve_discrete_are  # the rare fallback; scipy.linalg costs start-up
+    from scipy.linalg import solve_discrete_are  # noqa: PLC0415 - the rare fallback; scipy.linalg costs start-up
 
     return solve_discrete_are(A0, B, Q, R)
 

@@ -164,7 +164,7 @@ class OsqpSolver:
         self.time_limit_s = float(self.settings.get("time_limit", 0.0))
         # imported here, not at the top: osqp and scipy.sparse cost ~0.2 s of start-up that a
         # run on the default solver (DAQP) never needs
-        import osqp
+        import osqp  # noqa: PLC0415 - start-up cost, see above
 
         self.solver = osqp.OSQP()
         t0 = time.perf_counter()

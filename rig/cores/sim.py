@@ -11,8 +11,8 @@
 Motor commands are checked before they reach the plant (`ActuatorGate`): a bad one is
 dropped and counted by reason in `core.gate.rejected`, and the last good command stays
 applied -- for the ESCs' signal-loss timeout, after which they cut the motors (AM32's rule,
-rig/physics/esc.py; `out.events` says so). The core has no bus, no clock and no process: `nodes/sim.py` paces it on the wall
-clock, `rig/lockstep.py` in sim-time order.
+rig/physics/esc.py; `out.events` says so). The core has no bus, no clock and no process: `nodes/sim.py`
+paces it on the wall clock, `rig/lockstep.py` in sim-time order.
 """
 
 from __future__ import annotations

@@ -181,8 +181,10 @@ def build_mjcf(
         payload_xml = _link_xml(1, payload.mass_kg, payload.length_m, payload.damping_nms, inner, "      ", hook_z)
 
     arm_geoms = (
-        f'      <geom name="arm13" type="capsule" fromto="{_vec(a, a, 0, -a, -a, 0)}" size="0.008" rgba="0.3 0.3 0.3 1"/>\n'
-        f'      <geom name="arm24" type="capsule" fromto="{_vec(a, -a, 0, -a, a, 0)}" size="0.008" rgba="0.3 0.3 0.3 1"/>\n'
+        f'      <geom name="arm13" type="capsule" fromto="{_vec(a, a, 0, -a, -a, 0)}"'
+        ' size="0.008" rgba="0.3 0.3 0.3 1"/>\n'
+        f'      <geom name="arm24" type="capsule" fromto="{_vec(a, -a, 0, -a, a, 0)}"'
+        ' size="0.008" rgba="0.3 0.3 0.3 1"/>\n'
     )
 
     return (

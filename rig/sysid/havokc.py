@@ -73,7 +73,7 @@ def _partial_placement(
     A: NDArray[np.float64], ny: int, radius: float, mode: Stabilise
 ) -> NDArray | None:
     """Move |lambda| >= 1 of a delay-form A by changing its top ny rows only; None on failure."""
-    import scipy.linalg  # HAVOK's fit only: scipy.linalg costs ~0.1 s of every run's start-up
+    import scipy.linalg  # noqa: PLC0415 - HAVOK's fit only: scipy.linalg costs ~0.1 s of every run's start-up
 
     lam, vl = scipy.linalg.eig(A, left=True, right=False)
     idx = np.flatnonzero(np.abs(lam) >= 1.0)

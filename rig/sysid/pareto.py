@@ -142,7 +142,7 @@ def knee(front: Sequence[ParetoPoint], size: SizeKey = "n_states") -> ParetoPoin
 
 
 def _save(fig: object, path: str | os.PathLike[str]) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415 - matplotlib only when a plot is asked for
 
     FigureCanvasAgg(fig)  # type: ignore[arg-type]  # attaches itself to fig
     fig.savefig(os.fspath(path), dpi=120)  # type: ignore[attr-defined]
@@ -156,7 +156,7 @@ def plot_pareto(
     size: SizeKey = "n_states",
 ) -> None:
     """Scatter of all models (mean test NMAE, log scale, against size), front and knee, as PNG."""
-    from matplotlib.figure import Figure  # Agg canvas, no pyplot global state
+    from matplotlib.figure import Figure  # noqa: PLC0415 - Agg canvas, no pyplot global state
 
     fig = Figure(figsize=(7, 4.5))
     ax = fig.add_subplot(1, 1, 1)
@@ -189,7 +189,7 @@ def plot_prediction(
     title: str | None = None,
 ) -> None:
     """Measured against open-loop predicted outputs, one panel per output (seed Fig. 7.18)."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # noqa: PLC0415 - matplotlib only when a plot is asked for
 
     tt = np.asarray(t, dtype=np.float64).reshape(-1)
     yt: NDArray[np.float64] = np.asarray(y_true, dtype=np.float64).reshape(tt.size, -1)

@@ -192,8 +192,8 @@ def accel_to_attitude(acc_sp_ned: Sequence[float], yaw_sp: float, params: FcPara
     tilt limited to MPC_TILTMAX_AIR; vertical thrust from "hover thrust makes 1 g":
     thr_z = az hover / g - hover (NED, negative = up), collective = thr_z / cos(tilt),
     at least MPC_THR_MIN; then |thr_z| <= sqrt(MPC_THR_MAX^2 - min(|thr_xy|, MPC_THR_XY_MARG)^2)
-    and the horizontal part cut to what is left (vertical priority with a horizontal margin). So at acc = 0 the thrust is hover, level; for az = -g/2
-    it is 1.5 hover. NaN components count as 0.
+    and the horizontal part cut to what is left (vertical priority with a horizontal margin).
+    So at acc = 0 the thrust is hover, level; for az = -g/2 it is 1.5 hover. NaN components count as 0.
     """
     ax, ay, az = (float(acc_sp_ned[0]), float(acc_sp_ned[1]), float(acc_sp_ned[2]))
     ax = ax if ax == ax else 0.0

@@ -16,7 +16,8 @@ class RatePid:
 
     The rates pass PX4's sensor filters first (``AngularVelocityFilter``: 2nd-order low-pass
     at IMU_GYRO_CUTOFF 40 Hz; D on the angular acceleration, 2nd-order low-pass at
-    IMU_DGYRO_CUTOFF 20 Hz), at the rate loop's sample rate ``rate_loop_hz``. Integrator: I += f Ki e dt with PX4's i_factor
+    IMU_DGYRO_CUTOFF 20 Hz), at the rate loop's sample rate ``rate_loop_hz``. Integrator:
+    I += f Ki e dt with PX4's i_factor
     f = max(0, 1 - (e/400 deg/s)^2), limited to +-MC_*_INT_LIM (0.3), and not pushed further
     into a saturation the mixer reported (``set_saturation``).
     """
