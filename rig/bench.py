@@ -34,11 +34,11 @@ from rig.cores.sim import build_plant
 from rig.fly import fly
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.messages import SimState
+from rig.paths import PROFILES, REPO_ROOT
 from rig.profile import load_profile
 from rig.record import load_recording
 from rig.replay import replay_bus
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 PIPELINE = ("sim", "fc", "monitor", "recorder")
 CPU_BUDGET_PERCENT = 35.0
 """sim + fc + monitor + recorder at default rates, 100 % = one core (issue 14)."""
@@ -131,7 +131,7 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     """A real-time step_pid run with processes, then the bus's floor (a bare hop through a
     router to a subscription, as the fc receives a state) in the same invocation; the
     budgets (issue 14) are over that floor."""
-    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
+    prof = load_profile(PROFILES / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-"))
     res = fly(prof, run_dir, "realtime", ns=f"bench{int(time.time()) % 100000}")
     s = res.summary
@@ -219,7 +219,7 @@ def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
     the rest). The client is its own process, as a Foxglove app would be."""
     sets = [f"duration_s={duration_s}"] + (["foxglove.enabled=true", "foxglove.port=0"]
                                             if viewer != "none" else [])
-    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", sets)
+    prof = load_profile(PROFILES / "step_pid.yaml", sets)
     run_dir = Path(tempfile.mkdtemp(prefix=f"rig-bench-viewer-{viewer}-"))
     client: list[subprocess.Popen[str]] = []
 
@@ -275,7 +275,7 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
                  jitter_n: int = 2000) -> dict[str, Any]:
     """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber.
     The floors after it: `jitter_n` bare 2.5 ms sleeps and a `hop_s` bare bus hop."""
-    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
+    prof = load_profile(PROFILES / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-replay-"))
     fly(prof, run_dir, "lockstep", analyze=False)
     rec = load_recording(run_dir, topics=["sim/state"])
@@ -334,7 +334,7 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
     """Lockstep speed: a 20 s step_mpc flight with recording, beside its limit measured in the
     same run (the plant alone: the same MuJoCo model stepped with no controller, no messages
     and no recording), and `rig up --lockstep` end to end (start-up and summary included)."""
-    prof = load_profile(REPO_ROOT / "profiles" / f"{profile}.yaml")
+    prof = load_profile(PROFILES / f"{profile}.yaml")
     tmp = Path(tempfile.mkdtemp(prefix="rig-bench-lockstep-"))
     fly(prof, tmp / "warm", "lockstep", analyze=False)  # builds the model once, warms caches
     plant_s, flight_s, up_s = [], [], []
@@ -352,7 +352,7 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
         flight_s.append(fly(prof, tmp / f"f{i}", "lockstep", analyze=False).wall_s)
         cpu["flight"].append(time.process_time() - c0)  # with its start-up (model load, MPC set-up)
         t0, c0 = time.perf_counter(), _children_cpu_s()
-        subprocess.run([sys.executable, "-m", "rig.cli", "up", str(REPO_ROOT / "profiles" / f"{profile}.yaml"),
+        subprocess.run([sys.executable, "-m", "rig.cli", "up", str(PROFILES / f"{profile}.yaml"),
                         "--lockstep", "--quiet", "--out", str(tmp / "up")], check=True,
                        capture_output=True, cwd=REPO_ROOT)
         up_s.append(time.perf_counter() - t0)

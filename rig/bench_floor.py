@@ -34,7 +34,7 @@ from mcap.reader import make_reader
 
 from rig.bus import free_port, open_router
 from rig.cores.fc import FcCore, FcInputs
-from rig.models import REPO_ROOT
+from rig.paths import REPO_ROOT
 from rig.profile import load_profile
 from rig.record import load_recording
 from rig.sysinfo import process_cpu_ns

@@ -29,8 +29,8 @@ import sys
 from pathlib import Path
 
 from rig.errors import RigError
+from rig.paths import RECORDINGS
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
 SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
             "sysid", "mpc_tuning", "hook", "payload")
@@ -67,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("profile", type=Path)
     up.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a profile value, e.g. nodes.companion.ts_s=0.03")
-    up.add_argument("--out", type=Path, default=REPO_ROOT / "recordings", help="recordings folder")
+    up.add_argument("--out", type=Path, default=RECORDINGS, help="recordings folder")
     grp = up.add_mutually_exclusive_group()
     grp.add_argument("--only", action="append", default=[], metavar="NODE",
                      help="start only these nodes (multi-host)")
@@ -153,7 +153,7 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--duration", type=float, default=None,
                     help="rig / viewer: seconds of real time per run (default 60 / 30)")
     bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")
-    bn.add_argument("--out", type=Path, default=REPO_ROOT / "recordings" / "bench")
+    bn.add_argument("--out", type=Path, default=RECORDINGS / "bench")
 
     fz = sub.add_parser("fuzz", help="publish bad messages into a running rig (robustness test)",
                         add_help=False)

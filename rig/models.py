@@ -23,11 +23,11 @@ from typing import Any
 from rig.control.mpc_companion import check_model
 from rig.control.px4 import FC_BEHAVIOUR
 from rig.errors import ModelFileError
+from rig.paths import MODELS, PROFILES, RECORDINGS, REPO_ROOT
 from rig.profile import Profile, load_profile, to_dict
 from rig.sysid.workflow import identify
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-TRAINING_PROFILE = REPO_ROOT / "profiles" / "train_pid.yaml"
+TRAINING_PROFILE = PROFILES / "train_pid.yaml"
 PLANT_KEYS = ("vehicle", "payload", "wind", "noise")
 
 
@@ -50,7 +50,7 @@ def model_path(profile: Profile) -> Path:
         p = Path(mpc.model)
         return p if p.is_absolute() else REPO_ROOT / p
     ms = round(profile.nodes.companion.ts_s * 1e3)
-    return REPO_ROOT / "models" / f"{mpc.method}_q{mpc.q}_ts{ms}_{plant_key(profile)}{training_key()}.npz"
+    return MODELS / f"{mpc.method}_q{mpc.q}_ts{ms}_{plant_key(profile)}{training_key()}.npz"
 
 
 def needs_model(profile: Profile) -> bool:
@@ -67,7 +67,7 @@ def _build_lock() -> Iterator[None]:
     """One builder at a time on this machine: flights in parallel (the test suite's workers)
     that all find the training flight or the model missing wait for the first one's, instead
     of flying the same training flight into the same folder at once."""
-    lock = REPO_ROOT / "recordings" / ".model-build.lock"
+    lock = RECORDINGS / ".model-build.lock"
     lock.parent.mkdir(parents=True, exist_ok=True)
     with open(lock, "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)  # released when the file closes
@@ -81,7 +81,7 @@ def training_recording(profile: Profile, fly: Fly, say: Callable[[str], None] = 
 
 
 def _training_recording(profile: Profile, fly: Fly, say: Callable[[str], None]) -> Path:
-    rec_dir = REPO_ROOT / "recordings" / "training" / f"{plant_key(profile)}_{training_key()}"
+    rec_dir = RECORDINGS / "training" / f"{plant_key(profile)}_{training_key()}"
     rec = rec_dir / "run.mcap"
     if not rec.exists():
         say(f"flying the training profile {TRAINING_PROFILE.name} in lockstep "

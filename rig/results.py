@@ -21,9 +21,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from rig.cli import SECTIONS as CLI_SECTIONS
+from rig.paths import REPO_ROOT
 from rig.sysinfo import cpu_model, git_commit
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 RESULTS = REPO_ROOT / "docs" / "results.md"
 RIG = [sys.executable, "-m", "rig.cli"]
 PY = [sys.executable]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import psutil
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from rig.paths import REPO_ROOT
 
 
 def cpu_model() -> str:

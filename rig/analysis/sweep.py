@@ -50,7 +50,6 @@ from rig.profile import NAME_PATTERN, VERDICTS, apply_overrides, load_profile, p
 from rig.summary import analyze_recording
 from rig.sysinfo import cpu_model, git_commit
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 FIGURES = ("cpu_vs_q", "ram_vs_q", "cpu_vs_ts", "solve_vs_q", "step_overlay", "stability_map", "study_map")
 
 

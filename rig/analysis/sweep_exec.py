@@ -38,9 +38,9 @@ from pathlib import Path
 from typing import Any
 
 from rig.errors import RigError
+from rig.paths import REPO_ROOT
 from rig.sysinfo import git_commit
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 LOCAL = "local"
 """The worker name recorded for points flown in this process (`--workers 1`)."""
 

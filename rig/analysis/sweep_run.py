@@ -20,7 +20,6 @@ from typing import Any
 
 from rig.analysis.study_figures import make_figures
 from rig.analysis.sweep import (
-    REPO_ROOT,
     SweepCfg,
     SweepResult,
     done_row,
@@ -37,6 +36,7 @@ from rig.analysis.sweep import (
 )
 from rig.analysis.sweep_exec import LOCAL, Task, make_executor, unpack
 from rig.analysis.sweep_progress import SweepProgress
+from rig.paths import RECORDINGS
 
 
 def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], None] = print,
@@ -44,7 +44,7 @@ def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], 
               live: bool = False, quiet: bool = False) -> SweepResult:
     """Fly every point not done before (`fly_points`), then the figures and the report."""
     cfg = load_sweep(path, grid)
-    out = (out_root or REPO_ROOT / "recordings" / "sweeps") / cfg.name
+    out = (out_root or RECORDINGS / "sweeps") / cfg.name
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     rows, execution = fly_points(cfg, out, workers=workers, scheduler=scheduler, live=live, quiet=quiet, say=say)
