@@ -113,7 +113,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
                                      allow_remote=opts.allow_remote)
         isolate_companion(profile, procs)
         result.pids = {n: p.proc.pid for n, p in procs.items()}
-        raise_priority()  # the router is on every message's path
+        journal_line(run_dir / "logs" / "rig.log", raise_priority() or "priority: the router at nice -10")
         if connect:
             creds = str(folder / "rig.json") if folder is not None else None
             router = Bus(ns, "rig", connect=connect, allow_remote=opts.allow_remote,

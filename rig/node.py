@@ -105,10 +105,14 @@ NICENESS = {"sim": -10, "fc": -10, "companion": -5, "monitor": 5, "recorder": 5,
 
 
 def _set_priority(name: str) -> None:
+    """This node's NICENESS; a refusal is said in its log (the run then measures the node at
+    the priority it had), never passed over."""
+    want = NICENESS.get(name, 0)
     try:
-        os.nice(NICENESS.get(name, 0))
-    except (OSError, PermissionError):
-        pass
+        os.nice(want)
+    except OSError as exc:
+        print(f"priority: {name} stays at nice {os.getpriority(os.PRIO_PROCESS, 0)} "
+              f"(nice {want:+d} refused: {exc})", file=sys.stderr, flush=True)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -19,6 +19,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from rig import schedstat
 from rig.access import CREDENTIALS_ENV, role_of
 from rig.errors import RigError
 from rig.profile import Profile
@@ -87,7 +88,9 @@ def _signal_group(p: NodeProc, sig: int) -> None:
 
 
 def stop_nodes(procs: dict[str, NodeProc], grace_s: float) -> None:
-    """SIGTERM in STOP_ORDER, wait `grace_s` each, SIGKILL what is left; reap everything."""
+    """SIGTERM in STOP_ORDER, wait `grace_s` each, SIGKILL what is left; reap everything.
+    First, each node's and this launcher's run-queue wait go to `logs/sched.json`."""
+    record_sched(procs)
     order = [n for n in STOP_ORDER if n in procs] + [n for n in procs if n not in STOP_ORDER]
     for name in order:
         p = procs[name]
@@ -122,10 +125,25 @@ def isolate_companion(profile: Profile, procs: dict[str, NodeProc]) -> None:
     os.sched_setaffinity(0, rest)
 
 
-def raise_priority() -> None:
+def record_sched(procs: dict[str, NodeProc]) -> None:
+    """The nodes' and the launcher's (the router's) CPU and run-queue wait so far
+    (rig/schedstat.py), in the run's logs folder; nothing if no node was started."""
+    if not procs:
+        return
+    stats = {name: schedstat.read(p.proc.pid) if p.proc.poll() is None else None for name, p in procs.items()}
+    stats["rig up"] = schedstat.read()
+    try:
+        schedstat.write(next(iter(procs.values())).log_path.parent / schedstat.SCHED_FILE, stats)
+    except OSError:
+        pass  # a full disk: the run's own outcome is reported elsewhere; this is diagnostics
+
+
+def raise_priority() -> str | None:
     """The router runs in this process: give it the control path's priority (see
-    rig.node.NICENESS) where we may; restored when launch() returns."""
+    rig.node.NICENESS) where we may; restored when launch() returns. Returns why not, if
+    the system refused (not root and no CAP_SYS_NICE), for the run's journal."""
     try:
         os.setpriority(os.PRIO_PROCESS, 0, -10)
-    except (OSError, PermissionError):
-        pass
+    except OSError as exc:
+        return f"priority: the router stays at nice {os.getpriority(os.PRIO_PROCESS, 0)} (nice -10 refused: {exc})"
+    return None

@@ -9,27 +9,23 @@ are identified by (pid, create_time), so a recycled PID is never hit.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import io
-import json
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import psutil
 import pytest
 
 import rig  # noqa: F401 - first, so numpy starts with one BLAS thread (rig/__init__.py)
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from rig import schedstat
+from rig.paths import REPO_ROOT
 
 
 @pytest.fixture(scope="session")
@@ -173,13 +169,9 @@ class ProcReaper:
         self.trees: list[ProcessTree] = []
 
     def popen(self, cmd: Sequence[str], **kw) -> ProcessTree:
-        """Start `cmd` in its own session (so it can be signalled alone) and track it. From a
-        background test (nice 19, see "two halves" below) the new session's autogroup gets
-        nice 19 too: a new session is a new autogroup, at nice 0 otherwise."""
+        """Start `cmd` in its own session (so it can be signalled alone) and track it."""
         kw.setdefault("start_new_session", True)
         kw.setdefault("stdin", subprocess.DEVNULL)
-        if os.environ.get("PYTEST_XDIST_WORKER") and os.getpriority(os.PRIO_PROCESS, 0) >= BACKGROUND_NICE:
-            kw.setdefault("preexec_fn", _background_autogroup)
         proc = subprocess.Popen(list(map(str, cmd)), **kw)
         tree = ProcessTree(proc)
         self.trees.append(tree)
@@ -189,11 +181,6 @@ class ProcReaper:
         for t in self.trees:
             t.snapshot()
             t.kill_all()
-
-
-def _background_autogroup() -> None:
-    """In the child, after its setsid: its session's autogroup at the background's nice."""
-    _set_autogroup_nice(BACKGROUND_NICE)
 
 
 @pytest.fixture
@@ -215,145 +202,50 @@ def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
     return bool(predicate())
 
 
-# -- two halves on two cores ----------------------------------------------------------------
-# The suite runs on pytest-xdist workers (pyproject: `-n auto --dist loadgroup`). Tests marked
-# `realtime` assert what only the wall clock shows (latency, %CPU, deadline misses, failsafe
-# timing, supervision): they all run in one xdist group, so on one worker and one after
-# another, never two real-time flights at once. Every other test (pure cores, lockstep flights,
-# analysis, bad input) runs on the other workers at the lowest CPU priority, so the real-time
-# flight beside it sees an almost idle machine.
-#
-# Lowest priority means nice 19 for the worker's process AND for its autogroup: with
-# CONFIG_SCHED_AUTOGROUP (on here, /proc/sys/kernel/sched_autogroup_enabled), the scheduler
-# shares the CPU between sessions first and applies a process's nice only inside its own
-# session, so a nice-19 test in one session still took half of the slow companion's CPU
-# (measured: a nice -5 spinner kept 32 % of its CPU beside two nice-19 loops in other
-# sessions). So each worker starts a session of its own (an autogroup), and a test sets that
-# group's nice (/proc/self/autogroup) as well. The rig's nodes run in their own sessions at
-# the group's default nice 0.
-REALTIME_GROUP = "realtime"
-BACKGROUND_NICE = 19
-AUTOGROUP = Path("/proc/self/autogroup")
-
-
-def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """`-n auto`: one worker per core for the background half, plus the real-time one. The
-    real-time flights leave most of a core idle (they wait on the wall clock), which a
-    background worker at nice 19 fills: on this 2-core machine the suite went from 345 s with
-    two workers to the real-time worker's own length with three (the background half's 334 s
-    of tests done on the CPU the flights leave)."""
-    return (os.cpu_count() or 1) + 1
-
-
-# -- the model cache, warmed at the start --------------------------------------------------
-# The MPC's tests read the rig's cached training flights and models (rig/models.py), building
-# what is missing under one file lock. On a fresh clone (CI) that is two training flights and
-# four identifications, ~30 s on this machine, and the first tests to need them waited inside
-# the run: the slow companion's real-time stage took 30 s instead of 17 s, and background tests
-# queued 120 s in all behind the lock. So the controller starts one process that builds them
-# at once, while the first tests (which need none) run; a test that needs one still takes the
-# lock, so it waits only for what is not built yet. A model not in this list is built by the
-# test that needs it, as before.
-WARM_MODELS = (
-    ("step_mpc.yaml", []),  # Ts 30 ms: step_mpc, companion_slow, the real-time CI stage
-    ("step_mpc.yaml", ["nodes.companion.ts_s=0.02"]),  # the CI stability test's other points
-    ("step_mpc.yaml", ["nodes.companion.ts_s=0.04"]),
-    ("step_mpc.yaml", ["wind.mean_ned_mps=[2.0,1.0,0.0]", "wind.gust_std_mps=0.3"]),  # test_cores
-)
-_WARM_CODE = """
-import json, sys
-from rig.fly import fly
-from rig.models import REPO_ROOT, ensure_model
-from rig.profile import load_profile
-for name, sets in json.loads(sys.argv[1]):
-    ensure_model(load_profile(REPO_ROOT / "profiles" / name, sets), fly, say=lambda _m: None)
-"""
-_warm: list[subprocess.Popen[bytes]] = []
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        try:
-            os.setsid()  # this worker's own session, so its own autogroup
-        except OSError:
-            pass  # already a session leader
-    elif not config.option.collectonly:
-        _warm.append(subprocess.Popen([sys.executable, "-c", _WARM_CODE, json.dumps(WARM_MODELS)],
-                                      cwd=REPO_ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL))
-
-
-def pytest_unconfigure(config: pytest.Config) -> None:
-    for p in _warm:  # done long before the suite is; a suite stopped early does not wait for it
-        if p.poll() is None:
-            p.kill()
-        p.wait()
+# -- the stages --------------------------------------------------------------------------
+# `python -m tests` (tests/__main__.py) runs the suite as CI does: ruff, the caches warmed
+# (rig/warm.py), every test not marked `realtime` on one xdist worker per core, then the
+# `realtime` tests alone, one after another. A real-time test asserts what only the wall clock
+# shows, so it never shares the machine with another test of this suite; refused on a worker.
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The real-time tests first (the longest unit of work starts first), each kept in its
-    module's order; every other test grouped by module, so a module-scoped fixture (a lockstep
-    sweep several tests read) is made once, on one worker."""
-    items.sort(key=lambda it: it.get_closest_marker("realtime") is None)  # stable
-    for item in items:
-        realtime = item.get_closest_marker("realtime") is not None
-        item.add_marker(pytest.mark.xdist_group(REALTIME_GROUP if realtime else item.nodeid.split("::")[0]))
+    if os.environ.get("PYTEST_XDIST_WORKER") and any(it.get_closest_marker("realtime") for it in items):
+        raise pytest.UsageError("real-time tests run alone, not on xdist workers: "
+                                "`python -m tests`, or `-m realtime -n 0` (`-m 'not realtime'` for the rest)")
 
 
-def _set_nice(value: int) -> None:
+# -- a failed real-time test says whether the host took the CPU -------------------------------
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):
+    """On a failed real-time test, each node's run-queue wait (rig/schedstat.py): from every
+    run folder under the test's tmp_path (`logs/sched.json`, written when `rig up` stops its
+    nodes) and from every process the test started that still runs."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed and item.get_closest_marker("realtime") is not None:
+        report.sections.append(("run-queue wait (the CPU the host gave each process)", _sched_report(item)))
+
+
+def _sched_report(item: pytest.Item) -> str:
+    funcargs = getattr(item, "funcargs", {})
+    lines = []
+    tmp = funcargs.get("tmp_path")
+    for path in sorted(Path(tmp).rglob(f"logs/{schedstat.SCHED_FILE}")) if tmp else []:
+        lines += [f"{path.parent.parent.name}:", *("  " + x for x in schedstat.describe(path).splitlines())]
+    reaper = funcargs.get("proc_reaper")
+    for tree in reaper.trees if reaper else []:
+        for p in tree.snapshot():
+            s = schedstat.read(p.pid)
+            if s is not None:
+                lines.append(f"pid {p.pid} {tree.cmdlines.get(p.pid, '?')[:80]}: ran {s.cpu_s:.2f} s, "
+                             f"waited {s.wait_s:.2f} s ({100 * s.wait_frac:.0f} %)")
+    me = schedstat.read()
+    if me is not None:
+        lines.append(f"this test process: ran {me.cpu_s:.2f} s, waited {me.wait_s:.2f} s ({100 * me.wait_frac:.0f} %)")
     try:
-        os.setpriority(os.PRIO_PROCESS, 0, value)
-    except (OSError, PermissionError):
-        pass  # not root: lowering the niceness again is refused; the priority stays as it is
-    _set_autogroup_nice(value)  # this worker's session (see above)
-
-
-def _set_autogroup_nice(value: int) -> None:
-    """The nice of this process's session's autogroup (see "two halves" above)."""
-    try:
-        AUTOGROUP.write_text(str(value))
+        lines.append("host /proc/pressure/cpu: " + Path("/proc/pressure/cpu").read_text().splitlines()[0])
     except OSError:
-        pass  # no autogroup scheduling here, or not root
-
-
-# A test marked `exclusive` (besides `realtime`) needs the machine to itself: the slow
-# companion's 30 ms deadline has 3.9 ms of room, and beside the background half it missed
-# 10-13 % of them (0-3 % alone). It takes _LOCK exclusively; every background test holds it
-# shared while it runs, so the background half pauses for that test only. flock gives a
-# waiting exclusive lock no priority: with two background workers one of them always held the
-# lock shared, and the exclusive test waited 129 s for it. So a gate comes first (a
-# turnstile): the exclusive test holds _GATE exclusively while it waits for and holds _LOCK; a
-# background test passes the gate (shared, released at once) before it takes _LOCK shared, so
-# none starts while an exclusive test waits.
-_LOCK = Path(tempfile.gettempdir()) / f"hitl-rig-tests-{os.environ.get('PYTEST_XDIST_TESTRUNUID', 'serial')}.lock"
-_GATE = _LOCK.with_suffix(".gate")
-_held: dict[str, list[Any]] = {}
-
-
-def _flock(path: Path, mode: int) -> Any:
-    f = open(path, "a+")
-    fcntl.flock(f, mode)
-    return f
-
-
-@pytest.hookimpl(tryfirst=True)
-def pytest_runtest_setup(item: pytest.Item) -> None:
-    """A real-time test at normal priority, everything else at nice 19; before any fixture,
-    module-scoped ones included (only under xdist: a plain serial `pytest` leaves it alone)."""
-    if not os.environ.get("PYTEST_XDIST_WORKER"):
-        return
-    realtime = item.get_closest_marker("realtime") is not None
-    _set_nice(0 if realtime else BACKGROUND_NICE)
-    if item.get_closest_marker("exclusive") is not None:
-        _held[item.nodeid] = [_flock(_GATE, fcntl.LOCK_EX), _flock(_LOCK, fcntl.LOCK_EX)]
-    elif not realtime:
-        gate = _flock(_GATE, fcntl.LOCK_SH)
-        _held[item.nodeid] = [_flock(_LOCK, fcntl.LOCK_SH)]
-        gate.close()  # closing releases the lock
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_runtest_teardown(item: pytest.Item) -> None:
-    for f in reversed(_held.pop(item.nodeid, [])):
-        fcntl.flock(f, fcntl.LOCK_UN)
-        f.close()
+        pass
+    return "\n".join(lines) or "no run folder with logs/sched.json under tmp_path, and no process left"

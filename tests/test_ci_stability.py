@@ -84,7 +84,6 @@ def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: i
 
 
 @pytest.mark.realtime
-@pytest.mark.exclusive  # the machine to itself (tests/conftest.py): its 30 ms update is 70-104 % of Ts
 @pytest.mark.integration
 def test_realtime_slow_companion_compute_and_transport_facts(tmp_path: Path) -> None:
     r, rows = _realtime("companion_slow", tmp_path)
@@ -100,7 +99,6 @@ def test_realtime_slow_companion_compute_and_transport_facts(tmp_path: Path) -> 
 
 
 @pytest.mark.realtime
-@pytest.mark.exclusive  # the machine to itself: see the docstring
 @pytest.mark.integration
 def test_realtime_fast_companion_compute_and_transport_facts(tmp_path: Path) -> None:
     """The fast companion's %CPU falls with Ts: about 1.26x from 30 to 20 ms, not 1.5x,

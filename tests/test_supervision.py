@@ -141,7 +141,6 @@ def _events(rec, kind: str) -> list:
 
 
 @pytest.mark.realtime
-@pytest.mark.exclusive  # the machine to itself: see the docstring
 @pytest.mark.integration
 def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path, proc_reaper) -> None:
     """Each node stopped for 0.5 s in turn is ridden through, then SIGTERM is a clean stop.
