@@ -3,7 +3,7 @@
     python benchmarks/mpc_tradeoff.py        # ~6 min on 2 cores (lockstep, instant compute)
     python benchmarks/mpc_tradeoff.py --train-seeds 7 --seeds 1
 
-Issue 4's bars ask the MPC for both a rise time within 1.5x the PID's and a swing RMS (10 s
+The tuning bars ask the MPC for both a rise time within 1.5x the PID's and a swing RMS (10 s
 after the step) within 0.5x. Where they cannot both hold, the trade-off says more than one
 point: each controller family traces a curve in the (rise time, swing RMS) plane, and one
 controller dominates where its curve lies below the other's.
@@ -131,7 +131,7 @@ def plot(rows: list, out: Path) -> None:
         ax.axvline(1.5 * r0, color="gray", ls="--", lw=0.8)
         ax.axhline(0.5 * s0, color="gray", ls="--", lw=0.8)
         ax.fill_between([0, 1.5 * r0], 0, 0.5 * s0, color="tab:green", alpha=0.12,
-                        label="issue 4's bars (against the PX4-default PID)")
+                        label="the tuning bars (against the PX4-default PID)")
     ax.set_xlabel("velocity rise time 10-90 % (s)")
     ax.set_ylabel("payload swing RMS, 10 s after the step (deg)")
     ax.set_title("1 m/s North step, default plant (cable), lockstep")

@@ -1,4 +1,4 @@
-"""MPC tuning against issue 4's bars, over training flights and flight seeds (lockstep).
+"""MPC tuning against the tuning bars (docs/thesis.md), over training flights and flight seeds (lockstep).
 
     python benchmarks/mpc_tuning.py          # ~3 min on 2 cores (idle)
     python benchmarks/mpc_tuning.py --train-seeds 7 --seeds 1 2
@@ -37,7 +37,7 @@ from rig.profile import load_profile
 from rig.record import load_recording
 from rig.sysid.workflow import identify
 
-BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # issue 4's bars, each flight against the PID
+BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # the tuning bars, each flight against the PID
 
 TUNINGS = {
     "rig default (step_mpc: w_velocity 3.75)": [],

@@ -2,7 +2,7 @@
 
     python benchmarks/sysid_noise.py                 # training seeds 7..10, ~4 min on 2 cores
     python benchmarks/sysid_noise.py --seeds 7 8
-    python benchmarks/sysid_noise.py --cases default  # issue 3's bar on the default plant only
+    python benchmarks/sysid_noise.py --cases default  # the identification bar on the default plant only
 
 For each training seed, profiles/train_pid.yaml is flown in lockstep (deterministic, sim
 time) four times: with the default sensor noise, without the measurement noise on what the
@@ -11,7 +11,7 @@ jitters the same way), without any sensor noise, and with the default noise on t
 joint-damped payload (the same fixed-pivot damping as the default cable's air drag, but joint
 friction's reaction on the frame feeds the swing, see the README). Each flight is identified at q = 50,
 Ts = 30 ms (DMDc full rank, and HAVOKc p = 60) on its first 70 s and scored open loop on its
-last 50 s (NMAE, issue 3's metric). Prints a Markdown table, and issue 3's bar (both outputs
+last 50 s (NMAE, the thesis's metric). Prints a Markdown table, and the identification bar (both outputs
 < 5 %, HAVOKc within 1.5x of DMDc, swing mode within 2 % of the free-floating pendulum) per
 case; the README quotes one run.
 """
@@ -81,7 +81,7 @@ def main() -> int:
     for case, seed, method, v, sw, f, peak in rows:
         print(f"| {case} | {seed} | {method} | {v:.1f} % | {sw:.1f} % | {f:.4f} Hz | {peak:.0f} deg |")
     f_true = free_floating_omega(0.5, 0.66, 0.2) / (2 * np.pi)
-    print(f"\nissue 3's bar (free-floating swing {f_true:.4f} Hz):")
+    print(f"\nthe identification bar (free-floating swing {f_true:.4f} Hz):")
     for case in args.cases:
         ok = 0
         for seed in args.seeds:

@@ -8,7 +8,7 @@ scenario's North velocity reference, runs the controller and returns `fc/setpoin
 East and Down are left to the fc (null fields: position hold). `companion/stats` carries
 solve time, CPU time, status and deadline per tick.
 
-With `link.mode: mavlink` (issue 6) odometry comes in and setpoints go out over PX4's
+With `link.mode: mavlink` odometry comes in and setpoints go out over PX4's
 MAVLink instead (rig/mavlink/companion_link.py: ODOMETRY + the swing DEBUG_VECT requested at
 `link.odometry_hz`, SET_POSITION_TARGET_LOCAL_NED, DO_SET_MODE offboard, TIMESYNC); the
 controller, its clock and `companion/stats` are the same. The odometry it got is recorded

@@ -7,7 +7,7 @@ arrive on `fc/setpoint`; `fc/odometry` (with the cable-angle sensor) goes to the
 `fc/acc_setpoint` carries the acceleration setpoint actually applied, `fc/status` the mode,
 and `fc/event` failsafes and rejections.
 
-With `link.mode: mavlink` (issue 6) the fc also speaks PX4's MAVLink on `link` endpoints
+With `link.mode: mavlink` the fc also speaks PX4's MAVLink on `link` endpoints
 (rig/mavlink/fc_endpoint.py): the companion's endpoint and, if `link.gcs_url` is set, a
 ground station's. Each state sample: non-blocking receive -> setpoints / modes / commands,
 then the streams that are due. Offboard must then be requested (DO_SET_MODE), as on PX4.

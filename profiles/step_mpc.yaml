@@ -21,7 +21,7 @@ nodes:
     # more (proc_std [0.001, 0.0005]). With the thesis's 1.5 the velocity rises ~2x slower
     # than the PID's (profiles/step_mpc_thesis.yaml). On the default plant (the cable) 3.75
     # rises 1.43-1.47x slower with the swing RMS 0.49-0.51x the PID's: on the corner of
-    # issue 4's bars (lockstep, 4 training seeds x 2 flight seeds: README, "MPC tuning").
+    # the tuning bars (lockstep, 4 training seeds x 2 flight seeds: docs/thesis.md, "MPC tuning").
     # An input-rate weight of 15 trades the same way but makes each solve cheaper, which
     # moves the slow companion's compute crossover (the CI stability points).
     mpc: {q: 50, method: dmdc, formulation: condensed, horizon_s: 8.0, control_horizon_s: 4.0}

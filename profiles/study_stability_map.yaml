@@ -1,4 +1,4 @@
-# The stability map at scale (issue 16): the MPC step in lockstep over model size q, sample
+# The stability map at scale: the MPC step in lockstep over model size q, sample
 # time Ts and an emulated companion `slowdown` times slower than this machine, 3 seeds each:
 # 8 x 8 x 8 x 3 = 1536 flights of 20 s, and 64 models to identify (one per q and Ts): about
 # 5.5 CPU-s a flight on the 2-core development machine, 2.3 CPU-hours plus the models, and

@@ -41,7 +41,7 @@ from rig.replay import replay_bus
 
 PIPELINE = ("sim", "fc", "monitor", "recorder")
 CPU_BUDGET_PERCENT = 35.0
-"""sim + fc + monitor + recorder at default rates, 100 % = one core (issue 14)."""
+"""sim + fc + monitor + recorder at default rates, 100 % = one core (the pipeline's CPU budget)."""
 HOP_BUDGET_P50_MS = 0.15
 HOP_BUDGET_P99_MS = 0.5
 """state -> actuator latency over the bare hop's, same run: what the fc's tick may add."""
@@ -130,7 +130,7 @@ def _fc_step_in_node(run_dir: Path) -> dict[str, float]:
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes, then the bus's floor (a bare hop through a
     router to a subscription, as the fc receives a state) in the same invocation; the
-    budgets (issue 14) are over that floor."""
+    budgets are over that floor."""
     prof = load_profile(PROFILES / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-"))
     res = fly(prof, run_dir, "realtime", ns=f"bench{int(time.time()) % 100000}")

@@ -238,7 +238,7 @@ TOPICS: dict[str, type[Message]] = {
 }
 
 
-# -- mavlink link (issue 6): appended; see rig/mavlink/ -----------------------------------
+# -- mavlink link: appended; see rig/mavlink/ -----------------------------------
 class LinkStats(Message, kw_only=True):
     """`mavlink/<side>` once a second: one end of a MAVLink link (fc, gcs, companion) or the
     emulated UART between them (uart). Rates are over the last `window_s` of wall time."""

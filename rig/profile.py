@@ -279,7 +279,7 @@ class SuperviseCfg(_Cfg):
 
 
 class LinkCfg(_Cfg):
-    """How the companion talks to the fc (issue 6; rig/mavlink/). Default: Zenoh topics."""
+    """How the companion talks to the fc (rig/mavlink/). Default: Zenoh topics."""
 
     mode: Annotated[Literal["zenoh", "mavlink"], Meta(description=(
         "zenoh: fc/odometry + fc/setpoint topics; mavlink: PX4 MAVLink (ODOMETRY in, "

@@ -71,12 +71,12 @@ SECTIONS = (
             (*RIG, "bench", "viewer", "--duration", "20"),
             "state -> actuator latency, real-time factor and %CPU with no viewer, a fast one "
             "and a slow one, back to back."),
-    Section("sysid", "System identification on the default plant (issue 3's bar)",
+    Section("sysid", "System identification on the default plant (the identification bar)",
             (*PY, "benchmarks/sysid_noise.py", "--cases", "default"),
             "DMDc q = 50 (and HAVOKc p = 60) on the training flights of seeds 7-10, each scored "
             "open loop on its held-out last 50 s: NMAE of velocity and swing, and the model's swing "
             "mode against the free-floating pendulum."),
-    Section("mpc_tuning", "MPC against PID over training and flight seeds (issue 4's bars, lockstep)",
+    Section("mpc_tuning", "MPC against PID over training and flight seeds (the tuning bars, lockstep)",
             (*PY, "benchmarks/mpc_tuning.py"),
             "Each MPC tuning against the PID on the same flight seed, over 4 training seeds x 2 "
             "flight seeds, instant compute: rise, swing RMS, swing settling, peak, verdicts, and "

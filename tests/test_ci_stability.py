@@ -7,9 +7,10 @@ Two stages, each asserting what it alone can show:
   companion's compute is its calibrated model, so a rerun gives the same results.csv; no
   retries, nothing widened.
 - real time (profiles/ci_realtime.yaml): real processes, Zenoh, the solver on the wall clock.
-  Compute and transport facts only: %CPU falls with Ts, the slow companion misses most 20 ms
-  deadlines and few 30 ms ones, and nothing is lost on the bus. No verdict is asserted: a
-  real-time verdict depends on this machine's noise (README, "What lockstep models").
+  Compute and transport facts only, those that keep their margin beside a busy core: the slow
+  companion misses most 20 ms deadlines, its %CPU falls with Ts, and nothing is lost on the
+  bus. No verdict is asserted: a real-time verdict depends on the host's noise
+  (docs/lockstep.md, "What lockstep models").
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyp
 
 
 def _realtime(base: str, out: Path) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
-    """profiles/ci_realtime.yaml for one companion: two 5 s flights (Ts 20, 30 ms), ~4 s start
+    """profiles/ci_realtime.yaml for one companion: two 4 s flights (Ts 20, 30 ms), ~4 s start
     and stop each."""
     return _sweep(REALTIME, out, timeout_s=90, grid=f"base=[{base}.yaml]")
 
@@ -86,34 +87,18 @@ def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: i
 @pytest.mark.realtime
 @pytest.mark.integration
 def test_realtime_slow_companion_compute_and_transport_facts(tmp_path: Path) -> None:
+    """Facts that keep their margin beside a busy core: the slow companion's update (21-26 ms,
+    its profile's compute model spun on the wall clock) misses most 20 ms deadlines, its %CPU
+    falls from 20 to 30 ms (modelled 98 % and 71 %), and the bus loses nothing. Not asserted
+    here: how few 30 ms deadlines it misses. That update is 70-104 % of Ts, so a busy
+    neighbour decides it (measured beside one busy core: 11.9 % and 64.9 % in two runs); the
+    modelled answer, none, is the lockstep test's above. The fast companion's %CPU, ~1.26x from
+    30 to 20 ms, is no real-time fact either: a changing background load moves it more."""
     r, rows = _realtime("companion_slow", tmp_path)
     assert len(rows) == 2, f"{rows}\n{r.stderr[-2000:]}"
     slow = _by_point(rows, "companion_slow")
-    # deadline misses: the slow companion's update (21-26 ms, its profile's compute model spun
-    # on the wall clock) does not fit 20 ms and fits 30 ms; the bars are the issue's
     assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
-    assert float(slow[0.03]["deadline_miss_frac"]) < 0.1, slow[0.03]
-    # %CPU falls with Ts (busy time per tick over Ts)
     assert float(slow[0.02]["companion_cpu_mean"]) > float(slow[0.03]["companion_cpu_mean"]), slow
-    _assert_no_seq_gaps(rows)
-
-
-@pytest.mark.realtime
-@pytest.mark.integration
-def test_realtime_fast_companion_compute_and_transport_facts(tmp_path: Path) -> None:
-    """The fast companion's %CPU falls with Ts: about 1.26x from 30 to 20 ms, not 1.5x,
-    because part of its CPU does not depend on Ts (250 Hz odometry, heartbeats, the monitor's
-    probes). Measured on this machine with nothing beside it: 4.1-5.4 % at 20 ms and 3.1-4.3 %
-    at 30 ms, the ratio of a pair 1.11-1.48 over 9 pairs, so the ordering, and only the
-    ordering, is asserted. Beside the background half it is not a fact: the two flights, 12 s
-    apart, see different background loads on the other core, and CI once measured 4.0 % at
-    20 ms against 4.5 % at 30 ms (1.4x this machine's quiet figure at 30 ms, sustained over
-    the whole flight: its max was 6.3 %). So this test, like the slow one, is exclusive."""
-    r, rows = _realtime("step_mpc", tmp_path)
-    assert len(rows) == 2, f"{rows}\n{r.stderr[-2000:]}"
-    fast = _by_point(rows, "step_mpc")
-    assert float(fast[0.02]["companion_cpu_mean"]) > float(fast[0.03]["companion_cpu_mean"]), fast
-    assert all(float(fast[ts]["deadline_miss_frac"]) == 0.0 for ts in fast), fast
     _assert_no_seq_gaps(rows)
 
 

@@ -248,11 +248,13 @@ def _assert_flew_the_step(s: dict) -> None:
 
 
 @pytest.mark.realtime
-def test_bus_fuzz_gated_keys(tmp_path: Path, proc_reaper) -> None:
-    """>= 10,000 bad messages on every key whose subscriber gates input: no node exits, the
-    step is flown, nothing invalid reaches the plant."""
-    run, code, res = _fuzzed_run(proc_reaper, tmp_path, GATED_KEYS)
-    s = _check_fuzzed(run, code, res, GATED_KEYS)
+def test_bus_fuzz_every_subscribed_key(tmp_path: Path, proc_reaper) -> None:
+    """>= 10,000 bad messages over every subscribed key, in one flight: those whose subscriber
+    gates input (the sim, recorder, monitor, rig up) and those the fc and companion read. No
+    node exits, the step is flown, nothing invalid reaches the plant."""
+    keys = GATED_KEYS + UNGATED_KEYS
+    run, code, res = _fuzzed_run(proc_reaper, tmp_path, keys)
+    s = _check_fuzzed(run, code, res, keys)
     _assert_flew_the_step(s)
     # the sim dropped every bad actuator command: by reason
     sim = json.loads([e for e in s["events"] if e["node"] == "sim" and e["kind"] == "bad_input"][-1]["detail"])
@@ -262,19 +264,11 @@ def test_bus_fuzz_gated_keys(tmp_path: Path, proc_reaper) -> None:
     assert act.get("malformed", 0) > 0, act
     assert act.get("stale_seq", 0) + act.get("stale", 0) > 0, act
     assert act.get("seq_implausible", 0) + act.get("future", 0) + act.get("range", 0) > 0, act
-    assert act.get("malformed", 0) > 0, act
     # the fuzz did not move the vehicle: actuator commands in the record are all in [0, 1]
     rec = load_recording(run.run_dir())
     u = np.array([a.control for a in rec.get("fc/actuators")])
     assert ((u >= 0) & (u <= 1)).all()
     _assert_no_survivors(run)
-
-
-@pytest.mark.realtime
-def test_bus_fuzz_fc_and_companion_keys(tmp_path: Path, proc_reaper) -> None:
-    run, code, res = _fuzzed_run(proc_reaper, tmp_path, UNGATED_KEYS)
-    s = _check_fuzzed(run, code, res, UNGATED_KEYS)
-    _assert_flew_the_step(s)
 
 
 # -- bad input at the edges: corrupt / truncated files -------------------------------------

@@ -1,4 +1,4 @@
-"""PX4 behaviour a companion can tell apart (issue 12): offboard setpoint validity, PX4's
+"""PX4 behaviour a companion can tell apart: offboard setpoint validity, PX4's
 failsafe setpoint, out-of-range setpoints, the allocator's sequential desaturation, the gyro
 and D-term filters, and an fc stall on the real MuJoCo plant.
 

@@ -1,5 +1,5 @@
 """Nobody flies the vehicle but its own nodes, and a stalled recorder does not stall control
-(issue 15 "Control of the vehicle", issue 14 item 4). Real `rig up` runs in real time.
+(docs/security.md). Real `rig up` runs in real time.
 
 - hijack: while the PID profile hovers, a client with the run's *monitor* credentials (an
   authenticated node of the wrong role) streams in-range "descend at 3 m/s" setpoints with a

@@ -52,7 +52,7 @@ def test_training_data_resampled_to_ts(training: Path) -> None:
 
 
 def test_dmdc_q50_meets_5_percent_on_the_default_plant(training: Path, tmp_path: Path) -> None:
-    """Issue 3's bar on the default plant (the cable, damped by air drag on the mass; seed 7):
+    """The identification bar on the default plant (the cable, damped by air drag on the mass; seed 7):
     both outputs under 5 % NMAE over the held-out 50 s, open loop from the initial condition
     with the input only (the thesis's metric; measured v 3.8 %, swing 2.7 %; training seeds
     8-10: benchmarks/sysid_noise.py), and the model's swing mode within 2 % of the
@@ -92,7 +92,7 @@ def test_cable_length_from_free_swing(tmp_path: Path, length_m: float) -> None:
     prof = load_profile(PROFILES / "length_probe.yaml", [f"payload.length_m={length_m}", "duration_s=45"])
     fly(prof, tmp_path, "lockstep", analyze=False, compute_delay=False)
     rep = estimate_length_from_recording(tmp_path / "run.mcap")
-    # within 5 % (the issue's bar); measured ~0.2 %: 0.01 Hz FFT bins, interpolated peak
+    # within 5 % (the bar); measured ~0.2 %: 0.01 Hz FFT bins, interpolated peak
     assert abs(rep.estimate.length_m / length_m - 1) < 0.05, rep.estimate
     # the naive fixed-pivot formula g / omega^2 is off by the mass ratio M / (M + m)
     assert rep.estimate.naive_length_m < 0.85 * length_m

@@ -1,4 +1,4 @@
-"""Issue 6: the fc speaks PX4's MAVLink; the companion flies over UDP or an emulated UART.
+"""The fc speaks PX4's MAVLink; the companion flies over UDP or an emulated UART.
 
 Unit tests drive the pure cores (rig/mavlink/fc_endpoint.py, companion_link.py) and the UART
 relay. Integration tests run `rig up` (real processes, real Zenoh, real sockets/ptys on

@@ -1,12 +1,12 @@
 """Closed loop, in-process (lockstep): the swing-damping MPC against the PID baseline on the
-velocity step, with the rig's DEFAULT sensor noise (issue 4's acceptance).
+velocity step, with the rig's DEFAULT sensor noise (the tuning bars).
 
 The training flight (profiles/train_pid.yaml, lockstep) and the DMDc model (q = 50, Ts = 30 ms)
 are the rig's cached ones (rig/models.py, built once if absent); then the MPC step
 (profiles/step_mpc.yaml, its defaults: Kalman estimator, input disturbance) and the PID step
 (profiles/step_pid.yaml) fly with the same vehicle, payload, noise and seed.
 
-Criteria (issues 4 and 12), MPC vs PID on the default plant (the cable: air drag on the mass,
+Criteria, MPC vs PID on the default plant (the cable: air drag on the mass,
 under the PID the swing decays with a damping ratio ~0.056), each with its tolerance stated
 where it is asserted:
   * payload angle RMS over the 10 s after the step <= 0.5 x the PID's;
@@ -97,7 +97,7 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
     assert mpc.label == "stable", mpc.reasons
     assert mpc.swing is not None and pid.swing is not None
     assert mpc.step is not None and pid.step is not None
-    # Issue 4's bars, with no tolerance: lockstep without compute delay is deterministic, so
+    # The tuning bars, with no tolerance: lockstep without compute delay is deterministic, so
     # these are fixed numbers for this model and seed (measured below). The RMS bar is in its
     # own test: the tuning sits on the corner of the bars (README "MPC tuning").
     # Settling below 1 deg within 0.4 x the PID's (measured 2.47 s, 2.45 s against 8.21, 8.22 s).
@@ -117,12 +117,12 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
 @pytest.mark.parametrize("seed", [
     1,
     pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
-        "swing RMS 0.508x the PID's: the shipped tuning sits on the corner of issue 4's bars, "
+        "swing RMS 0.508x the PID's: the shipped tuning sits on the corner of the tuning bars, "
         "where the MPC's rise/swing-RMS curve crosses them (4 of 8 flights hold all four bars; "
         "README 'MPC tuning', docs/mpc_pid_tradeoff.png)"))),
 ])
 def test_mpc_swing_rms_within_half_of_pid(flights: dict, seed: int) -> None:
-    """Issue 4's RMS bar: the swing RMS over the 10 s after the step at most 0.5x the PID's
+    """The tuning RMS bar: the swing RMS over the 10 s after the step at most 0.5x the PID's
     (measured 0.494x on flight seed 1, 0.508x on seed 2; lockstep is deterministic, so the
     seed-2 miss is a fixed fact of this model, marked as an expected failure, not a flake)."""
     mpc, pid = flights[seed]

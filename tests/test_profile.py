@@ -224,7 +224,7 @@ BAD: list[tuple[str, str | None, list[str], list[str]]] = [
     ("seed_negative", "seed: -1", [], ["seed", "expected a whole number >= 0", "-1"]),
     ("null_for_number", "duration_s:", [], ["duration_s", "expected a number", "nothing"]),
     ("mass_above_max", "payload: {mass_kg: 50}", [], ["payload.mass_kg", "<= 5", "50"]),
-    # issue 15's table
+    # the bad-input table (docs/faults.md)
     ("top_level_empty_list", "[]", [], ["expected a mapping at the top level", "a list"]),
     ("top_level_false", "false", [], ["expected a mapping at the top level", "got false"]),
     ("top_level_zero", "0", [], ["expected a mapping at the top level", "got 0"]),

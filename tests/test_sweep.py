@@ -1,5 +1,5 @@
 """`rig sweep` flies every point once: a point off its expectation fails the sweep and is not
-flown again (verdicts are never retried: issue 13), a resumed sweep flies nothing that is
+flown again (verdicts are never retried), a resumed sweep flies nothing that is
 done, and `retries:` in a sweep file is a one-line error.
 
 The flights are lockstep and 2 s long: the PID step at t = 5 s never happens, so the verdict

@@ -1,4 +1,4 @@
-"""MAVLink for the rig (issue 6): the fc speaks PX4's MAVLink; the companion can fly over it.
+"""MAVLink for the rig: the fc speaks PX4's MAVLink; the companion can fly over it.
 
 - `px4`: PX4's identity (HEARTBEAT type/autopilot/custom modes), type_mask bits, stream rates.
 - `fc_endpoint`: pure core on the fc side: FlightController status/estimate -> MAVLink
