@@ -46,12 +46,12 @@ def record_inputs(profile_path: Path) -> tuple[list[fc_core.FcInputs], list[list
         motors.append(list(out.actuators.control) if out is not None else [])
         return out
 
-    fc_core.FcCore.step = recording_step  # type: ignore[method-assign]
+    fc_core.FcCore.step = recording_step  # type: ignore[method-assign]  # the benchmark wraps the method to time it
     try:
         with tempfile.TemporaryDirectory() as tmp:
             fly(load_profile(profile_path), Path(tmp) / "run", "lockstep", analyze=False)
     finally:
-        fc_core.FcCore.step = step  # type: ignore[method-assign]
+        fc_core.FcCore.step = step  # type: ignore[method-assign]  # the benchmark wraps the method to time it
     return inputs, motors
 
 

@@ -137,7 +137,7 @@ class Row:
 def run(q: int, formulation: str, ticks: int, solver: str = "daqp") -> Row:
     model = fit_dmdc(q, rank=min(2 * q + 1, 40))
     t0 = time.perf_counter()
-    ctrl = MpcController(model, MpcConfig(formulation=formulation, solver=solver))  # type: ignore[arg-type]
+    ctrl = MpcController(model, MpcConfig(formulation=formulation, solver=solver))  # type: ignore[arg-type]  # formulation and solver come from the command line's choices
     setup_s = time.perf_counter() - t0
     plant = Plant()
     walls = np.empty(ticks)

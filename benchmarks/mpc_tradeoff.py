@@ -47,7 +47,7 @@ _FC_PARAMS = fc_core.fc_params
 
 def fly(name: str, sets: list[str], out: Path, vel_p_scale: float = 1.0) -> Verdict:
     """One lockstep flight; vel_p_scale multiplies the fc's horizontal velocity PID gains."""
-    def params(prof):  # type: ignore[no-untyped-def]
+    def params(prof):  # type: ignore[no-untyped-def]  # a script's helper
         p = _FC_PARAMS(prof)
         return dataclasses.replace(p, xy_vel_p=p.xy_vel_p * vel_p_scale, xy_vel_i=p.xy_vel_i * vel_p_scale,
                                    xy_vel_d=p.xy_vel_d * vel_p_scale)

@@ -33,9 +33,9 @@ class _MavlinkLink:
 
     def __init__(self, ctx: NodeContext) -> None:
         from rig.mavlink import px4  # noqa: PLC0415 - pymavlink only when asked
-        from rig.mavlink.companion_link import CompanionLink  # noqa: PLC0415
-        from rig.mavlink.io import MavIO  # noqa: PLC0415
-        from rig.mavlink.link import resolve  # noqa: PLC0415
+        from rig.mavlink.companion_link import CompanionLink  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.io import MavIO  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.link import resolve  # noqa: PLC0415 - pymavlink only when asked
 
         urls = resolve(ctx.profile, ctx.run_dir)
         if not urls.companion:
@@ -83,7 +83,7 @@ class _MavlinkLink:
 def _mode_name(custom_mode: int | None) -> str:
     if custom_mode is None:
         return "unknown"
-    from rig.mavlink.px4 import custom_mode_name  # noqa: PLC0415
+    from rig.mavlink.px4 import custom_mode_name  # noqa: PLC0415 - pymavlink only over MAVLink
 
     return custom_mode_name(custom_mode)
 
@@ -110,7 +110,7 @@ def run(ctx: NodeContext) -> None:
         ticker.wait()
         tick = time.monotonic_ns()
         period_s, last_tick = (tick - last_tick) / 1e9, tick
-        newest = link.receive() if link is not None else odometry.latest()  # type: ignore[union-attr]
+        newest = link.receive() if link is not None else odometry.latest()  # type: ignore[union-attr]  # the link or the inbox, whichever the mode opened
         out = core.step(tick, newest, period_s=period_s, overruns=ticker.overruns)
         ctx.beat()
         reporter.maybe(lambda: bad_input_report(bus, rejects),
@@ -119,9 +119,9 @@ def run(ctx: NodeContext) -> None:
             ctx.publish_event(ev)
         if out.setpoint is not None:
             if link is not None:
-                link.send(out.setpoint, core.latest.stamp_ns)  # type: ignore[union-attr]
+                link.send(out.setpoint, core.latest.stamp_ns)  # type: ignore[union-attr]  # the link or the inbox, whichever the mode opened
             else:
-                pub_sp.put(out.setpoint)  # type: ignore[union-attr]
+                pub_sp.put(out.setpoint)  # type: ignore[union-attr]  # the link or the inbox, whichever the mode opened
         if out.stats is not None:
             out.stats.cycle_s = (time.monotonic_ns() - tick) / 1e9
             pub_stats.put(out.stats)

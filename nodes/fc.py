@@ -44,9 +44,9 @@ class _MavlinkSide:
 
     def __init__(self, ctx: NodeContext, fc: FlightController) -> None:
         from rig.mavlink import px4  # noqa: PLC0415 - pymavlink only when asked
-        from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415
-        from rig.mavlink.io import MavIO  # noqa: PLC0415
-        from rig.mavlink.link import resolve  # noqa: PLC0415
+        from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.io import MavIO  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.link import resolve  # noqa: PLC0415 - pymavlink only when asked
 
         urls = resolve(ctx.profile, ctx.run_dir)
         self.ends = []
@@ -70,7 +70,7 @@ class _MavlinkSide:
             for msg in io.poll():
                 ep.handle(t_ns, msg)
 
-    def send(self, t_ns: int, est: PlantState, events: list) -> None:  # type: ignore[type-arg]
+    def send(self, t_ns: int, est: PlantState, events: list) -> None:  # type: ignore[type-arg]  # events of any kind, forwarded as they are
         sample = self._sample_type(t_ns, est.pos_ned, est.vel_ned, est.quat, est.omega_frd,
                                    est.swing_n, est.swing_e)
         for ep, io in self.ends:

@@ -105,7 +105,7 @@ def _publish(ctx: NodeContext, out: SimOutputs, pub_state: Publisher[SimState],
              wall0: float) -> bool:
     """Publish what a step produced; True if it was a clock tick (the node's 10 Hz chores)."""
     if out.state is not None:  # the payload first: the state is what the fc steps on
-        pub_payload.put(out.payload)  # type: ignore[arg-type]
+        pub_payload.put(out.payload)  # type: ignore[arg-type]  # the sim core makes a payload sample with every state
         pub_state.put(out.state)
     if out.clock is None:
         return False

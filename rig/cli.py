@@ -195,7 +195,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _command(name: str):  # type: ignore[no-untyped-def]
+def _command(name: str):  # type: ignore[no-untyped-def]  # the command's signature is its module's, found by name
     module = importlib.import_module(f"rig.commands.{COMMANDS[name]}")
     return getattr(module, "cmd_" + name.replace("-", "_"))
 

@@ -50,7 +50,7 @@ class _NoDuplicates:
                     raise yaml.constructor.ConstructorError(
                         None, None, f"duplicate key {key!r}", key_node.start_mark)
                 seen.add(key)
-        return super().construct_mapping(node, deep=deep)  # type: ignore[misc]
+        return super().construct_mapping(node, deep=deep)  # type: ignore[misc]  # PyYAML's loaders are untyped
 
 
 class _StrictLoader(_NoDuplicates, yaml.SafeLoader):
@@ -71,7 +71,7 @@ class _StrictLoader(_NoDuplicates, yaml.SafeLoader):
             self._depth -= 1
 
 
-class _StrictCLoader(_NoDuplicates, yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader):  # type: ignore[misc]
+class _StrictCLoader(_NoDuplicates, yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader):  # type: ignore[misc]  # PyYAML's loaders are untyped
     """The same rules on libyaml's parser (10x faster), for texts short enough that its
     recursive composer cannot overflow the C stack (C_MAX_CHARS); depth is checked on the
     composed node graph before anything is constructed."""

@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from rig.badinput import (  # noqa: F401
+from rig.badinput import (  # noqa: F401 - re-exported: the fuzzer's bad-input report lives in rig/badinput.py
     BadInputReporter,
     SeqGate,
     bad_input_from_events,

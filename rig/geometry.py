@@ -173,7 +173,7 @@ def rotate_world_to_body(q: Sequence[float], v: Sequence[float]) -> Vec3:
     r = ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
          (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
          (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
-    return tuple(sum(r[i][j] * float(v[i]) for i in range(3)) for j in range(3))  # type: ignore[return-value]
+    return tuple(sum(r[i][j] * float(v[i]) for i in range(3)) for j in range(3))  # type: ignore[return-value]  # a generator of exactly three floats
 
 
 __all__ = [

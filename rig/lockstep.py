@@ -166,7 +166,7 @@ def run_lockstep(profile: Profile, run_dir: Path, model_file: Path | None = None
             actuators = []
             if s.state is not None:
                 out.put("sim/state", s.state)
-                out.put("sim/payload", s.payload)  # type: ignore[arg-type]
+                out.put("sim/payload", s.payload)  # type: ignore[arg-type]  # the sim core makes a payload sample with every state
                 arrived = []
                 while pending and pending[0][0] <= t_ns:
                     arrived.append(pending.popleft()[1])

@@ -222,7 +222,7 @@ def read_profile(path: str | Path) -> dict[str, Any]:
             for md in make_reader(f).iter_metadata():
                 if md.name == "profile":
                     return yaml.safe_load(md.metadata.get("yaml", "")) or {}
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - a damaged file raises whatever the mcap reader meets
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
     return {}
 
@@ -270,7 +270,7 @@ def load_recording(path: str | Path, topics: list[str] | None = None) -> Recordi
                 rec.metadata[md.name] = dict(md.metadata)
             for att in reader.iter_attachments():
                 rec.attachments[att.name] = bytes(att.data)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - a damaged file raises whatever the mcap reader meets
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
     _decode_into(rec, ((topic, m.data, m.log_time) for topic, m in iter_raw(p, topics)))
     return rec
@@ -396,5 +396,5 @@ def decode_payload(topic: str, data: bytes) -> Message | None:
         return None
     try:
         return decoder_for(msg_type).decode(data)
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - an undecodable message is counted, not fatal
         return None

@@ -128,7 +128,7 @@ def _check_names() -> None:
 
 
 def write_results(only: list[str] | None = None, path: Path = RESULTS,
-                  say=print) -> Path:  # type: ignore[no-untyped-def]
+                  say=print) -> Path:  # type: ignore[no-untyped-def]  # say is print or any one-argument callable
     _check_names()
     names = [s.name for s in SECTIONS]
     for n in only or []:

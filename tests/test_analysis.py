@@ -85,7 +85,7 @@ def test_step_rejects_equal_levels() -> None:
 def test_unknown_keyword_is_an_error() -> None:
     t = np.arange(0.0, 1.0, DT)
     with pytest.raises(TypeError):
-        step_metrics(t, t, 0.0, 0.0, 1.0, bandwidth=0.1)  # type: ignore[call-arg]
+        step_metrics(t, t, 0.0, 0.0, 1.0, bandwidth=0.1)  # type: ignore[call-arg]  # a wrong keyword on purpose
 
 
 # --------------------------------------------------------------------------- swing

@@ -38,7 +38,7 @@ def _sweep(path: Path, out: Path, timeout_s: float, grid: str | None = None
 
 
 @pytest.fixture(scope="module")
-def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     # six 20 s flights at >= 5x real time; a timeout is a failure
     return _sweep(LOCKSTEP, tmp_path_factory.mktemp("ci_lockstep"), timeout_s=180)
 
@@ -54,7 +54,7 @@ def _by_point(rows: list[dict[str, str]], base: str) -> dict[float, dict[str, st
 
 
 @pytest.mark.integration
-def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignore[no-untyped-def]
+def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     r, rows = lockstep
     assert len(rows) == 6 and all(row.get("expected") for row in rows), rows
     assert all(row["expected"] in ("stable", "marginal", "unstable") for row in rows), \
@@ -67,7 +67,7 @@ def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignor
 
 
 @pytest.mark.integration
-def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: ignore[no-untyped-def]
+def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     """The slow companion's modelled update (profiles/companion_slow.yaml: 21-26 ms for OSQP's
     10-20 iterations) misses every 20 ms deadline and none at 30 or 40 ms; its modelled %CPU
     falls with Ts (seed Figure 7.21; the thesis's Jetson: 82.8 % at 30 ms). The fast one has

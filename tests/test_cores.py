@@ -47,13 +47,13 @@ def _content(msg: msgspec.Struct) -> dict:
 
 
 @pytest.fixture(scope="module")
-def lockstep_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+def lockstep_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     prof = load_profile(PROFILES / "step_pid.yaml", SHORT)
     res = fly(prof, tmp_path_factory.mktemp("cores") / "run", "lockstep", analyze=False)
     return prof, load_recording(res.mcap)
 
 
-def _fc_inputs(rec):  # type: ignore[no-untyped-def]
+def _fc_inputs(rec):  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     """Per state sample: (state, payload, setpoints that reached the fc by then), in the order
     the lockstep scheduler delivered them (a setpoint reaches the fc at the first state after
     it was sent, plus the modelled compute time: zero for the pass-through)."""
@@ -69,7 +69,7 @@ def _fc_inputs(rec):  # type: ignore[no-untyped-def]
     return ticks
 
 
-def test_fc_core_in_process_matches_the_lockstep_scheduler(lockstep_run) -> None:  # type: ignore[no-untyped-def]
+def test_fc_core_in_process_matches_the_lockstep_scheduler(lockstep_run) -> None:  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     prof, rec = lockstep_run
     core = FcCore(prof)
     got: dict[str, list[dict]] = defaultdict(list)
@@ -87,7 +87,7 @@ def test_fc_core_in_process_matches_the_lockstep_scheduler(lockstep_run) -> None
 
 @pytest.mark.integration
 def test_fc_process_driver_matches_the_lockstep_scheduler(lockstep_run, tmp_path: Path,
-                                                          proc_reaper) -> None:  # type: ignore[no-untyped-def]
+                                                          proc_reaper) -> None:  # type: ignore[no-untyped-def]  # a fixture's value, typed by its fixture
     """The real fc process, stepped over Zenoh one recorded state at a time: every output
     equals the lockstep recording's, sample for sample."""
     prof, rec = lockstep_run

@@ -578,7 +578,7 @@ def test_closed_loop_velocity_step_north():
 def test_closed_loop_accel_offboard_north():
     """Companion sends North acceleration, East acceleration 0 and the altitude (PX4's rules):
     East does not move (nothing pushes it), Down is held by the altitude setpoint."""
-    sp = lambda t: ACC(1.0 if 1.0 <= t < 2.0 else (-1.0 if 2.0 <= t < 3.0 else 0.0))  # noqa: E731
+    sp = lambda t: ACC(1.0 if 1.0 <= t < 2.0 else (-1.0 if 2.0 <= t < 3.0 else 0.0))  # noqa: E731 - a one-line setpoint schedule reads best as a lambda
     fc, quad, log = fly(5.0, sp_fn=sp)
     vn = col(log, 4)
     t = col(log, 0)

@@ -228,7 +228,7 @@ def test_config_validation_errors(fitted: DelayModelT) -> None:
     with pytest.raises(MpcConfigError, match="ts_s"):
         MpcController(fitted, MpcConfig(ts_s=0.02))
     with pytest.raises(MpcConfigError, match="formulation"):
-        MpcController(fitted, MpcConfig(formulation="dense"))  # type: ignore[arg-type]
+        MpcController(fitted, MpcConfig(formulation="dense"))  # type: ignore[arg-type]  # a bad value on purpose
     # a rig error (CLI prints one line) that is also a ValueError
     err = MpcConfigError("x")
     assert isinstance(err, RigError) and isinstance(err, ValueError)
@@ -300,7 +300,7 @@ def test_velocity_only_disturbance_leaves_offset_that_outputs_model_removes(fitt
     n = int(round(30.0 / TS))
     errs = {}
     for mode in ("velocity", "outputs"):
-        c = MpcController(fitted, MpcConfig(disturbance_model=mode, solve_time_limit_frac=0.0))  # type: ignore[arg-type]
+        c = MpcController(fitted, MpcConfig(disturbance_model=mode, solve_time_limit_frac=0.0))  # type: ignore[arg-type]  # a literal chosen by the test
         Y, _ = run_closed_loop(lambda k, y, r, c=c: c.update(k, y, r).u, n, w=0.3)
         errs[mode] = abs(Y[-1, 0] - 1.0)
     assert errs["outputs"] < 0.02 < errs["velocity"]
@@ -310,7 +310,7 @@ def test_velocity_only_disturbance_leaves_offset_that_outputs_model_removes(fitt
 
 @pytest.mark.parametrize("solver", ["daqp", "osqp"])
 def test_fallback_applies_shifted_plan_and_counts(fitted: DelayModelT, solver: str) -> None:
-    c = MpcController(fitted, MpcConfig(solver=solver))  # type: ignore[arg-type]
+    c = MpcController(fitted, MpcConfig(solver=solver))  # type: ignore[arg-type]  # a literal chosen by the test
     p = Plant()
     for k in range(20):  # a few good ticks build a plan
         out = c.update(k, p.y(), 3.0)

@@ -78,7 +78,7 @@ def test_vehicle_and_payload_parameters() -> None:
     assert hover_thrust(HONEYBEE, Payload("double")) == pytest.approx(0.96 * 9.81 / (4 * 6.85), rel=1e-12)
     assert 0.4 < hover_thrust(VEHICLES["heavy_x"], Payload("single")) < 0.5
     with pytest.raises(ValueError):
-        Payload("triple")  # type: ignore[arg-type]
+        Payload("triple")  # type: ignore[arg-type]  # a bad value on purpose
 
 
 def test_mjcf_has_no_collisions_and_right_masses() -> None:
@@ -532,7 +532,7 @@ def test_sensor_noise() -> None:
     assert draws.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
 
 
-def _noisy_reference(n: SensorNoise, rng: np.random.Generator, s):  # type: ignore[no-untyped-def]
+def _noisy_reference(n: SensorNoise, rng: np.random.Generator, s):  # type: ignore[no-untyped-def]  # a test helper
     """Sensor noise as one draw per quantity, numpy all the way (what SensorNoise did before
     it drew a sample's noise at once): the stream and the arithmetic it must still give."""
     pos, vel, quat, omega, acc = s.pos_ned, s.vel_ned, s.quat, s.omega_frd, s.acc_ned

@@ -107,7 +107,7 @@ def test_cluster_on_loopback_reflies_the_point_of_a_killed_worker(proc_reaper, t
                        if topic.startswith("rig-sweep-") for _t, msg in evs)
 
         assert wait_until(w1_flying, 60, interval=0.02), (tmp_path / "sweep.log").read_text()
-        os.kill(procs["w1"].pid, signal.SIGKILL)  # type: ignore[attr-defined]
+        os.kill(procs["w1"].pid, signal.SIGKILL)  # type: ignore[attr-defined]  # the worker's process handle
         t0 = time.monotonic()
         try:
             run.wait(timeout=120)

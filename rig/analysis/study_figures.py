@@ -96,7 +96,7 @@ def make_figures(cfg: Any, rows: list[dict[str, Any]], out: Path) -> list[Path]:
 
 
 def _overlay(rows: list[dict[str, Any]], out: Path) -> list[Path]:
-    from rig.analysis.plots import plot_overlay  # noqa: PLC0415
+    from rig.analysis.plots import plot_overlay  # noqa: PLC0415 - matplotlib only when a figure is drawn
 
     traces = {}
     for r in rows:

@@ -220,7 +220,7 @@ def run_point(cfg: SweepCfg, point: dict[str, Any], run_dir: Path, say: Callable
 def fly_point(prof: Any, mode: str, run_dir: Path, say: Callable[[str], None]) -> dict[str, Any]:
     """Fly one resolved profile into run_dir (rig.fly) and return its summary."""
     try:
-        res = fly(prof, run_dir, mode, ns=f"sw{secrets.token_hex(4)}", say=say)  # type: ignore[arg-type]
+        res = fly(prof, run_dir, mode, ns=f"sw{secrets.token_hex(4)}", say=say)  # type: ignore[arg-type]  # mode is validated by the sweep file's schema
     except PhysicsError as exc:  # a lockstep flight diverged: unstable, as a crashed sim in real time
         try:
             s = analyze_recording(run_dir, prof)

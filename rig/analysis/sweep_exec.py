@@ -164,7 +164,7 @@ class DaskExecutor:
     def __init__(self, fly: Callable[..., dict[str, Any]], prepare: Callable[..., None], *, workers: int,
                  scheduler: str | None, realtime: bool) -> None:
         import dask  # noqa: PLC0415 - heavy, only for Dask runs
-        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
+        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 - heavy, only for Dask runs
 
         self.fly, self.prepare = fly, prepare
         self.realtime = realtime

@@ -366,7 +366,7 @@ class MpcController:
 
     def _out(self, u_model: np.ndarray) -> float:
         u_abs = np.clip(u_model + self.u_mean, -self.config.u_max, self.config.u_max)
-        return float(u_abs[0]) if self.nu == 1 else u_abs  # type: ignore[return-value]
+        return float(u_abs[0]) if self.nu == 1 else u_abs  # type: ignore[return-value]  # a float for one input, an array for several
 
     def _fallback(self, t_ns: int, status: str, res: QpResult | None,
                   deadline_met: bool = True) -> MpcOutput:

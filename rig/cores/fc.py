@@ -61,7 +61,7 @@ def fc_params(p: Profile) -> FcParams:
 def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
     """Wire setpoint (null = unused) to the fc core's (NaN = unused)."""
     def vec(v: list[float | None]) -> tuple[float, float, float]:
-        return tuple(NAN if x is None else float(x) for x in v)  # type: ignore[return-value]
+        return tuple(NAN if x is None else float(x) for x in v)  # type: ignore[return-value]  # a 3-vector in, a 3-tuple out
     return Setpoint(velocity=vec(msg.velocity), acceleration=vec(msg.acceleration),
                     yaw=NAN if msg.yaw is None else float(msg.yaw), position=vec(msg.position))
 

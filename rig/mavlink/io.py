@@ -44,7 +44,7 @@ def check_url(url: str, what: str) -> None:
         raise RigError(f"{what}: {url!r}: expected udpin:/udpout:/tcp:/tcpin:<host>:<port> or a device path")
 
 
-class TtyLink(mavutil.mavfile):  # type: ignore[misc]
+class TtyLink(mavutil.mavfile):  # type: ignore[misc]  # pymavlink's mavfile is untyped
     """A serial device (or pty) as a pymavlink connection, without pyserial: raw mode, the
     baud set with termios, non-blocking reads; a write the driver cannot take is dropped and
     counted (`tx_dropped`), as a full UART transmit buffer loses it."""

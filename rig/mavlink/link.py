@@ -109,7 +109,7 @@ def start_link(profile: Profile, run_dir: Path, nodes: tuple[str, ...]) -> LinkR
         if not ("fc" in nodes and "companion" in nodes):
             raise RigError("link.device: an emulated uart needs fc and companion on this host; "
                            "name a serial device for a split run")
-        from rig.mavlink.uart import UartRelay  # noqa: PLC0415
+        from rig.mavlink.uart import UartRelay  # noqa: PLC0415 - pymavlink only over MAVLink
 
         relay = UartRelay(ln.baud, ln.buffer_bytes)
         urls = _urls(profile, fc=relay.fc_path, companion=relay.companion_path)

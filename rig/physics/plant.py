@@ -306,7 +306,7 @@ class Plant:
 
     def _advance_gusts(self) -> None:
         """Gusts: advance the wind by dt; give it to the frame's and the masses' drag."""
-        w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
+        w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]  # gusts run only with a wind model
         self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
         self._set_wind_body()
         self._wind_masses[:] = self._wind_enu

@@ -244,7 +244,7 @@ def convergence(
         if w <= 0 or n > th.size:
             raise ValueError(f"windows_s: {w} s is outside (0, {duration:g}] s of data")
         est = estimate_length(
-            th[:n], fs_hz, vehicle_mass_kg, payload_mass_kg, **kwargs  # type: ignore[arg-type]
+            th[:n], fs_hz, vehicle_mass_kg, payload_mass_kg, **kwargs  # type: ignore[arg-type]  # kwargs are estimate_length's own keywords
         )
         out.append(ConvergencePoint(window_s=float(w), length_m=est.length_m, freq_hz=est.freq_hz))
     return out

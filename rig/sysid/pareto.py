@@ -145,7 +145,7 @@ def _save(fig: object, path: str | os.PathLike[str]) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415 - matplotlib only when a plot is asked for
 
     FigureCanvasAgg(fig)  # type: ignore[arg-type]  # attaches itself to fig
-    fig.savefig(os.fspath(path), dpi=120)  # type: ignore[attr-defined]
+    fig.savefig(os.fspath(path), dpi=120)  # type: ignore[attr-defined]  # matplotlib's Figure, typed as object here to keep the import lazy
 
 
 def plot_pareto(

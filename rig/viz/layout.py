@@ -42,7 +42,7 @@ def three_dee() -> fl.ThreeDeePanel:
         follow_tf="body", fixed_frame="map", follow_mode="follow-position",
         camera_state=fl.ThreeDeeCameraState(distance=4.0, perspective=True, phi=65.0,
                                             theta_offset=-60.0, target_offset=(0.0, 0.0, 0.0)),
-        topics=topics,  # type: ignore[arg-type]
+        topics=topics,  # type: ignore[arg-type]  # the SDK types topics as its own settings class; a dict is what it serialises
         layers={"grid": fl.BaseRendererGridLayerSettings(frame_id="map", size=20, divisions=20,
                                                          visible=True)}))
 

@@ -143,7 +143,7 @@ def _arrow(origin: Any, vec: Any, scale: float, color: tuple[float, float, float
         return []
     length = n * scale
     head = min(0.08, 0.4 * length)
-    return [{"pose": _pose(origin, _x_to(tuple(float(c) / n for c in vec))),  # type: ignore[arg-type]
+    return [{"pose": _pose(origin, _x_to(tuple(float(c) / n for c in vec))),  # type: ignore[arg-type]  # a 3-tuple of floats by construction
              "shaft_length": length - head, "shaft_diameter": 0.015, "head_length": head,
              "head_diameter": 0.04, "color": _color(color)}]
 

@@ -60,13 +60,13 @@ class LowPassFilter2p:
         if self._d1 is None:
             self.reset(x)
         d1 = self._d1
-        (d1x, d1y, d1z), (d2x, d2y, d2z) = d1, self._d2  # type: ignore[misc]
+        (d1x, d1y, d1z), (d2x, d2y, d2z) = d1, self._d2  # type: ignore[misc]  # reset() above set both delays
         b0, b1, b2 = self.b
         a1, a2 = self.a
         d0x = x[0] - d1x * a1 - d2x * a2
         d0y = x[1] - d1y * a1 - d2y * a2
         d0z = x[2] - d1z * a1 - d2z * a2
-        self._d2, self._d1 = d1, (d0x, d0y, d0z)  # type: ignore[assignment]
+        self._d2, self._d1 = d1, (d0x, d0y, d0z)  # type: ignore[assignment]  # a 3-tuple of floats, as declared
         return (d0x * b0 + d1x * b1 + d2x * b2,
                 d0y * b0 + d1y * b1 + d2y * b2,
                 d0z * b0 + d1z * b1 + d2z * b2)

@@ -133,7 +133,7 @@ class FcParams:
         alpha = (tau_rp / inert[0], tau_rp / inert[1], tau_y / inert[2])
         scale = (ALPHA_REF_RP / alpha[0], ALPHA_REF_RP / alpha[1], ALPHA_REF_YAW / alpha[2])
         return cls(hover_thrust=float(hover_thrust), torque_scale=tuple(float(s) for s in scale),
-                   **overrides)  # type: ignore[arg-type]
+                   **overrides)  # type: ignore[arg-type]  # overrides are FcParams fields, checked by the dataclass
 
 
 __all__ = ["ALPHA_REF_RP", "ALPHA_REF_YAW", "FC_BEHAVIOUR", "G", "NAN", "FcParams"]
