@@ -72,7 +72,7 @@ def bus_hop(duration_s: float = 10.0, rate_hz: float = 250.0) -> dict[str, float
     lat: list[float] = []
     with open_router(ns, [ep]), Bus(ns, "probe", connect=[ep]) as probe:
         sub = probe.subscribe("sim/state", SimState, maxsize=100000)
-        child = subprocess.Popen([sys.executable, "-c", _HOP_PUBLISHER, ns, ep, str(rate_hz),
+        child = subprocess.Popen([sys.executable, "-m", "rig.benchprocs.hop", ns, ep, str(rate_hz),
                                   str(duration_s)], cwd=REPO_ROOT)
         try:
             deadline = time.monotonic() + duration_s + 10.0
@@ -89,24 +89,6 @@ def bus_hop(duration_s: float = 10.0, rate_hz: float = 250.0) -> dict[str, float
     p = np.percentile(warm, [50, 99, 99.9])
     return {"hop_n": len(warm), "hop_p50_ms": float(p[0]), "hop_p99_ms": float(p[1]),
             "hop_p999_ms": float(p[2])}
-
-
-_HOP_PUBLISHER = """
-import sys, time
-from rig.bus import Bus
-from rig.messages import SimState
-ns, ep, rate, dur = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
-with Bus(ns, "hop", connect=[ep]) as bus:
-    pub = bus.publisher("sim/state", SimState, control=True)
-    time.sleep(1.0)  # let the subscription propagate through the router
-    period, t_next = 1.0 / rate, time.monotonic()
-    for k in range(int(dur * rate)):
-        t_next += period
-        time.sleep(max(0.0, t_next - time.monotonic()))
-        pub.put(SimState(stamp_ns=k * 4_000_000, position=[0.0, 0.0, -2.0], velocity=[1.0, 0.0, 0.0],
-                         acceleration=[0.0, 0.0, 0.0], q=[1.0, 0.0, 0.0, 0.0],
-                         angular_velocity=[0.0, 0.0, 0.0], motor_thrust=[1.6, 1.6, 1.6, 1.6]))
-"""
 
 
 def _floor_rows(floor: dict[str, float], hop: dict[str, float]) -> list[tuple[str, str]]:
@@ -182,37 +164,6 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     return result
 
 
-_VIEWER = """
-import asyncio, json, sys, time
-import websockets
-url, delay = sys.argv[1], float(sys.argv[2])
-async def main():
-    n, subscribed = 0, set()
-    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None,
-                                  close_timeout=1) as ws:
-        try:
-            while True:
-                m = await ws.recv()
-                if isinstance(m, str):
-                    d = json.loads(m)
-                    if d["op"] == "advertise":
-                        new = [c["id"] for c in d["channels"] if c["id"] not in subscribed]
-                        subscribed.update(new)
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": i, "channelId": i} for i in new]}))
-                else:
-                    n += 1
-                    if n % 100 == 0:  # the last line is the count when it is stopped
-                        print(json.dumps({"received": n, "channels": len(subscribed)}), flush=True)
-                    if delay > 0:
-                        await asyncio.sleep(delay)  # a slow viewer: reads at most 1/delay a second
-        except websockets.ConnectionClosed:
-            pass
-    print(json.dumps({"received": n, "channels": len(subscribed)}), flush=True)
-asyncio.run(main())
-"""
-
-
 def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
     """One real-time step_pid run; viewer "none" (no foxglove node), "fast" (a WebSocket client
     reading as fast as it can) or "slow" (one reading 100 messages a second: the server drops
@@ -227,7 +178,7 @@ def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
         if viewer != "none" and line.startswith("foxglove: open ws://") and not client:
             url = line.split()[2]
             client.append(subprocess.Popen(
-                [sys.executable, "-c", _VIEWER, url, "0.01" if viewer == "slow" else "0"],
+                [sys.executable, "-m", "rig.benchprocs.viewer", url, "0.01" if viewer == "slow" else "0"],
                 stdout=subprocess.PIPE, text=True, cwd=REPO_ROOT))
 
     nodes = ALL_NODES + ((VIEWER,) if viewer != "none" else ())

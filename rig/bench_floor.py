@@ -90,8 +90,8 @@ def pipeline_floor(run_dir: Path, duration_s: float = 10.0, warm_s: float = 2.0)
                 spec.update(ns=ns, ep=ep, role=role, subs=SUBSCRIPTIONS[role], wake=WAKE[role],
                             run_s=warm_s + duration_s + 1.0)
                 (tmp / f"{role}.json").write_text(json.dumps(spec))
-                procs[role] = subprocess.Popen([sys.executable, "-c", _ROLE, str(tmp / f"{role}.json")],
-                                               cwd=REPO_ROOT)
+                procs[role] = subprocess.Popen([sys.executable, "-m", "rig.benchprocs.floor_role",
+                                                str(tmp / f"{role}.json")], cwd=REPO_ROOT)
             time.sleep(warm_s)
             t0, c0 = time.monotonic(), _cpu_s(procs)
             time.sleep(duration_s)
@@ -150,53 +150,5 @@ def fc_step_hot(run_dir: Path, repeats: int = 3) -> dict[str, float]:
             times.append((time.perf_counter_ns() - t0) / 1e3)
     p = np.percentile(times, [50, 99]) if times else [math.nan, math.nan]
     return {"fc_step_hot_p50_us": float(p[0]), "fc_step_hot_p99_us": float(p[1]), "fc_step_hot_n": len(times)}
-
-
-_ROLE = """
-import json, sys, time
-from rig.bus import Bus
-from rig.messages import decoder_for, type_for_topic
-CONTROL = {"sim/state", "sim/payload", "fc/actuators", "fc/odometry", "fc/setpoint"}
-spec = json.load(open(sys.argv[1]))
-with Bus(spec["ns"], spec["role"], connect=[spec["ep"]]) as bus:
-    pubs = []
-    for topic, (rate, payload) in spec["pubs"].items():
-        t = type_for_topic(topic)
-        pubs.append([bus.publisher(topic, t, control=topic in CONTROL),
-                     decoder_for(t).decode(payload.encode()), 1e9 / rate, 0.0])
-    typed, raw = [], []
-    for pattern in spec["subs"]:
-        t = type_for_topic(pattern)
-        if t is None:
-            raw.append(bus.subscribe_raw(pattern))
-        else:
-            typed.append(bus.subscribe(pattern, t, maxsize=64))
-    wake = spec["wake"]
-    first = typed[0] if typed else None
-    t0 = time.monotonic_ns()
-    end = t0 + int(spec["run_s"] * 1e9)
-    next_ns = t0
-    for p in pubs:
-        p[3] = t0
-    while True:
-        now = time.monotonic_ns()
-        if now >= end:
-            break
-        if wake == "state":  # the fc: on every state
-            first.wait(timeout=0.1)
-        else:
-            next_ns += 4_000_000 if wake == "tick" else 20_000_000
-            time.sleep(max(0.0, (next_ns - time.monotonic_ns()) / 1e9))
-        for s in typed[1:] if wake == "state" else typed:
-            s.drain()
-        for r in raw:
-            while not r.empty():
-                r.get_nowait()
-        now = time.monotonic_ns()
-        for p in pubs:  # every topic at its recorded rate
-            while p[3] <= now:
-                p[0].put(p[1])
-                p[3] += p[2]
-"""
 
 __all__ = ["PIPELINE", "fc_step_hot", "pipeline_floor"]
