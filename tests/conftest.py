@@ -209,9 +209,9 @@ def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
 # shows, so it never shares the machine with another test of this suite; refused on a worker.
 
 
-@pytest.hookimpl(tryfirst=True)
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if os.environ.get("PYTEST_XDIST_WORKER") and any(it.get_closest_marker("realtime") for it in items):
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """After `-m` and `-k` deselected what they do: no real-time test on an xdist worker."""
+    if os.environ.get("PYTEST_XDIST_WORKER") and any(it.get_closest_marker("realtime") for it in session.items):
         raise pytest.UsageError("real-time tests run alone, not on xdist workers: "
                                 "`python -m tests`, or `-m realtime -n 0` (`-m 'not realtime'` for the rest)")
 
