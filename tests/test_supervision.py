@@ -145,8 +145,9 @@ def _events(rec, kind: str) -> list:
 def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path, proc_reaper) -> None:
     """Each node stopped for 0.5 s in turn is ridden through, then SIGTERM is a clean stop.
 
-    Exclusive because a stall is ridden through only when the rig gets the CPU it needs to
-    catch up. Beside two background workers it failed once in five runs: after the sim's own
+    A stall is ridden through only when the rig gets the CPU it needs to catch up (the
+    real-time stage runs this with no other test beside it). Beside two busy test workers it
+    failed once in five runs: after the sim's own
     0.5 s stop it ran its missed physics back to back (it keeps pace with the wall clock), and
     the fc, sharing the cores, then answered each state 20-30 ms late for 0.3 s (measured from
     the recording: actuator log time against its state's). PX4's attitude loop does not take

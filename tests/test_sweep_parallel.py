@@ -131,7 +131,7 @@ def test_cluster_on_loopback_reflies_the_point_of_a_killed_worker(proc_reaper, t
 
 @pytest.mark.integration
 def test_realtime_points_run_only_on_the_worker_offering_realtime(cli, proc_reaper, tmp_path: Path) -> None:
-    """Where real-time points run, not how they fly: a background test (nice 19, not marked
+    """Where real-time points run, not how they fly: a test of the parallel stage (not marked
     `realtime`), since nothing here is a wall-clock fact. The flights are real (run.mcap and a
     verdict came back); which verdict is not asserted, as for any real-time flight."""
     address, _procs = _cluster(proc_reaper, tmp_path, {"rt": ["--resources", "realtime=1"], "plain": []})
