@@ -144,6 +144,8 @@ def normal_run(tmp_path_factory):
     try:
         run = start(reaper, tmp, 6)
         t0 = time.monotonic()
+        _wait_running(run)
+        run.sockets = _sample_sockets(run)  # while it flies (test_loopback_only)
         code = run.wait(RUN_TIMEOUT_S)
         run.wall_s = time.monotonic() - t0
         run.code = code
@@ -286,9 +288,9 @@ def _is_loopback(ip: str) -> bool:
     return ip.startswith("127.") or ip in ("::1", "::ffff:127.0.0.1") or ip.startswith("::ffff:127.")
 
 
-def test_loopback_only(tmp_path: Path, proc_reaper) -> None:
-    run = start(proc_reaper, tmp_path, 10)
-    _wait_running(run)
+def _sample_sockets(run: Run) -> tuple[dict[str, int], list[str]]:
+    """Every inet socket of the nodes and of rig up (the router), sampled three times 1 s
+    apart while the run flies: how many each had, and every one that is not loopback."""
     bad: list[str] = []
     checked: dict[str, int] = {}
 
@@ -312,20 +314,21 @@ def test_loopback_only(tmp_path: Path, proc_reaper) -> None:
                 if c.status == psutil.CONN_LISTEN and not _is_loopback(c.laddr.ip):
                     bad.append(f"{name}: LISTEN on {c.laddr}")
 
-    # a few samples while the run is in progress
     for _ in range(3):
         if run.tree.root.poll() is not None:
             break
         check()
         time.sleep(1.0)
+    return checked, bad
+
+
+def test_loopback_only(normal_run: Run) -> None:
+    """Nothing of the normal run listens on or talks to an address beyond loopback."""
+    checked, bad = normal_run.sockets
     assert set(NODES) <= set(checked), f"did not see every node: {checked}"
     assert all(checked[n] > 0 for n in NODES), f"a node had no inet socket at all: {checked}"
     assert checked["rig up (router)"] > 0
     assert bad == [], "non-loopback sockets:\n" + "\n".join(bad)
-    os.kill(run.tree.root.pid, signal.SIGINT)  # seen enough: a clean stop, not the rest of 10 s
-    code = run.wait(RUN_TIMEOUT_S)
-    assert code == 130, run.stderr
-    _assert_no_survivors(run)
 
 
 # -- Ctrl-C -----------------------------------------------------------------------------------
