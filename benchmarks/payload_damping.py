@@ -11,13 +11,13 @@ least-squares line through ln(half-cycle amplitude) (rig/analysis/metrics.growth
   vehicle's own jitter, from the other sensors' noise, sets a floor) and `--small-deg`
   (5 deg), after a kick of 2-5 deg (pulse 0.3 m/s^2 for 0.5 s);
 - averaged over the way to the limit cycle: the half cycles above the floor from 6 s to 60 s
-  after a 1 m/s^2 kick (the README's earlier "+0.024 1/s" was this fit on the joint-damped
+  after a 1 m/s^2 kick (the docs' earlier "+0.024 1/s" was this fit on the joint-damped
   payload);
 - the limit cycle's amplitude: the mean half-cycle amplitude over the last 10 s.
 
 Also the PID velocity step (profiles/step_pid.yaml, lockstep) on each payload: the swing's
 damping ratio from the log decrement after the step (rig/analysis/metrics.swing_metrics).
-Prints a Markdown table; the README quotes one run.
+Prints a Markdown table; docs/thesis.md quotes one run.
 """
 
 from __future__ import annotations

@@ -9,11 +9,11 @@ time) four times: with the default sensor noise, without the measurement noise o
 model is fitted to (velocity and cable angle; attitude and gyro noise stay, so the vehicle
 jitters the same way), without any sensor noise, and with the default noise on the thesis's
 joint-damped payload (the same fixed-pivot damping as the default cable's air drag, but joint
-friction's reaction on the frame feeds the swing, see the README). Each flight is identified at q = 50,
+friction's reaction on the frame feeds the swing, see docs/thesis.md). Each flight is identified at q = 50,
 Ts = 30 ms (DMDc full rank, and HAVOKc p = 60) on its first 70 s and scored open loop on its
 last 50 s (NMAE, the thesis's metric). Prints a Markdown table, and the identification bar (both outputs
 < 5 %, HAVOKc within 1.5x of DMDc, swing mode within 2 % of the free-floating pendulum) per
-case; the README quotes one run.
+case; docs/thesis.md quotes one run.
 """
 
 from __future__ import annotations

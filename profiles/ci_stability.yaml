@@ -5,7 +5,7 @@
 # machine (PX4's SITL CI runs lockstep for the same reason). No retries: a rerun gives the
 # same bytes. The real-time stage (profiles/ci_realtime.yaml) checks what only real time
 # shows: %CPU, deadline misses, seq gaps.
-# The verdicts are what this rig measures (README, "The study"), not the thesis's.
+# The verdicts are what this rig measures (docs/thesis.md), not the thesis's.
 name: ci_stability
 mode: lockstep
 set: [duration_s=20]
@@ -13,7 +13,7 @@ grid:
   base: [step_mpc.yaml, companion_slow.yaml]
   nodes.companion.ts_s: [0.02, 0.03, 0.04]
 expect:
-  base=step_mpc,ts_s=0.02: unstable        # unstable even with instant compute: see README
+  base=step_mpc,ts_s=0.02: unstable        # unstable even with instant compute: see docs/thesis.md
   base=step_mpc,ts_s=0.03: stable
   base=step_mpc,ts_s=0.04: stable
   base=companion_slow,ts_s=0.02: unstable  # the ~22 ms update does not fit 20 ms

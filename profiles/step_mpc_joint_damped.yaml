@@ -2,7 +2,7 @@
 # air drag, instead of the default cable (air drag 0.012 N s/m on the mass, no joint torque).
 # The joint's damping torque acts on the frame too, the fc's attitude loop answers it with a
 # tilt in phase with the swing rate, and that tilt's thrust pumps the swing: a self-excited
-# swing that grows to a limit cycle (README, "The payload's damping"). The MPC's model is
+# swing that grows to a limit cycle (docs/thesis.md, "The payload"). The MPC's model is
 # identified on this plant (a training flight with this payload) when it is absent.
 # The PID on it: `rig up profiles/step_pid.yaml --set payload.damping_nms=0.003
 # --set payload.drag_ns_m=0`.

@@ -2,7 +2,7 @@
 # input 0.1, input rate 10) and the Kalman's first tuning (proc_std [0.002, 0.001]): for
 # comparison with step_mpc, whose velocity weight (3.75) and model trust are this rig's
 # tuning. Same model, vehicle, payload, step and seed. It damps the swing as well but the
-# velocity rises ~2x slower than under the PID (README, "MPC tuning").
+# velocity rises ~2x slower than under the PID (docs/thesis.md, "MPC tuning").
 name: step_mpc_thesis
 duration_s: 20
 seed: 1

@@ -123,7 +123,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="lockstep points in parallel on this many local worker processes (default: every core; "
                          "1: one after another in this process)")
     sw.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
-                    help="run the points on this Dask cluster's workers instead (README, \"Sweeps on a cluster\")")
+                    help="run the points on this Dask cluster's workers instead (docs/sweeps.md)")
     sw.add_argument("--grid", action="append", default=[], metavar="KEY=[V,...]",
                     help="replace one grid axis's values (e.g. fly a subset of a study)")
     sw.add_argument("--quiet", action="store_true", help="no progress, only the outcome")

@@ -1,4 +1,4 @@
-"""The results file: every measured figure the README talks about, made by one command.
+"""The results file: every measured figure the docs talk about, made by one command.
 
     rig results                      # run every section, write docs/results.md
     rig results --only lockstep rig  # re-run some sections, keep the others as they were
@@ -6,7 +6,7 @@
 Each section is one command (a `rig bench`, a sweep, a benchmark script); its output goes in
 the file as printed, under a stamp of the commit, the date and the host it ran on, so a
 figure is always next to the command that made it and the machine it was made on. The
-README explains the figures and links here; it carries no per-machine numbers itself.
+docs explain the figures and link here; they carry no per-machine numbers themselves.
 """
 
 from __future__ import annotations
@@ -146,8 +146,8 @@ def write_results(only: list[str] | None = None, path: Path = RESULTS,
         say(f"running {sec.name}: {' '.join(sec.argv[1:])}")
         blocks[sec.name] = _block(sec)
     head = ["# Results", "", "Made by `rig results` (rig/results.py). Each section is the output of "
-            "the command above it, stamped with the commit, date and host it ran on. The README "
-            "explains what the figures mean.", ""]
+            "the command above it, stamped with the commit, date and host it ran on. The pages "
+            "of docs/ explain what the figures mean.", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".md.part")
     tmp.write_text("\n".join(head) + "\n" + "\n".join(blocks[s.name] for s in SECTIONS if s.name in blocks))

@@ -1,5 +1,5 @@
 """Bad input of every kind: exit 2, one line naming the key or file, nothing started, nothing
-written. The rows of the README's fault matrix ("bad input") name these tests.
+written. The rows of docs/faults.md ("bad input") name these tests.
 
 The property-based test drives `load_profile` (the check `rig up` makes before anything
 starts) with 10,000 generated profile documents and `--set` lists: each ends as a Profile

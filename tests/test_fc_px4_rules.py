@@ -275,7 +275,7 @@ def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: fl
     stalls for 0.5 s (the plant keeps the last motor command and no setpoint is delivered:
     the fc's own recovery, with ESCs that hold on; the sim node's ESCs model AM32, which holds
     a command for 0.5 s and then cuts, rig/physics/esc.py, so in a whole rig a frozen fc's
-    0.5 s is the limit; README, "Faults and bad input"). After resumption the attitude recovers (tilt < 5 deg for good
+    0.5 s is the limit; docs/faults.md). After resumption the attitude recovers (tilt < 5 deg for good
     within recover_s) and no motor is pinned at 1.0. Measured (the default cable payload, seed 1):
     at 2.1 s the tilt peaks at ~15 deg and is back below 5 deg in 0.19 s, altitude within 2 cm;
     a stall at the step itself tips the vehicle to ~150 deg and it is level again 4.5 s after

@@ -119,7 +119,7 @@ def test_hovering_swing_decays_on_the_cable_joint_damping_pumps_it(tmp_path: Pat
     fixed-pivot -b/2m is -0.030). The same damping as
     joint friction puts its reaction torque on the frame; the attitude loop answers with a tilt
     in phase with the swing rate, and that tilt's thrust pumps the swing: it grows (measured
-    +0.071 1/s at 2-5 deg, towards a ~63 deg limit cycle; README, "The payload's damping").
+    +0.071 1/s at 2-5 deg, towards a ~63 deg limit cycle; docs/thesis.md, "The payload").
     Bounds: half the measured rates, of the right sign.
     """
     prof = load_profile(PROFILES / "length_probe.yaml", [*payload, "noise.swing_rad=0", "duration_s=40"])

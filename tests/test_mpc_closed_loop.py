@@ -99,7 +99,7 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
     assert mpc.step is not None and pid.step is not None
     # The tuning bars, with no tolerance: lockstep without compute delay is deterministic, so
     # these are fixed numbers for this model and seed (measured below). The RMS bar is in its
-    # own test: the tuning sits on the corner of the bars (README "MPC tuning").
+    # own test: the tuning sits on the corner of the bars (docs/thesis.md, "MPC tuning").
     # Settling below 1 deg within 0.4 x the PID's (measured 2.47 s, 2.45 s against 8.21, 8.22 s).
     pid_settle = pid.swing.settling_time_s if pid.swing.settling_time_s is not None else WINDOW_S
     assert mpc.swing.settling_time_s is not None
@@ -119,7 +119,7 @@ def test_mpc_beats_pid_with_default_noise(flights: dict, seed: int) -> None:
     pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
         "swing RMS 0.508x the PID's: the shipped tuning sits on the corner of the tuning bars, "
         "where the MPC's rise/swing-RMS curve crosses them (4 of 8 flights hold all four bars; "
-        "README 'MPC tuning', docs/mpc_pid_tradeoff.png)"))),
+        "docs/thesis.md 'MPC tuning', docs/mpc_pid_tradeoff.png)"))),
 ])
 def test_mpc_swing_rms_within_half_of_pid(flights: dict, seed: int) -> None:
     """The tuning RMS bar: the swing RMS over the 10 s after the step at most 0.5x the PID's
@@ -135,7 +135,7 @@ def test_thesis_weights_damp_the_swing_but_rise_slower(flights: dict, model_file
     """profiles/step_mpc_thesis.yaml (the thesis's weights) damps the swing too, but its
     velocity rises slower than with step_mpc's (measured 2.05x the PID's against 1.47x, with
     the swing RMS 0.39x the PID's): the reason the rig's default departs from the thesis
-    (README, "MPC tuning")."""
+    (docs/thesis.md, "MPC tuning")."""
     tuned, pid = flights[SEEDS[0]]
     thesis = _fly("step_mpc_thesis", tmp_path / "thesis",
                   [f"seed={SEEDS[0]}", f"nodes.companion.mpc.model={model_file}"])

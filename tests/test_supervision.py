@@ -1,7 +1,7 @@
 """Supervision beyond "is the process alive": stalls, the ESC's signal loss, SIGTERM, and the
 launcher's own death.
 
-What must happen (the README's fault matrix names these tests):
+What must happen (docs/faults.md names these tests):
 
 - SIGSTOP of any node for 0.5 s (below the watchdog's 1 s limit): ridden through. No
   `node_stalled`, no `node_failed`, no fc failsafe (0.5 s < COM_OF_LOSS_T 1 s), every node

@@ -71,7 +71,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if g > 0:
             print(f"  note: the identified swing grows (x{math.exp(g * m.fit['test_s']):.1f} over the "
                   f"{m.fit['test_s']:.0f} s test window): an open-loop prediction of it diverges, "
-                  "and the plant may be self-excited (README: \"The payload's damping\")")
+                  "and the plant may be self-excited (docs/thesis.md, \"The payload\")")
     print(f"model: {res.out}" + (f"\nplot: {res.plot}" if res.plot else ""))
     return 0
 

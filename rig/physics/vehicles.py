@@ -58,7 +58,7 @@ class Payload:
     so 0.012 on 0.5 m is the thesis's 0.003 N m s.
     `damping_nms` is viscous damping (N m s/rad) in every cable joint, the thesis's payload
     (0.003, profiles/*_joint_damped.yaml); its reaction torque acts on the frame, and through
-    the attitude loop it feeds the swing (README, "The payload's damping"). Default 0.
+    the attitude loop it feeds the swing (docs/thesis.md, "The payload"). Default 0.
     `hook_below_m` puts the cable's attachment point (the hook) that far below the frame's CoM,
     along the body's down axis (default 0: the CoM). The tension's moment about the CoM then
     tilts the frame; the swing angles are those of the cable, hook to mass.

@@ -20,7 +20,7 @@ Hook offset. Real vehicles hang the cable from a hook a distance h below the CoM
 tension then has a moment about the CoM, the frame tilts (by phi) against its attitude loop,
 the tilted thrust pushes the frame and the hook moves with the tilt, and the swing slows: on
 this rig's vehicle a 2 cm hook makes the free-floating formula read a 0.5 m cable 16 % long,
-a 5 cm hook 61 % (README, "System identification"). Linearised in one vertical plane (x the
+a 5 cm hook 61 % (docs/thesis.md, "System identification on the rig"). Linearised in one vertical plane (x the
 frame's horizontal position, phi its tilt, positive where the thrust pushes +x, theta the
 cable from the vertical; the hook is at x - h phi, the mass at x - h phi + l theta; thrust
 (M + m) g, its horizontal part (M + m) g phi; tau the attitude loop's torque), Lagrange gives

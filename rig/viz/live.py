@@ -29,7 +29,7 @@ from rig.messages import TOPICS, decoder_for, json_schema, type_for_topic
 from rig.viz.scene import VIZ_TOPICS, SceneBuilder
 from rig.viz.schemas import foxglove_schema
 
-HOST = "127.0.0.1"  # nothing listens beyond loopback (README: secure by default)
+HOST = "127.0.0.1"  # nothing listens beyond loopback (docs/security.md)
 MAX_CHANNELS = 256  # fuzzed keys must not grow the channel table without bound
 BACKLOG = 1024  # messages buffered per client; the oldest are dropped beyond it
 
