@@ -307,8 +307,7 @@ def test_bus_refuses_remote_endpoint_before_opening() -> None:
         Bus("x", "n", connect=["tcp/10.1.2.3:7447"])
 
 
-@pytest.mark.realtime
-def test_bus_hop_floor_probe_receives_every_message() -> None:
+def test_bus_hop_floor_probe_receives_every_message() -> None:  # not realtime: no timing asserted
     """`rig bench rig`'s bus floor (rig/bench.bus_hop): a real publisher process, a router and
     this process's subscription; every message of the 2 s at 250 Hz after the first 10 % arrives
     (reliable, block), and the latencies are positive (same wall clock on both ends)."""
@@ -346,7 +345,6 @@ def test_pipeline_floors_replay_the_runs_bus_traffic_and_fc_inputs(tmp_path: Pat
     assert 0 < hot["fc_step_hot_p50_us"] <= hot["fc_step_hot_p99_us"], hot
 
 
-@pytest.mark.realtime
 def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     """`rig bench replay` end to end, short: a 3 s lockstep recording replayed over a real
     router in real time, then the machine and bus floors. Every replayed sim/state arrives
