@@ -189,8 +189,8 @@ def test_input_bound_holds_on_huge_reference_step() -> None:
     m, _ = fit_delay_model(6)
     m.u_mean = np.array([0.4])  # the bound is on the absolute input u + u_mean
     m.y_mean = np.array([0.2, 0.01])
-    # no wall-clock limit: this is about the bound (a test at nice 19 beside a real-time one
-    # can be descheduled for longer than the default 15 ms)
+    # no wall-clock limit: this is about the bound (a test on a loaded machine can be
+    # descheduled for longer than the default 15 ms)
     c = MpcController(m, MpcConfig(solve_time_limit_frac=0.0))
     out = c.update(0, np.array([0.0, 0.0]), 100.0)
     assert out.status == "solved"
