@@ -217,24 +217,29 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
 
 # -- a failed real-time test says whether the host took the CPU -------------------------------
+_SETUP_START = pytest.StashKey[float]()
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):
     """On a failed real-time test, each node's run-queue wait (rig/schedstat.py): from every
-    run folder under the test's tmp_path (`logs/sched.json`, written when `rig up` stops its
-    nodes) and from every process the test started that still runs."""
+    run folder this test made (`logs/sched.json`, written when `rig up` stops its nodes; its
+    module-scoped fixtures' runs included) and from every process it started that still runs."""
     outcome = yield
     report = outcome.get_result()
+    if report.when == "setup":
+        item.stash[_SETUP_START] = call.start
     if report.failed and item.get_closest_marker("realtime") is not None:
         report.sections.append(("run-queue wait (the CPU the host gave each process)", _sched_report(item)))
 
 
 def _sched_report(item: pytest.Item) -> str:
-    funcargs = getattr(item, "funcargs", {})
     lines = []
-    tmp = funcargs.get("tmp_path")
-    for path in sorted(Path(tmp).rglob(f"logs/{schedstat.SCHED_FILE}")) if tmp else []:
+    since = item.stash.get(_SETUP_START, 0.0)
+    base = item.config._tmp_path_factory.getbasetemp()  # the tmp_path root; pytest has no public handle in a hook
+    for path in sorted(p for p in base.rglob(f"logs/{schedstat.SCHED_FILE}") if p.stat().st_mtime >= since):
         lines += [f"{path.parent.parent.name}:", *("  " + x for x in schedstat.describe(path).splitlines())]
-    reaper = funcargs.get("proc_reaper")
+    reaper = getattr(item, "funcargs", {}).get("proc_reaper")
     for tree in reaper.trees if reaper else []:
         for p in tree.snapshot():
             s = schedstat.read(p.pid)
@@ -248,4 +253,4 @@ def _sched_report(item: pytest.Item) -> str:
         lines.append("host /proc/pressure/cpu: " + Path("/proc/pressure/cpu").read_text().splitlines()[0])
     except OSError:
         pass
-    return "\n".join(lines) or "no run folder with logs/sched.json under tmp_path, and no process left"
+    return "\n".join(lines) or "no run folder with logs/sched.json from this test, and no process left"
