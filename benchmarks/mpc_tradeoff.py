@@ -3,7 +3,7 @@
     python benchmarks/mpc_tradeoff.py        # ~6 min on 2 cores (lockstep, instant compute)
     python benchmarks/mpc_tradeoff.py --train-seeds 7 --seeds 1
 
-Issue 4's bars ask the MPC for both a rise time within 1.5x the PID's and a swing RMS (10 s
+The tuning bars ask the MPC for both a rise time within 1.5x the PID's and a swing RMS (10 s
 after the step) within 0.5x. Where they cannot both hold, the trade-off says more than one
 point: each controller family traces a curve in the (rise time, swing RMS) plane, and one
 controller dominates where its curve lies below the other's.
@@ -34,20 +34,20 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-import rig.cores.fc as fc_core  # noqa: E402
-from rig.analysis.extract import trace_from_recording  # noqa: E402
-from rig.analysis.verdict import Verdict, verdict  # noqa: E402
-from rig.fly import fly as fly_profile  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.record import load_recording  # noqa: E402
-from rig.sysid.workflow import identify  # noqa: E402
+import rig.cores.fc as fc_core
+from rig.analysis.extract import trace_from_recording
+from rig.analysis.verdict import Verdict, verdict
+from rig.fly import fly as fly_profile
+from rig.profile import load_profile
+from rig.record import load_recording
+from rig.sysid.workflow import identify
 
 _FC_PARAMS = fc_core.fc_params
 
 
 def fly(name: str, sets: list[str], out: Path, vel_p_scale: float = 1.0) -> Verdict:
     """One lockstep flight; vel_p_scale multiplies the fc's horizontal velocity PID gains."""
-    def params(prof):  # type: ignore[no-untyped-def]
+    def params(prof):  # type: ignore[no-untyped-def]  # a script's helper
         p = _FC_PARAMS(prof)
         return dataclasses.replace(p, xy_vel_p=p.xy_vel_p * vel_p_scale, xy_vel_i=p.xy_vel_i * vel_p_scale,
                                    xy_vel_d=p.xy_vel_d * vel_p_scale)
@@ -109,10 +109,10 @@ def main() -> int:
 
 
 def plot(rows: list, out: Path) -> None:
-    import matplotlib  # noqa: PLC0415 - heavy, only for the figure
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
     for ctl, color, fmt in (("PID", "tab:red", "s-"), ("MPC", "tab:blue", "o-")):
@@ -131,7 +131,7 @@ def plot(rows: list, out: Path) -> None:
         ax.axvline(1.5 * r0, color="gray", ls="--", lw=0.8)
         ax.axhline(0.5 * s0, color="gray", ls="--", lw=0.8)
         ax.fill_between([0, 1.5 * r0], 0, 0.5 * s0, color="tab:green", alpha=0.12,
-                        label="issue 4's bars (against the PX4-default PID)")
+                        label="the tuning bars (against the PX4-default PID)")
     ax.set_xlabel("velocity rise time 10-90 % (s)")
     ax.set_ylabel("payload swing RMS, 10 s after the step (deg)")
     ax.set_title("1 m/s North step, default plant (cable), lockstep")

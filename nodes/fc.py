@@ -7,7 +7,7 @@ arrive on `fc/setpoint`; `fc/odometry` (with the cable-angle sensor) goes to the
 `fc/acc_setpoint` carries the acceleration setpoint actually applied, `fc/status` the mode,
 and `fc/event` failsafes and rejections.
 
-With `link.mode: mavlink` (issue 6) the fc also speaks PX4's MAVLink on `link` endpoints
+With `link.mode: mavlink` the fc also speaks PX4's MAVLink on `link` endpoints
 (rig/mavlink/fc_endpoint.py): the companion's endpoint and, if `link.gcs_url` is set, a
 ground station's. Each state sample: non-blocking receive -> setpoints / modes / commands,
 then the streams that are due. Offboard must then be requested (DO_SET_MODE), as on PX4.
@@ -43,10 +43,10 @@ class _MavlinkSide:
 
     def __init__(self, ctx: NodeContext, core: FcCore) -> None:
         from rig.mavlink import px4  # noqa: PLC0415 - pymavlink only when asked
-        from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415
-        from rig.mavlink.io import MavIO  # noqa: PLC0415
-        from rig.mavlink.link import resolve  # noqa: PLC0415
-        from rig.mavlink.telemetry import Home  # noqa: PLC0415
+        from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.io import MavIO  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.link import resolve  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.telemetry import Home  # noqa: PLC0415 - pymavlink only when asked
 
         fc, fcfg = core.fc, ctx.profile.nodes.fc
         ends = {"commander": core.commander, "home": Home(fcfg.home_lat_deg, fcfg.home_lon_deg, fcfg.home_alt_m)}
@@ -73,7 +73,7 @@ class _MavlinkSide:
             for msg in io.poll():
                 ep.handle(t_ns, msg)
 
-    def send(self, t_ns: int, est: PlantState, events: list) -> None:  # type: ignore[type-arg]
+    def send(self, t_ns: int, est: PlantState, events: list) -> None:  # type: ignore[type-arg]  # events of any kind, forwarded as they are
         sample = self._sample_type(t_ns, est.pos_ned, est.vel_ned, est.quat, est.omega_frd,
                                    est.swing_n, est.swing_e)
         for ep, io in self.ends:

@@ -59,7 +59,8 @@ from typing import Any
 
 import numpy as np
 
-from rig.badinput import (  # noqa: F401
+from rig import registry
+from rig.badinput import (  # noqa: F401 - re-exported: the fuzzer's bad-input report lives in rig/badinput.py
     BadInputReporter,
     SeqGate,
     bad_input_from_events,
@@ -67,7 +68,6 @@ from rig.badinput import (  # noqa: F401
 )
 from rig.bus import Bus
 from rig.errors import RigError
-from rig import registry
 from rig.messages import decoder_for
 from rig.registry import type_for_topic
 

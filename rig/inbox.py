@@ -177,7 +177,8 @@ class RawSample:
 
 class RawInbox:
     """Every sample under a key pattern, undecoded, stamped with its receive time in the
-    callback (the recorder's MCAP log time: wall time that does not jump, see __init__). Reads like a `queue.Queue` of `RawSample`:
+    callback (the recorder's MCAP log time: wall time that does not jump, see __init__). Reads
+    like a `queue.Queue` of `RawSample`:
     `get_nowait()` (raises queue.Empty), `get(timeout=...)`, `empty()`, `qsize()`.
     Unbounded unless `maxsize` > 0 (then the oldest is dropped and counted in `overflow`)."""
 

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
-import yaml
 from msgspec import Meta, field
 
 from rig.config import apply_overrides, convert, describe, read_yaml
@@ -289,7 +288,7 @@ class SuperviseCfg(_Cfg):
 
 
 class LinkCfg(_Cfg):
-    """How the companion talks to the fc (issue 6; rig/mavlink/). Default: Zenoh topics."""
+    """How the companion talks to the fc (rig/mavlink/). Default: Zenoh topics."""
 
     mode: Annotated[Literal["zenoh", "mavlink"], Meta(description=(
         "zenoh: fc/odometry + fc/setpoint topics; mavlink: PX4 MAVLink (ODOMETRY in, "

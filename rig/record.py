@@ -35,7 +35,8 @@ import numpy as np
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message as McapMessage, Schema
+from mcap.records import Channel, Schema
+from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType
 
@@ -64,7 +65,7 @@ class McapRecorder:
         """`keep`: also hold every written payload of the rig's own types for `recording()`."""
         self.path = Path(path)
         self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
-        self._file: BinaryIO = open(self.part_path, "wb")
+        self._file: BinaryIO = open(self.part_path, "wb")  # noqa: SIM115 - the recording stays open until finish()
         self._writer = LeanWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"hitl-rig/{__version__}")
         for name, values in (metadata or {}).items():
@@ -197,8 +198,6 @@ class Recording:
     @property
     def profile(self) -> dict[str, Any]:
         text = self.metadata.get("profile", {}).get("yaml", "")
-        import yaml
-
         return yaml.safe_load(text) if text else {}
 
 
@@ -224,7 +223,7 @@ def read_profile(path: str | Path) -> dict[str, Any]:
             for md in make_reader(f).iter_metadata():
                 if md.name == "profile":
                     return yaml.safe_load(md.metadata.get("yaml", "")) or {}
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - a damaged file raises whatever the mcap reader meets
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
     return {}
 
@@ -272,7 +271,7 @@ def load_recording(path: str | Path, topics: list[str] | None = None) -> Recordi
                 rec.metadata[md.name] = dict(md.metadata)
             for att in reader.iter_attachments():
                 rec.attachments[att.name] = bytes(att.data)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - a damaged file raises whatever the mcap reader meets
         raise RecordingError(f"{p}: damaged recording ({type(exc).__name__}: {exc})") from None
     _decode_into(rec, ((topic, m.data, m.log_time) for topic, m in iter_raw(p, topics)))
     return rec
@@ -408,5 +407,5 @@ def decode_payload(topic: str, data: bytes) -> Message | None:
         return None
     try:
         return decoder_for(msg_type).decode(data)
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - an undecodable message is counted, not fatal
         return None

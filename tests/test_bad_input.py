@@ -1,5 +1,5 @@
 """Bad input of every kind: exit 2, one line naming the key or file, nothing started, nothing
-written. The rows of the README's fault matrix ("bad input") name these tests.
+written. The rows of docs/faults.md ("bad input") name these tests.
 
 The property-based test drives `load_profile` (the check `rig up` makes before anything
 starts) with 10,000 generated profile documents and `--set` lists: each ends as a Profile
@@ -20,13 +20,12 @@ from pathlib import Path
 import msgspec
 import pytest
 import yaml
+from conftest import REPO_ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rig.errors import ProfileError
 from rig.profile import Profile, load_profile, to_dict
-
-from conftest import REPO_ROOT
 
 OK = REPO_ROOT / "profiles" / "step_pid.yaml"
 
@@ -263,7 +262,7 @@ RAW = ["", "[]", "false", "0", "~", "- a\n- b", "a: [1, 2", "\tname: x", "name: 
 MANGLES = ("", "", "", "", "unknown", "empty", "moved")
 
 
-def _mangle(p: str, how: str) -> str:  # noqa: D103
+def _mangle(p: str, how: str) -> str:
     if how == "unknown":
         return p + ".x"
     if how == "empty":

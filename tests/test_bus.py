@@ -307,8 +307,7 @@ def test_bus_refuses_remote_endpoint_before_opening() -> None:
         Bus("x", "n", connect=["tcp/10.1.2.3:7447"])
 
 
-@pytest.mark.realtime
-def test_bus_hop_floor_probe_receives_every_message() -> None:
+def test_bus_hop_floor_probe_receives_every_message() -> None:  # not realtime: no timing asserted
     """`rig bench rig`'s bus floor (rig/bench.bus_hop): a real publisher process, a router and
     this process's subscription; every message of the 2 s at 250 Hz after the first 10 % arrives
     (reliable, block), and the latencies are positive (same wall clock on both ends)."""
@@ -325,12 +324,12 @@ def test_pipeline_floors_replay_the_runs_bus_traffic_and_fc_inputs(tmp_path: Pat
     through a real router. Every role ends cleanly, each pipeline node's bus traffic costs some
     CPU, and the traffic is the run's (~1300 messages a second in all, 250 Hz states among
     them). How much CPU is not asserted: a benchmark's figure, not a test's."""
+    from conftest import REPO_ROOT
+
     from rig.bench_floor import PIPELINE, _messages, fc_step_hot, pipeline_floor
-    from rig.record import load_recording
     from rig.fly import fly
     from rig.profile import load_profile
-
-    from conftest import REPO_ROOT
+    from rig.record import load_recording
 
     prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", ["duration_s=3"])
     run_dir = fly(prof, tmp_path / "run", "lockstep", analyze=False).run_dir
@@ -346,7 +345,6 @@ def test_pipeline_floors_replay_the_runs_bus_traffic_and_fc_inputs(tmp_path: Pat
     assert 0 < hot["fc_step_hot_p50_us"] <= hot["fc_step_hot_p99_us"], hot
 
 
-@pytest.mark.realtime
 def test_bench_replay_runs_and_reports_its_floors(tmp_path: Path) -> None:
     """`rig bench replay` end to end, short: a 3 s lockstep recording replayed over a real
     router in real time, then the machine and bus floors. Every replayed sim/state arrives

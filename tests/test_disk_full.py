@@ -1,7 +1,8 @@
 """A full disk while flying: a real `rig up` into a small tmpfs (root: mount; unmounted in
 teardown). The recorder's ENOSPC is exit 3 naming the recorder and the errno; the flight
 stops cleanly (no survivors); the summary goes where it can be written (the run folder, else
-the temporary folder), and the output says where; the `.part` stays and is recoverable elsewhere with the command the message gives;
+the temporary folder), and the output says where; the `.part` stays and is recoverable
+elsewhere with the command the message gives;
 `rig recover` in place on the full disk is one line.
 """
 

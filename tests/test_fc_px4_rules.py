@@ -1,4 +1,4 @@
-"""PX4 behaviour a companion can tell apart (issue 12): offboard setpoint validity, PX4's
+"""PX4 behaviour a companion can tell apart: offboard setpoint validity, PX4's
 failsafe setpoint, out-of-range setpoints, the allocator's sequential desaturation, the gyro
 and D-term filters, and an fc stall on the real MuJoCo plant.
 
@@ -15,13 +15,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.signal
+from test_fc_cascade import hb_params, hover_est
 
-from rig.control.px4 import (FAILSAFE_SETPOINT, MIX_PITCH, MIX_ROLL, MIX_YAW, G, Estimate, FcParams,
-                             FlightController, LowPassFilter2p, Mode, Setpoint, mix_quad_x_detail, validity)
+from rig.control.px4 import (
+    FAILSAFE_SETPOINT,
+    MIX_PITCH,
+    MIX_ROLL,
+    MIX_YAW,
+    Estimate,
+    FcParams,
+    FlightController,
+    G,
+    LowPassFilter2p,
+    Mode,
+    Setpoint,
+    mix_quad_x_detail,
+    validity,
+)
 from rig.cores.fc import fc_params
 from rig.cores.sim import build_plant
 from rig.profile import load_profile
-from test_fc_cascade import hb_params, hover_est
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles"
 
@@ -262,7 +275,7 @@ def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: fl
     stalls for 0.5 s (the plant keeps the last motor command and no setpoint is delivered:
     the fc's own recovery, with ESCs that hold on; the sim node's ESCs model AM32, which holds
     a command for 0.5 s and then cuts, rig/physics/esc.py, so in a whole rig a frozen fc's
-    0.5 s is the limit; README, "Faults and bad input"). After resumption the attitude recovers (tilt < 5 deg for good
+    0.5 s is the limit; docs/faults.md). After resumption the attitude recovers (tilt < 5 deg for good
     within recover_s) and no motor is pinned at 1.0. Measured (the default cable payload, seed 1):
     at 2.1 s the tilt peaks at ~15 deg and is back below 5 deg in 0.19 s, altitude within 2 cm;
     a stall at the step itself tips the vehicle to ~150 deg and it is level again 4.5 s after

@@ -92,7 +92,8 @@ def test_quick_tour(tmp_path: Path, monkeypatch) -> None:
         argv = [str(REPO_ROOT / a) if a.startswith("profiles/") else a for a in argv]
         folder = out / f"up{i}"
         _run([*argv, *([] if "--lockstep" in argv or not lockstep else ["--lockstep"]),
-              "--set", f"duration_s={RUN_S if main else UP_S:g}", "--set", "expect.verdict=any", "--out", str(folder), "--quiet"])
+              "--set", f"duration_s={RUN_S if main else UP_S:g}", "--set", "expect.verdict=any",
+              "--out", str(folder), "--quiet"])
         (run,) = folder.iterdir()
         runs.setdefault((Path(argv[1]).stem, lockstep), run)
     pid, mpc = runs[("step_pid", True)], runs[("step_mpc", True)]

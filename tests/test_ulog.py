@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import run_cli_in_process
+
 from rig.fly import fly
 from rig.models import training_recording
 from rig.profile import load_profile

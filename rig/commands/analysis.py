@@ -15,8 +15,8 @@ import numpy as np
 import yaml
 
 from rig.analysis.extract import recorded_profile
-from rig.control.compute import fit_work_model
 from rig.checks import check_finite, check_writable
+from rig.control.compute import fit_work_model
 from rig.errors import RigError
 from rig.record import load_recording, payload_hash, recover
 from rig.summary import analyze_path
@@ -27,7 +27,6 @@ from rig.sysid.workflow import (
     pareto,
     parse_range,
 )
-
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -82,7 +81,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if g > 0:
             print(f"  note: the identified swing grows (x{math.exp(g * m.fit['test_s']):.1f} over the "
                   f"{m.fit['test_s']:.0f} s test window): an open-loop prediction of it diverges, "
-                  "and the plant may be self-excited (README: \"The payload's damping\")")
+                  "and the plant may be self-excited (docs/thesis.md, \"The payload\")")
     print(f"model: {res.out}" + (f"\nplot: {res.plot}" if res.plot else ""))
     return 0
 
@@ -119,7 +118,7 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     # here, not at the top: compare draws plots (matplotlib) and reads sweeps (rig.fly), ~0.45 s
     # of start-up that analyze, identify, recover and hash never need
-    from rig.analysis.compare import compare
+    from rig.analysis.compare import compare  # noqa: PLC0415 - start-up cost, see above
 
     check_writable(args.output, "-o")
     res = compare(args.runs, args.output)

@@ -15,8 +15,8 @@ from rig.bus import check_endpoints, make_config
 from rig.checks import check_endpoint_syntax, check_open_files, check_out, check_reachable, check_up_flags
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
-from rig.linkcheck import check_link_host
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
+from rig.linkcheck import check_link_host
 from rig.profile import Profile, load_profile
 from rig.summary import EXIT_VERDICT, format_summary
 from rig.supervise import EXIT_NODE_FAILED

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 # The rig never renders through MuJoCo's OpenGL: without this, `import mujoco` loads GLFW
 # (~0.1 s of every start-up). A MUJOCO_GL the user set is kept.
 os.environ.setdefault("MUJOCO_GL", "disable")
-import mujoco  # noqa: E402 - after MUJOCO_GL
+import mujoco
 import numpy as np
 
 from rig.errors import PhysicsError
@@ -308,7 +308,7 @@ class Plant:
 
     def _advance_gusts(self) -> None:
         """Gusts: advance the wind by dt; give it to the frame's and the masses' drag."""
-        w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]
+        w = self.wind.velocity(self.physics_dt_s)  # type: ignore[union-attr]  # gusts run only with a wind model
         self._wind_enu[0], self._wind_enu[1], self._wind_enu[2] = w[1], w[0], -w[2]
         self._set_wind_body()
         self._wind_masses[:] = self._wind_enu
