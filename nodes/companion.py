@@ -36,14 +36,20 @@ class _MavlinkLink:
         from rig.mavlink.companion_link import CompanionLink  # noqa: PLC0415
         from rig.mavlink.io import MavIO  # noqa: PLC0415
         from rig.mavlink.link import resolve  # noqa: PLC0415
+        from rig.mavlink.trust import companion_gate  # noqa: PLC0415
 
         urls = resolve(ctx.profile, ctx.run_dir)
+        ln = ctx.profile.link
         if not urls.companion:
             raise RigError("link.companion_url: no companion endpoint for the MAVLink link")
-        self.io = MavIO.open(urls.companion, source_system=px4.SYSID,
-                             source_component=px4.COMPANION_COMPID, side="companion",
-                             baud=urls.baud, capacity_bytes_per_s=urls.capacity_bytes_per_s)
-        self.core = CompanionLink(odometry_hz=ctx.profile.link.odometry_hz)
+        # odometry only from the fc's (signed) stream; setpoints only to the fc's address
+        self.io = MavIO.open(urls.companion, source_system=ln.companion_sysid,
+                             source_component=ln.companion_compid or px4.COMPANION_COMPID,
+                             side="companion", baud=urls.baud,
+                             capacity_bytes_per_s=urls.capacity_bytes_per_s,
+                             gate=companion_gate(ln, px4.SYSID, px4.COMPID), bind=urls.bind,
+                             allow_remote=urls.remote)
+        self.core = CompanionLink(odometry_hz=ln.odometry_hz, stale_s=ln.odometry_stale_s)
         self.pub_odom = ctx.bus.publisher("companion/odometry", VehicleOdometry)
         self.pub_stats = ctx.bus.publisher("mavlink/companion", LinkStats)
         self._last_stats = time.monotonic()
@@ -68,7 +74,8 @@ class _MavlinkLink:
             self.io.ignored_msgs = c.ignored
             st = self.io.stats(latency_ms=lat[len(lat) // 2] if lat else 0.0, latency_n=len(lat),
                                detail=(f"fc mode {_mode_name(c.fc_custom_mode)}, setpoints sent "
-                                       f"{c.setpoints_sent}, offboard requests {c.mode_requests}"))
+                                       f"{c.setpoints_sent}, offboard requests {c.mode_requests}, "
+                                       f"stream re-requests {c.stream_rerequests}"))
             st.stamp_ns = newest.stamp_ns if newest is not None else 0
             self.pub_stats.put(st)
         return newest

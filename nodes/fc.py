@@ -48,16 +48,25 @@ class _MavlinkSide:
         from rig.mavlink.io import MavIO  # noqa: PLC0415
         from rig.mavlink.link import resolve  # noqa: PLC0415
 
+        from rig.mavlink.trust import fc_gates  # noqa: PLC0415
+
         urls = resolve(ctx.profile, ctx.run_dir)
+        ln = ctx.profile.link
         self.ends = []
         cap = urls.capacity_bytes_per_s
+        gate, ggate = fc_gates(ln)
         io = MavIO.open(urls.fc, source_system=px4.SYSID, source_component=px4.COMPID, side="fc",
-                        baud=urls.baud, capacity_bytes_per_s=cap)
-        self.ends.append((FcEndpoint(fc, name="companion"), io))
+                        baud=urls.baud, capacity_bytes_per_s=cap, gate=gate, bind=urls.bind,
+                        allow_remote=urls.remote)
+        self.ends.append((FcEndpoint(fc, name="companion", odometry_stale_ns=int(ln.odometry_stale_s * 1e9),
+                                     stamped_setpoints=ln.signing), io))
         if urls.gcs:
-            gio = MavIO.open(urls.gcs, source_system=px4.SYSID, source_component=px4.COMPID, side="gcs")
+            gio = MavIO.open(urls.gcs, source_system=px4.SYSID, source_component=px4.COMPID, side="gcs",
+                             gate=ggate, bind=urls.bind, allow_remote=urls.remote)
             self.ends.append((FcEndpoint(fc, name="gcs", rates_hz=dict(px4.GCS_RATES_HZ)), gio))
-        log(f"mavlink: fc on {urls.fc}" + (f", ground station on {urls.gcs}" if urls.gcs else ""))
+        log(f"mavlink: fc on {urls.fc} (bound {io.conn.local() if hasattr(io.conn, 'local') else urls.fc}, "
+            f"signing {'on' if gate.key else 'off'})"
+            + (f", ground station on {urls.gcs}" if urls.gcs else ""))
         self.pub_sp = ctx.bus.publisher("mavlink/setpoint", MavlinkSetpoint)
         self.pub_stats = {io.side: ctx.bus.publisher(f"mavlink/{io.side}", LinkStats) for _, io in self.ends}
         self._sp_type = MavlinkSetpoint
@@ -95,7 +104,7 @@ class _MavlinkSide:
             for ep, io in self.ends:
                 io.ignored_msgs = sum(ep.ignored.values())
                 refused = sum(ep.setpoints_refused.values())
-                st = io.stats(detail=(
+                st = io.stats(refused=io.refused, detail=(
                     f"setpoints accepted {ep.setpoints_accepted} refused {refused}; "
                     f"peer {'seen' if ep.peer_seen else 'not seen'}"))
                 st.stamp_ns = t_ns
@@ -106,6 +115,10 @@ class _MavlinkSide:
                 ep.errors_comm = io.bad_frames + io.unknown_msgs
                 self._gaps0[io.side] = (io.seq_gaps, io.rx_msgs)
                 self.pub_stats[io.side].put(st)
+
+    def refused(self) -> dict[str, int]:
+        """Every frame the trust gates refused: "<endpoint>/<reason>:<sysid>" -> frames."""
+        return {f"{ep.name}/{k}": v for ep, io in self.ends for k, v in io.refused.items()}
 
     def close(self) -> None:
         for _, io in self.ends:
@@ -151,8 +164,6 @@ def run(ctx: NodeContext) -> None:
         if state is None:
             continue
         payload = _paired_payload(payloads, state.stamp_ns, payload, payload_wait_s)
-        if mav is not None:
-            mav.receive(state.stamp_ns)
         inputs = FcInputs(state, payload, setpoints.drain())
         t0 = time.perf_counter_ns()
         out = core.step(inputs)
@@ -169,7 +180,12 @@ def run(ctx: NodeContext) -> None:
             ctx.publish_event(event_msg(ev))
         if mav is not None:
             mav.send(state.stamp_ns, out.estimate, out.events)
+            # after this state's outputs, within a bounded budget (rig/mavlink/io.py): a flood
+            # delays no actuator output; what arrives applies from the next state on
+            mav.receive(state.stamp_ns)
         if out.status is not None:
+            if mav is not None:
+                out.status.mavlink_refused = mav.refused()
             pub_status.put(out.status)
     reporter.maybe(lambda: bad_input_report(bus, own_rejects), last_stamp, force=True)
     if mav is not None:

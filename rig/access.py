@@ -67,6 +67,8 @@ anywhere, but only with the run's credentials, which only the user can read. `vi
 (a live view, a test's observer) reads everything and puts nothing."""
 
 ROLES = tuple(PUBLISHES)
+MAVLINK_KEY_FILE = "mavlink.key"
+"""The run's MAVLink 2 signing key (32 bytes, hex) in the secrets folder (rig/mavlink/trust.py)."""
 OFF_PATH_RCVBUF = 4 * 1024 * 1024
 """SO_RCVBUF of the recorder's and live view's links (Linux doubles it; capped by
 net.core.rmem_max): ~10 s of a normal run's traffic."""
@@ -117,6 +119,8 @@ class RunSecrets:
         _write_private(s.dictionary_file, "".join(f"{u}:{p}\n" for u, p in s.passwords.items()))
         for role in roles:
             _write_private(s.node_file(role), json.dumps(s.client_config(role)))
+        # the MAVLink signing key of the run's fc, companion and (optionally) ground station
+        _write_private(folder / MAVLINK_KEY_FILE, _secrets.token_hex(32))
         return s
 
     @classmethod

@@ -97,7 +97,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         dial = endpoint if connect else [ep.replace("0.0.0.0", "127.0.0.1") for ep in endpoint]
         from rig.mavlink.link import start_link  # noqa: PLC0415 - pymavlink only when needed
 
-        link = start_link(profile, run_dir, opts.nodes)
+        link = start_link(profile, run_dir, opts.nodes, opts.allow_remote)
         if connect:  # another host's router: the credentials copied from its run, if given
             folder = Path(os.environ[SECRETS_ENV]) if os.environ.get(SECRETS_ENV) else None
             if folder is None:

@@ -136,6 +136,9 @@ class FcStatus(Message, kw_only=True):
     offboard_active: bool
     rejected_setpoints: int
     bad_messages: int  # malformed payloads dropped by the fc's subscriptions
+    # MAVLink frames refused by the fc's trust gate (rig/mavlink/trust.py), since the start:
+    # "<endpoint>/<reason>:<sysid>" -> frames, e.g. "companion/unsigned:77"
+    mavlink_refused: dict[str, int] = {}
 
 
 class AccSetpoint(Message, kw_only=True):
@@ -265,6 +268,7 @@ class LinkStats(Message, kw_only=True):
     latency_ms: float = 0.0  # companion: TIMESYNC round trip / 2 (median over the window)
     latency_n: int = 0  # samples behind latency_ms (0 = not measured)
     detail: str = ""  # what the numbers mean for this side (e.g. why it is saturated)
+    refused: dict[str, int] = {}  # trust gate: "<reason>:<sysid>" -> frames refused (rig/mavlink/trust.py)
 
 
 class MavlinkSetpoint(Message, kw_only=True):

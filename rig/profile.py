@@ -301,6 +301,20 @@ class LinkCfg(_Cfg):
         "ODOMETRY (and swing DEBUG_VECT) rate the companion requests with SET_MESSAGE_INTERVAL"))] = 100.0
     lockstep_latency_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
         "lockstep: the link's one-way latency, s (a loopback UDP hop; add a UART adapter's own)"))] = 0.0003
+    # trust (rig/mavlink/trust.py, docs/mavlink.md)
+    bind: Annotated[str, Meta(max_length=64, description=(
+        "address the MAVLink UDP sockets bind to; beyond loopback only with rig up --listen"))] = "127.0.0.1"
+    signing: Annotated[bool, Meta(description=(
+        "MAVLink 2 signing on the fc-companion link with a per-run key; unsigned frames dropped"))] = True
+    gcs_signing: Annotated[bool, Meta(description=(
+        "sign the ground-station link too (its client needs the run's secrets/mavlink.key)"))] = False
+    companion_sysid: Annotated[int, Meta(ge=1, le=255, description="system id the fc takes commands from on the companion link")] = 1
+    companion_compid: Annotated[int, Meta(ge=0, le=255, description=(
+        "component id of the companion (191 onboard computer; MAVSDK's is 195; 0: any)"))] = 191
+    gcs_sysid: Annotated[int, Meta(ge=1, le=255, description="system id of the ground station (QGC 255, MAVSDK 245)")] = 255
+    gcs_compid: Annotated[int, Meta(ge=0, le=255, description="component id of the ground station (0: any)")] = 0
+    odometry_stale_s: Annotated[Seconds, Meta(ge=0.01, le=10, description=(
+        "a setpoint computed on odometry older than this is refused (stale); the companion re-requests its streams"))] = 0.25
 
 
 class FoxgloveCfg(_Cfg):

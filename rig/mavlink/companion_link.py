@@ -77,6 +77,8 @@ class CompanionLink:
     latencies_ms: list[float] = field(default_factory=list)  # since the last take_latencies()
     setpoints_sent: int = 0
     mode_requests: int = 0
+    stale_s: float = 0.0  # > 0: no ODOMETRY for this long -> ask for the streams again
+    stream_rerequests: int = 0
 
     def __post_init__(self) -> None:
         self._interval_acked: dict[int, bool] = {px4.ID["ODOMETRY"]: False, px4.ID["DEBUG_VECT"]: False}
@@ -87,6 +89,7 @@ class CompanionLink:
         self._pending_ts: set[int] = set()
         self._swing = (0.0, 0.0)
         self._last_q: list[float] | None = None
+        self._last_odom_ns: int | None = None
 
     @property
     def fc_offboard(self) -> bool:
@@ -104,6 +107,7 @@ class CompanionLink:
             self.ignored += 1
             return None
         if t == "ODOMETRY":
+            self._last_odom_ns = wall_ns
             q = [float(v) for v in msg.q]
             self._last_q = q
             vel = rotate_body_to_world(q, [float(msg.vx), float(msg.vy), float(msg.vz)])
@@ -158,6 +162,16 @@ class CompanionLink:
             out.append(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                                                          mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                          mavlink.MAV_STATE_ACTIVE, 3))
+        if (self.stale_s > 0 and self.streams_ready and self._last_odom_ns is not None
+                and wall_ns - self._last_odom_ns > self.stale_s * 1e9):
+            # odometry went stale (a stream turned off, by someone or by a reboot): ask again,
+            # every 0.5 s until it flows, as after start-up
+            self.stream_rerequests += 1
+            self.acks.pop(px4.CMD_SET_MESSAGE_INTERVAL, None)
+            for k in self._interval_acked:
+                self._interval_acked[k] = False
+            self._next_req = wall_ns
+            self._last_odom_ns = wall_ns  # one re-request per stale period
         if self.acks.get(px4.CMD_SET_MESSAGE_INTERVAL) == mavlink.MAV_RESULT_ACCEPTED:
             # one ACK for both: they go out together and the fc answers in order
             for k in self._interval_acked:

@@ -30,9 +30,11 @@ from rig.control.px4 import FcEvent, FlightController, Mode, Setpoint
 from rig.geometry import euler_from_quat, rotate_world_to_body
 from rig.mavlink import px4
 from rig.mavlink.px4 import mavlink
+from rig.mavlink.trust import stale_setpoint
 
 NAN = math.nan
 _OFFBOARD = (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL)
+_ODOMETRY_ID = px4.ID["ODOMETRY"]
 
 
 @dataclass
@@ -136,6 +138,8 @@ class FcEndpoint:
     sysid: int = px4.SYSID
     compid: int = px4.COMPID
     statustext_every_s: float = 1.0  # at most one refusal STATUSTEXT per reason per this
+    odometry_stale_ns: int = 0  # > 0: refuse setpoints on stale odometry (trust.stale_setpoint)
+    stamped_setpoints: bool = False  # time_boot_ms = the odometry stamp used (the rig's companion)
     # counters
     rx: dict[str, int] = field(default_factory=dict)
     ignored: dict[str, int] = field(default_factory=dict)
@@ -156,6 +160,7 @@ class FcEndpoint:
         self._asked_position = False
         self.setpoint_log: list[SetpointRecord] = []
         self.peer_seen = False
+        self._odom_sent_ns: int | None = None
 
     # ------------------------------------------------------------------ helpers
     def custom_mode(self) -> int:
@@ -225,6 +230,11 @@ class FcEndpoint:
 
     def _setpoint(self, t_ns: int, msg: Any) -> None:
         dec = decode_setpoint(msg)
+        if dec.setpoint is not None and self.odometry_stale_ns > 0:
+            why = stale_setpoint(t_ns, int(msg.time_boot_ms), self._odom_sent_ns,
+                                 self.odometry_stale_ns, self.stamped_setpoints)
+            if why:
+                dec = DecodedSetpoint(None, why, dec.type_mask, dec.frame)
         if dec.setpoint is None:
             self.setpoints_refused[dec.reason] = self.setpoints_refused.get(dec.reason, 0) + 1
             self._text(t_ns, mavlink.MAV_SEVERITY_WARNING, f"Offboard setpoint refused: {dec.reason}",
@@ -337,6 +347,8 @@ class FcEndpoint:
             m = self._build(mid, t_ns)
             if m is not None:
                 out.append(m)
+                if mid == _ODOMETRY_ID:
+                    self._odom_sent_ns = t_ns
         return out
 
     def _build(self, mid: int, t_ns: int) -> Any | None:

@@ -14,6 +14,7 @@ The launcher writes what it chose to `<run>/mavlink.json`; nodes read it from th
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import socket
 from dataclasses import asdict, dataclass
@@ -35,6 +36,19 @@ class LinkUrls:
     baud: int
     capacity_bytes_per_s: float  # 0: not limited (udp)
     transport: str
+    bind: str = "127.0.0.1"  # where the UDP sockets bind (link.bind, checked by the launcher)
+
+    @property
+    def remote(self) -> bool:
+        """Opened beyond loopback (link.bind with rig up --listen)."""
+        return not _loopback(self.bind)
+
+
+def _loopback(host: str) -> bool:
+    try:
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -60,7 +74,8 @@ def _urls(profile: Profile, fc: str = "", companion: str = "") -> LinkUrls:
     if not companion:
         companion = ln.companion_url or (peer_url(fc) if fc and not uart else "")
     return LinkUrls(fc=fc, companion=companion, gcs=ln.gcs_url, baud=ln.baud,
-                    capacity_bytes_per_s=ln.baud / 10.0 if uart else 0.0, transport=ln.transport)
+                    capacity_bytes_per_s=ln.baud / 10.0 if uart else 0.0, transport=ln.transport,
+                    bind=ln.bind)
 
 
 def resolve(profile: Profile, run_dir: Path | None) -> LinkUrls:
@@ -97,12 +112,33 @@ class LinkRuntime:
             self.relay = None
 
 
-def start_link(profile: Profile, run_dir: Path, nodes: tuple[str, ...]) -> LinkRuntime | None:
-    """Before the nodes start: choose endpoints, make the pty pair if asked, write mavlink.json."""
+def check_bind(profile: Profile, allow_remote: bool) -> None:
+    """link.bind: an address of this host; beyond loopback only when asked (rig up --listen)."""
+    host = profile.link.bind
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        raise RigError(f"link.bind: {host!r} is not an IPv4 address") from None
+    if not _loopback(host) and not allow_remote:
+        raise RigError(f"link.bind: {host} is not loopback; pass rig up --listen to open MAVLink "
+                       "beyond this host")
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind((host, 0))
+    except OSError as exc:
+        raise RigError(f"link.bind: cannot bind {host} ({exc.strerror})") from None
+
+
+def start_link(profile: Profile, run_dir: Path, nodes: tuple[str, ...],
+               allow_remote: bool = False) -> LinkRuntime | None:
+    """Before the nodes start: choose endpoints, make the pty pair if asked, write mavlink.json.
+    Refuses (one line) a bind beyond loopback without `allow_remote`, and a UDP port that this
+    host's fc or companion would listen on but another run or program already holds."""
     ln = profile.link
     if ln.mode != "mavlink":
         return None
-    from rig.mavlink.io import check_url  # noqa: PLC0415 - loads pymavlink
+    check_bind(profile, allow_remote)
+    from rig.mavlink.io import check_port_free, check_url  # noqa: PLC0415 - loads pymavlink
 
     relay = None
     if ln.transport == "uart" and not ln.device:
@@ -118,11 +154,14 @@ def start_link(profile: Profile, run_dir: Path, nodes: tuple[str, ...]) -> LinkR
         urls = _urls(profile, fc=f"udpout:127.0.0.1:{port}", companion=f"udpin:127.0.0.1:{port}")
     else:
         urls = _urls(profile)
-    for what, url in (("link.fc_url", urls.fc), ("link.companion_url", urls.companion)):
+    remote = urls.remote
+    ours = (("link.fc_url", urls.fc, "fc"), ("link.companion_url", urls.companion, "companion"),
+            ("link.gcs_url", urls.gcs, "fc"))
+    for what, url, node in ours:
         if url:
-            check_url(url, what)
-    if urls.gcs:
-        check_url(urls.gcs, "link.gcs_url")
+            check_url(url, what, remote)
+            if node in nodes and url.startswith(("udpin:", "udp:")) and relay is None:
+                check_port_free(url, what, urls.bind)
     (Path(run_dir) / LINK_FILE).write_text(json.dumps(asdict(urls), indent=2))
     if relay is not None:
         relay.start()
