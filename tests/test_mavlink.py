@@ -283,6 +283,9 @@ def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: Pr
     tree, log = _rig_up(proc_reaper, out, ["--set", "duration_s=40", "--set", "link.mode=mavlink",
                                            "--set", f"link.fc_url=udpout:127.0.0.1:{port}",
                                            "--set", f"link.gcs_url=udpout:127.0.0.1:{gport}",
+                                           # MAVSDK cannot sign: admitted unsigned, by its ids
+                                           "--set", "link.signing=false",
+                                           "--set", "link.companion_compid=195",
                                            "--except", "companion"])
     try:
         # ---- the ground-station endpoint, with pymavlink as the client

@@ -58,6 +58,7 @@ def _end(msgs: list[LinkStats]) -> dict[str, Any]:
         "unknown_msgs": last.unknown_msgs,
         "ignored_msgs": last.ignored_msgs,
         "seq_gaps": last.seq_gaps,
+        "refused": dict(last.refused),
         "latency_ms_p50": float(np.median(lat)) if lat else None,
         "latency_ms_max": float(np.max(lat)) if lat else None,
         "detail": last.detail,
@@ -97,6 +98,11 @@ def link_summary(rec: Any) -> dict[str, Any]:
         if lost:
             reasons.append(f"{name} end: {e['seq_gaps']} MAVLink frames lost (sequence gaps), "
                            f"{e['bad_frames']} malformed, {e['unknown_msgs']} unknown; counted and skipped")
+    for name, e in ends.items():
+        if e["refused"]:
+            total = sum(e["refused"].values())
+            top = ", ".join(f"{k} {v}" for k, v in sorted(e["refused"].items(), key=lambda kv: -kv[1])[:6])
+            reasons.append(f"{name} end: {total} MAVLink frames refused and dropped (reason:sysid): {top}")
     sps = rec.topics.get("mavlink/setpoint", [])
     refused = Counter(m.reason for m in sps if isinstance(m, MavlinkSetpoint) and not m.accepted)
     masks = Counter(m.type_mask for m in sps if isinstance(m, MavlinkSetpoint))
