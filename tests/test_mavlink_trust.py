@@ -1,0 +1,289 @@
+"""MAVLink trust (rig/mavlink/trust.py, docs/mavlink.md): who may talk to the fc and the
+companion, signing, floods, stale odometry, loopback binds and ports in use.
+
+The gate's rules are shown on real pymavlink frames in-process; the hostile run is a real
+`rig up` over MAVLink attacked by this test process while it flies (another local program:
+foreign-sysid setpoints, commands and interval requests, unsigned frames, forged odometry to
+the companion, a flood), and the ports/binds are real sockets.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from rig.mavlink import px4
+from rig.mavlink.companion_link import CompanionLink
+from rig.mavlink.io import MavIO
+from rig.mavlink.px4 import mavlink
+from rig.mavlink.trust import TrustGate, signing_timestamp, stale_setpoint
+from rig.record import load_recording
+
+from conftest import REPO_ROOT, ProcReaper, run_cli, wait_until
+
+KEY = bytes(range(32))
+MPC = "profiles/step_mpc.yaml"
+
+
+def _packer(sysid: int, compid: int, key: bytes | None = None, stamp: int | None = None) -> mavlink.MAVLink:
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    if key is not None:
+        mav.signing.secret_key = key
+        mav.signing.sign_outgoing = True
+        mav.signing.link_id = 3
+        mav.signing.timestamp = signing_timestamp() if stamp is None else stamp
+    return mav
+
+
+def _setpoint() -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, 1, 3135, 0, 0, 0, 0, 0, 0, 5.0, 0, 0, 0, 0)
+
+
+def _frame(msg: mavlink.MAVLink_message, mav: mavlink.MAVLink) -> bytes:
+    return bytes(msg.pack(mav))
+
+
+# ------------------------------------------------------------------------ the gate, in-process
+def test_gate_admits_only_signed_frames_of_its_peers() -> None:
+    gate = TrustGate({(1, 191)}, KEY, "fc")
+    good = _frame(_setpoint(), _packer(1, 191, KEY))
+    assert gate.admit(good) == [good]
+    assert gate.admit(_frame(_setpoint(), _packer(1, 191))) == []  # unsigned, claiming the companion
+    assert gate.admit(_frame(_setpoint(), _packer(77, 191, KEY))) == []  # signed, another system
+    assert gate.admit(_frame(_setpoint(), _packer(1, 191, bytes(32)))) == []  # another key
+    assert gate.admit(good) == []  # the same frame again
+    assert gate.refused == {"unsigned:1": 1, "foreign system:77": 1, "bad signature:1": 1,
+                            "replayed:1": 1}
+    # one datagram with garbage around a good frame: the garbage counted, the frame kept
+    later = _frame(_setpoint(), _packer(1, 191, KEY))
+    assert gate.admit(b"\x00junk" + later + b"\xfd\x01") == [later]
+    assert gate.by_reason()["malformed"] == 2
+
+
+def test_a_forged_future_timestamp_does_not_lock_the_genuine_stream_out() -> None:
+    """pymavlink records a frame's timestamp before checking its HMAC: one forged frame
+    stamped far ahead then makes every genuine frame 'old'. The gate checks the HMAC first."""
+    gate = TrustGate({(1, 1)}, KEY, "companion")
+    now = signing_timestamp()
+    forged = _frame(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3), _packer(1, 1, bytes(32), now + 10**9))
+    assert gate.admit(forged) == []
+    genuine = _frame(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3), _packer(1, 1, KEY, now))
+    assert gate.admit(genuine) == [genuine]
+    # pymavlink's own check, for contrast: the forged frame locks the stream out
+    parser = mavlink.MAVLink(None)
+    parser.signing.secret_key = KEY
+    parser.robust_parsing = True
+    parser.parse_buffer(forged)
+    assert [m.get_type() for m in parser.parse_buffer(genuine)] == ["BAD_DATA"]
+
+
+def test_seq_gaps_count_only_trusted_frames_and_no_repeats() -> None:
+    """The flood of one sender repeating seq 0 read as 255 lost frames each (65,962,572 for
+    262,158): a repeat is not a loss, and an untrusted frame is not counted at all."""
+    a, b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    b.bind(("127.0.0.1", 0))
+    port = b.getsockname()[1]
+    b.close()
+    io = MavIO.open(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1, side="fc",
+                    gate=TrustGate({(1, 191)}, None, "fc"))
+    try:
+        hb = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+        mine = _packer(1, 191)
+        frames = [_frame(hb, mine) for _ in range(5)]  # seq 0..4
+        for f in frames + [frames[0]] * 50 + [_frame(hb, _packer(9, 9))] * 20:
+            a.sendto(f, ("127.0.0.1", port))
+        assert wait_until(lambda: len(io.poll()) >= 0 and io.rx_msgs >= 55, 2.0)
+        assert io.seq_gaps == 0, io.seq_gaps
+        assert io.refused.get("foreign system:9", 0) == 20
+    finally:
+        io.close()
+        a.close()
+
+
+def test_stale_odometry_rule_and_the_companion_asks_again() -> None:
+    ms = 1_000_000
+    assert stale_setpoint(1000 * ms, 990, 995 * ms, 250 * ms, True) == ""
+    assert stale_setpoint(1000 * ms, 700, 995 * ms, 250 * ms, True) == "stale odometry"
+    assert stale_setpoint(1000 * ms, 990, 700 * ms, 250 * ms, False) == "no odometry sent on this link"
+    assert stale_setpoint(1000 * ms, 2000, 995 * ms, 250 * ms, True) == "odometry stamp ahead of the fc"
+    link = CompanionLink(stale_s=0.25)
+    link.tick(0)
+    link.acks[px4.CMD_SET_MESSAGE_INTERVAL] = mavlink.MAV_RESULT_ACCEPTED
+    odo = mavlink.MAVLink_odometry_message(0, 1, 8, 0, 0, -2, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0,
+                                           [0.0] * 21, [0.0] * 21, 0, 0, 100)
+    odo._header = mavlink.MAVLink_header(331, 0, 0, 0, 1, 1)
+    link.handle(odo, 100 * ms)
+    link.tick(101 * ms)
+    assert link.streams_ready
+    out = link.tick(400 * ms)  # 300 ms without odometry
+    asks = [m for m in out if m.get_type() == "COMMAND_LONG" and m.command == px4.CMD_SET_MESSAGE_INTERVAL]
+    assert len(asks) == 2 and link.stream_rerequests == 1
+
+
+# ------------------------------------------------------------------------ refused before start
+def _free_udp() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_port_in_use_is_exit_2_before_anything_starts(tmp_path: Path) -> None:
+    held = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    held.bind(("127.0.0.1", 0))
+    port = held.getsockname()[1]
+    try:
+        r = run_cli(["up", MPC, "--out", tmp_path, "--quiet", "--no-plots", "--set", "link.mode=mavlink",
+                     "--set", f"link.fc_url=udpout:127.0.0.1:{port}"])
+    finally:
+        held.close()
+    assert r.returncode == 2, r
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "in use" in lines[0] and str(port) in lines[0], r.stderr
+    assert not [p for p in tmp_path.iterdir() if p.is_dir()], "a run folder was left behind"
+
+
+def test_bind_beyond_loopback_needs_listen(tmp_path: Path) -> None:
+    r = run_cli(["up", MPC, "--out", tmp_path, "--quiet", "--no-plots", "--set", "link.mode=mavlink",
+                 "--set", "link.bind=0.0.0.0"])
+    assert r.returncode == 2, r
+    assert r.stderr.strip().splitlines() == [
+        "error: link.bind: 0.0.0.0 is not loopback; pass rig up --listen to open MAVLink beyond this host"] \
+        or ("link.bind" in r.stderr and "--listen" in r.stderr and len(r.stderr.strip().splitlines()) == 1), r.stderr
+
+
+# ------------------------------------------------------------------------ the hostile run
+def _node(root: psutil.Process, name: str) -> psutil.Process | None:
+    for p in root.children(recursive=True):
+        try:
+            if f"nodes.{name}" in p.cmdline():
+                return p
+        except psutil.Error:
+            continue
+    return None
+
+
+def _udp_addrs(p: psutil.Process) -> list[tuple[str, int]]:
+    return [(c.laddr.ip, c.laddr.port) for c in p.net_connections(kind="udp")]
+
+
+class _Attacker:
+    """Another local program: sends what an attacker would, counts what it gets back."""
+
+    def __init__(self, fc: tuple[str, int], companion: tuple[str, int]) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.fc, self.companion = fc, companion
+        self.sent: dict[str, int] = {}
+        self.received = 0
+
+    def send(self, what: str, frame: bytes, to: tuple[str, int], n: int = 1) -> None:
+        for _ in range(n):
+            self.sock.sendto(frame, to)
+        self.sent[what] = self.sent.get(what, 0) + n
+
+    def drain(self) -> None:
+        while True:
+            try:
+                self.sock.recv(65535)
+                self.received += 1
+            except BlockingIOError:
+                return
+
+    def flood(self, seconds: float) -> int:
+        hb = _frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), _packer(66, 1))
+        n, t_end = 0, time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            for _ in range(200):
+                try:
+                    self.sock.sendto(hb, self.fc)
+                    n += 1
+                except BlockingIOError:
+                    pass
+        self.sent["flood"] = n
+        return n
+
+
+@pytest.mark.realtime
+@pytest.mark.integration
+def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_reaper: ProcReaper) -> None:
+    """During an MPC step over signed MAVLink: foreign-sysid setpoints (North 5 m/s^2, the
+    fly-away), DO_SET_MODE / SET_MODE, SET_MESSAGE_INTERVAL(ODOMETRY, off), unsigned frames
+    claiming the companion, forged ODOMETRY (100 ms ahead) to the companion, and a 2 s
+    HEARTBEAT flood. Nothing reaches the controller: every setpoint the fc saw is the
+    companion's, no mode change but the companion's, the companion keeps its odometry and
+    answers nobody else, no state goes without its actuator output, and each attack is
+    counted under its reason and sysid."""
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "rig.cli", "up", MPC, "--out", str(out), "--quiet", "--no-plots",
+           "--set", "duration_s=9", "--set", "link.mode=mavlink"]
+    log = open(tmp_path / "up.log", "wb")  # noqa: SIM115 - closed below
+    tree = proc_reaper.popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT)
+    root = psutil.Process(tree.root.pid)
+    try:
+        assert wait_until(lambda: _node(root, "fc") and _node(root, "companion") and all(
+            _udp_addrs(_node(root, n)) for n in ("fc", "companion")), 30.0, 0.2), "nodes not up"
+        fc_addrs, comp_addrs = _udp_addrs(_node(root, "fc")), _udp_addrs(_node(root, "companion"))
+        # secure by default: every MAVLink socket on loopback
+        assert all(ip == "127.0.0.1" for ip, _ in fc_addrs + comp_addrs), (fc_addrs, comp_addrs)
+        run_dir = next(p for p in out.iterdir() if p.is_dir())
+        comp_port = int(json.loads((run_dir / "mavlink.json").read_text())["companion"].split(":")[2])
+        att = _Attacker(fc_addrs[0], ("127.0.0.1", comp_port))
+        time.sleep(3.0)  # the step is flying
+        foreign = _packer(77, 190)
+        sp = _frame(_setpoint(), foreign)
+        att.send("setpoint 77", sp, att.fc, 100)
+        att.send("set_mode 77", _frame(mavlink.MAVLink_command_long_message(
+            1, 1, px4.CMD_DO_SET_MODE, 0, 1, px4.MAIN_POSCTL, 0, 0, 0, 0, 0), foreign), att.fc, 10)
+        att.send("set_mode msg 77", _frame(mavlink.MAVLink_set_mode_message(1, 1, px4.CUSTOM_POSITION), foreign), att.fc, 10)
+        att.send("interval 77", _frame(mavlink.MAVLink_command_long_message(
+            1, 1, px4.CMD_SET_MESSAGE_INTERVAL, 0, px4.ID["ODOMETRY"], -1, 0, 0, 0, 0, 0), foreign), att.fc, 10)
+        # impersonating the companion (its ids, no key) and the fc (forged odometry, 100 ms ahead)
+        att.send("unsigned companion", _frame(_setpoint(), _packer(1, 191)), att.fc, 50)
+        fake = _packer(1, 1)
+        odo = mavlink.MAVLink_odometry_message(10**9, 1, 8, 0, 0, -30, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0,
+                                               [0.0] * 21, [0.0] * 21, 0, 0, 100)
+        att.send("forged odometry", _frame(odo, fake), att.companion, 100)
+        att.send("forged interval to companion", _frame(mavlink.MAVLink_command_long_message(
+            1, 191, px4.CMD_SET_MESSAGE_INTERVAL, 0, px4.ID["ODOMETRY"], -1, 0, 0, 0, 0, 0), fake), att.companion, 10)
+        flooded = att.flood(2.0)
+        time.sleep(0.5)
+        att.drain()
+        code = tree.root.wait(timeout=60)
+    finally:
+        log.close()
+    text = (tmp_path / "up.log").read_text()
+    assert code == 0, text[-3000:]
+    assert att.received == 0, f"the rig sent {att.received} datagrams to the attacker"
+    rec = load_recording(run_dir / "run.mcap")
+    sps = rec.get("mavlink/setpoint")
+    assert sps and all(s.sender == "companion" for s in sps)
+    assert all(s.type_mask != 3135 or s.acceleration[0] != 5.0 for s in sps), "a foreign setpoint flew"
+    modes = [s.nav_state for s in rec.get("fc/status")]
+    switches = sum(1 for a, b in zip(modes, modes[1:]) if a != b)
+    assert set(modes) <= {"hold", "offboard_accel"} and switches <= 1, modes
+    refused = rec.get("fc/status")[-1].mavlink_refused
+    fc_foreign = sum(v for k, v in refused.items() if k.startswith("companion/foreign address"))
+    by77 = refused.get("companion/foreign address:77", 0)
+    assert by77 == 130, refused  # 100 setpoints + 10 + 10 + 10 commands, each counted
+    assert refused.get("companion/foreign address:1", 0) == 50, refused
+    overflow = refused.get("companion/queue overflow:?", 0)
+    assert fc_foreign + overflow >= flooded - 1000 and fc_foreign + overflow <= flooded + 130 + 50 + 10, \
+        (refused, flooded)  # every flood frame counted once (a few may still sit in the socket at the end)
+    comp = rec.get("mavlink/companion")[-1]
+    assert comp.refused.get("unsigned:1", 0) == 110, comp.refused  # forged odometry + command
+    states, acts = len(rec.get("sim/state")), len(rec.get("fc/actuators"))
+    assert acts >= states - 5, (states, acts)
+    odo_z = [o.position[2] for o in rec.get("companion/odometry")]
+    assert min(odo_z) > -2.6 and max(odo_z) < -1.4, "the companion flew on forged odometry"
+    assert "stream re-requests 0" in comp.detail, comp.detail
