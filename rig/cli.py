@@ -148,8 +148,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                     help="--foxglove: port (0: a free port)")
 
-    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid | viewer")
-    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid", "viewer"])
+    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid | viewer | mavlink")
+    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid", "viewer", "mavlink"])
     bn.add_argument("--duration", type=float, default=None,
                     help="rig / viewer: seconds of real time per run (default 60 / 30)")
     bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")

@@ -87,6 +87,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench.bench_replay(args.out)
     elif args.what == "viewer":
         bench.bench_viewer(args.duration or 30.0, out=args.out)
+    elif args.what == "mavlink":
+        from rig.bench_mavlink import bench_mavlink  # noqa: PLC0415 - pymavlink only here
+
+        bench_mavlink(args.duration or 20.0, out=args.out)
     elif args.what == "mpc":
         return bench.run_script("bench_mpc.py", ["--quick"] if args.quick else [])
     else:

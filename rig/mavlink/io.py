@@ -295,7 +295,7 @@ class MavIO:
         else:
             for _ in range(max_datagrams):
                 try:
-                    data = self.conn.recv()
+                    data = self.conn.recv(65536)  # all that is there (pymavlink asks for a frame's worth)
                 except (OSError, ValueError) as exc:  # a peer that went away (tcp) or a dead pty
                     self.last_bad = str(exc)[:100]
                     break
