@@ -13,6 +13,7 @@ The machine is shared: read the ratios of the side-by-side runs, not the absolut
 
 from __future__ import annotations
 
+import math
 import statistics
 import tempfile
 import time
@@ -61,7 +62,7 @@ def per_frame(n: int = 3000) -> dict[str, float]:
         sgate = TrustGate({(1, 191)}, KEY)
         frames = [bytes(msg.pack(signed)) for _ in range(5 * n)]
         it = iter(frames)
-        res[f"{name}_gate_signed_us"] = _us(lambda g=sgate: g.admit(next(it)), n)
+        res[f"{name}_gate_signed_us"] = _us(lambda g=sgate, nxt=it.__next__: g.admit(nxt()), n)
         parser = mavlink.MAVLink(None)
         res[f"{name}_parse_us"] = _us(lambda f=frame, p=parser: p.parse_buffer(f), n)
     return res
@@ -100,13 +101,13 @@ def bench_mavlink(duration_s: float = 20.0, rounds: int = 2, out: Path | None = 
         rows.append((f"{name}: pack unsigned / signed",
                      f"{frame[f'{name}_pack_us']:.1f} / {frame[f'{name}_pack_signed_us']:.1f} us"))
         rows.append((f"{name}: gate unsigned / signed (pymavlink parse after it)",
-                     f"{frame[f'{name}_gate_us']:.1f} / {frame[f'{name}_gate_signed_us']:.1f} us "
-                     f"({frame[f'{name}_parse_us']:.1f} us)"))
+                     (f"{frame[f'{name}_gate_us']:.1f} / {frame[f'{name}_gate_signed_us']:.1f} us "
+                      f"({frame[f'{name}_parse_us']:.1f} us)")))
     for k, label in (("p50_ms", "state -> actuator p50"), ("p99_ms", "state -> actuator p99"),
                      ("fc_cpu", "fc %CPU"), ("companion_cpu", "companion %CPU")):
         a, b = flights["signed"][k], flights["unsigned"][k]
         rows.append((f"step_mpc over MAVLink, {label}: signed / unsigned",
-                     f"{a:.3f} / {b:.3f} ({a / b:.2f}x)" if b == b and b else f"{a} / {b}"))
+                     (f"{a:.3f} / {b:.3f} ({a / b:.2f}x)" if not math.isnan(b) and b else f"{a} / {b}")))
     _print(result, rows)
     _write(out, "bench_mavlink.json", result)
     return result

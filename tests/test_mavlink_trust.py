@@ -9,17 +9,17 @@ the companion, a flood), and the ports/binds are real sockets.
 
 from __future__ import annotations
 
+import itertools
 import json
-import os
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import psutil
 import pytest
+from conftest import REPO_ROOT, ProcReaper, run_cli, wait_until
 
 from rig.mavlink import px4
 from rig.mavlink.companion_link import CompanionLink
@@ -27,8 +27,6 @@ from rig.mavlink.io import MavIO
 from rig.mavlink.px4 import mavlink
 from rig.mavlink.trust import TrustGate, signing_timestamp, stale_setpoint
 from rig.record import load_recording
-
-from conftest import REPO_ROOT, ProcReaper, run_cli, wait_until
 
 KEY = bytes(range(32))
 MPC = "profiles/step_mpc.yaml"
@@ -270,7 +268,7 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     assert sps and all(s.sender == "companion" for s in sps)
     assert all(s.type_mask != 3135 or s.acceleration[0] != 5.0 for s in sps), "a foreign setpoint flew"
     modes = [s.nav_state for s in rec.get("fc/status")]
-    switches = sum(1 for a, b in zip(modes, modes[1:]) if a != b)
+    switches = sum(1 for a, b in itertools.pairwise(modes) if a != b)
     assert set(modes) <= {"hold", "offboard_accel"} and switches <= 1, modes
     refused = rec.get("fc/status")[-1].mavlink_refused
     fc_foreign = sum(v for k, v in refused.items() if k.startswith("companion/foreign address"))
