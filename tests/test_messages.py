@@ -46,6 +46,8 @@ def _value(name: str, tp, i: int):
         if typing.get_origin(item) in (typing.Union, types.UnionType) and n > 1:
             vals[1] = None  # "not controlled"
         return vals
+    if origin is dict:  # counters by key (e.g. refused MAVLink frames by reason:sysid)
+        return {f"key-{name}": _value(name, typing.get_args(tp)[1], i)}
     raise AssertionError(f"no sample for {name}: {tp!r}")
 
 
