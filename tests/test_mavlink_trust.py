@@ -21,12 +21,14 @@ import psutil
 import pytest
 from conftest import REPO_ROOT, ProcReaper, run_cli, wait_until
 
-from rig.mavlink import px4
+from rig.fly import fly
+from rig.mavlink import px4, virtual
 from rig.mavlink.companion_link import CompanionLink
 from rig.mavlink.io import MavIO
 from rig.mavlink.px4 import mavlink
 from rig.mavlink.trust import TrustGate, signing_timestamp, stale_setpoint
-from rig.record import load_recording
+from rig.profile import load_profile
+from rig.record import load_recording, payload_hash
 
 KEY = bytes(range(32))
 MPC = "profiles/step_mpc.yaml"
@@ -126,6 +128,64 @@ def test_stale_odometry_rule_and_the_companion_asks_again() -> None:
     out = link.tick(400 * ms)  # 300 ms without odometry
     asks = [m for m in out if m.get_type() == "COMMAND_LONG" and m.command == px4.CMD_SET_MESSAGE_INTERVAL]
     assert len(asks) == 2 and link.stream_rerequests == 1
+
+
+# ------------------------------------------------------------------------ the attack in lockstep
+def _lockstep(tmp_path: Path, name: str, attack: bool, gates: dict) -> str:
+    prof = load_profile(REPO_ROOT / MPC, ["duration_s=6", "link.mode=mavlink"])
+    orig_fc, orig_comp = virtual.LockstepMavlink.fc_receive, virtual.LockstepMavlink.companion_receive
+    done = set()
+
+    def fc_receive(self, t_ns: int) -> None:
+        gates["fc"], gates["companion"] = self.wire.to_fc.gate, self.wire.to_companion.gate
+        if attack and t_ns >= 2_000_000_000 and "fc" not in done:
+            done.add("fc")
+            key = self.wire.to_fc.key  # even a stranger holding the run's key is not a peer
+            w = self.wire.to_fc
+            w.inject(t_ns, _frame(_setpoint(), _packer(77, 190, key)) * 50)
+            w.inject(t_ns, _frame(mavlink.MAVLink_command_long_message(
+                1, 1, px4.CMD_DO_SET_MODE, 0, 1, px4.MAIN_POSCTL, 0, 0, 0, 0, 0), _packer(77, 190, key)))
+            w.inject(t_ns, _frame(mavlink.MAVLink_set_mode_message(1, 1, px4.CUSTOM_POSITION), _packer(77, 190, key)))
+            w.inject(t_ns, _frame(mavlink.MAVLink_command_long_message(
+                1, 1, px4.CMD_SET_MESSAGE_INTERVAL, 0, px4.ID["ODOMETRY"], -1, 0, 0, 0, 0, 0), _packer(77, 190, key)))
+            w.inject(t_ns, _frame(_setpoint(), _packer(1, 191)) * 20)  # the companion's ids, unsigned
+            w.inject(t_ns, _frame(_setpoint(), _packer(1, 191, bytes(32))) * 10)  # another key
+            w.inject(t_ns, _frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), _packer(66, 1)) * 5000)
+        return orig_fc(self, t_ns)
+
+    def companion_receive(self, t_ns: int):
+        if attack and t_ns >= 2_500_000_000 and "companion" not in done:
+            done.add("companion")
+            odo = mavlink.MAVLink_odometry_message((t_ns + 100_000_000) // 1000, 1, 8, 0, 0, -30, [1, 0, 0, 0],
+                                                   0, 0, 0, 0, 0, 0, [0.0] * 21, [0.0] * 21, 0, 0, 100)
+            far = signing_timestamp() + 10**9
+            self.wire.to_companion.inject(t_ns, _frame(odo, _packer(1, 1)) * 30)  # unsigned
+            self.wire.to_companion.inject(t_ns, _frame(odo, _packer(1, 1, bytes(32), far)) * 30)  # forged, far ahead
+        return orig_comp(self, t_ns)
+
+    virtual.LockstepMavlink.fc_receive = fc_receive  # type: ignore[method-assign]
+    virtual.LockstepMavlink.companion_receive = companion_receive  # type: ignore[method-assign]
+    try:
+        res = fly(prof, tmp_path / name, "lockstep", analyze=False)
+    finally:
+        virtual.LockstepMavlink.fc_receive, virtual.LockstepMavlink.companion_receive = orig_fc, orig_comp
+    return payload_hash(res.mcap)[0]
+
+
+def test_hostile_mavlink_in_lockstep_leaves_the_flight_bit_identical(tmp_path: Path) -> None:
+    """The same attacks as the real-time run below, on lockstep's wire, with a stranger who
+    even holds the run's key: the recording (track, modes, setpoints, every message) is
+    bit-identical to the unattacked flight's, and each frame is counted under its reason."""
+    clean_gates: dict = {}
+    clean = _lockstep(tmp_path, "clean", False, clean_gates)
+    gates: dict = {}
+    attacked = _lockstep(tmp_path, "attacked", True, gates)
+    assert attacked == clean
+    assert clean_gates["fc"].refused == {} and clean_gates["companion"].refused == {}
+    # the 50 setpoints are one frame repeated: the first is a foreign system's, the rest replays
+    assert gates["fc"].refused == {"foreign system:77": 4, "replayed:77": 49, "unsigned:1": 20,
+                                   "bad signature:1": 10, "unsigned:66": 5000}, gates["fc"].refused
+    assert gates["companion"].refused == {"unsigned:1": 30, "bad signature:1": 30}, gates["companion"].refused
 
 
 # ------------------------------------------------------------------------ refused before start
@@ -261,7 +321,6 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     finally:
         log.close()
     text = (tmp_path / "up.log").read_text()
-    assert code == 0, text[-3000:]
     assert att.received == 0, f"the rig sent {att.received} datagrams to the attacker"
     rec = load_recording(run_dir / "run.mcap")
     sps = rec.get("mavlink/setpoint")
@@ -271,15 +330,17 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     switches = sum(1 for a, b in itertools.pairwise(modes) if a != b)
     assert set(modes) <= {"hold", "offboard_accel"} and switches <= 1, modes
     refused = rec.get("fc/status")[-1].mavlink_refused
-    fc_foreign = sum(v for k, v in refused.items() if k.startswith("companion/foreign address"))
     by77 = refused.get("companion/foreign address:77", 0)
     assert by77 == 130, refused  # 100 setpoints + 10 + 10 + 10 commands, each counted
     assert refused.get("companion/foreign address:1", 0) == 50, refused
-    overflow = refused.get("companion/queue overflow:?", 0)
-    assert fc_foreign + overflow >= flooded - 1000 and fc_foreign + overflow <= flooded + 130 + 50 + 10, \
-        (refused, flooded)  # every flood frame counted once (a few may still sit in the socket at the end)
+    # every flood frame counted once: read and refused by address, or dropped by the kernel
+    # from the full queue (which may also drop a few genuine frames of those 2 s: <= 2 s of
+    # the companion's ~40 frames/s; a few flood frames may still sit in the socket at the end)
+    flood_seen = refused.get("companion/foreign address:66", 0) + refused.get("companion/queue overflow:?", 0)
+    assert flooded - 1000 <= flood_seen <= flooded + 100, (refused, flooded)
     comp = rec.get("mavlink/companion")[-1]
     assert comp.refused.get("unsigned:1", 0) == 110, comp.refused  # forged odometry + command
+    assert code == 0, text[-3000:]
     states, acts = len(rec.get("sim/state")), len(rec.get("fc/actuators"))
     assert acts >= states - 5, (states, acts)
     odo_z = [o.position[2] for o in rec.get("companion/odometry")]

@@ -12,11 +12,16 @@ sizes are all in the loop. What the wire does is modelled, deterministically:
   adapter's latency);
 - on a UART, the byte budget: baud / 10 bytes per second in each direction, frames queued
   behind each other, and a frame that does not fit the `buffer_bytes` transmit buffer is
-  dropped whole (as rig/mavlink/uart.py's relay and PX4 do).
+  dropped whole (as rig/mavlink/uart.py's relay and PX4 do);
+- the trust rules of the processes (rig/mavlink/trust.py): frames signed with a key of the
+  run (`link.signing`), each end's gate admitting only its peer, the fc refusing setpoints on
+  stale odometry. `wire.inject(t_ns, frame)` puts a stranger's bytes on a wire (a test's
+  attacker); the gate counts and drops them as the processes do.
 """
 
 from __future__ import annotations
 
+import secrets
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,6 +30,7 @@ from rig.mavlink import px4
 from rig.mavlink.companion_link import CompanionLink
 from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample
 from rig.mavlink.px4 import mavlink
+from rig.mavlink.trust import TrustGate, sign_outgoing
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
 
@@ -38,6 +44,8 @@ class VirtualWire:
     bytes_per_s: float = 0.0  # 0: no byte budget (UDP on loopback)
     latency_ns: int = 0
     buffer_bytes: int = 4096
+    key: bytes | None = None  # the sender signs with it
+    gate: TrustGate | None = None  # the receiver's trust gate (None: every frame)
     offered_bytes: int = 0
     delivered_bytes: int = 0
     dropped_frames: int = 0
@@ -48,6 +56,12 @@ class VirtualWire:
         self._packer = mavlink.MAVLink(None, srcSystem=self.src_system, srcComponent=self.src_component)
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
+        if self.key is not None:
+            sign_outgoing(self._packer, self.key, 1 if self.src_component == px4.COMPID else 3)
+
+    def inject(self, t_ns: int, frame: bytes) -> None:
+        """A stranger's bytes on this wire, arriving after the latency (no byte budget)."""
+        self._queue.append((t_ns, t_ns + self.latency_ns, bytes(frame)))
 
     def send(self, t_ns: int, msgs: list[Any]) -> None:
         for m in msgs:
@@ -74,7 +88,10 @@ class VirtualWire:
         if not data:
             return []
         self.delivered_bytes += len(data)
-        msgs = self._parser.parse_buffer(bytes(data)) or []
+        if self.gate is not None:
+            msgs = [m for fr in self.gate.admit(bytes(data)) for m in (self._parser.parse_buffer(fr) or [])]
+        else:
+            msgs = self._parser.parse_buffer(bytes(data)) or []
         return [m for m in msgs if m.get_type() != "BAD_DATA"]
 
 
@@ -88,9 +105,13 @@ class VirtualLink:
         link = profile.link
         rate = link.baud / 10.0 if link.transport == "uart" else 0.0
         lat = round(link.lockstep_latency_s * 1e9)
+        key = secrets.token_bytes(32) if link.signing else None  # nothing listens: any key will do
+        comp = (link.companion_sysid, link.companion_compid or px4.COMPANION_COMPID)
         return cls(
-            to_companion=VirtualWire(px4.SYSID, px4.COMPID, rate, lat, link.buffer_bytes),
-            to_fc=VirtualWire(px4.SYSID, px4.COMPANION_COMPID, rate, lat, link.buffer_bytes))
+            to_companion=VirtualWire(px4.SYSID, px4.COMPID, rate, lat, link.buffer_bytes, key,
+                                     TrustGate({(px4.SYSID, px4.COMPID)}, key, "companion")),
+            to_fc=VirtualWire(comp[0], comp[1], rate, lat, link.buffer_bytes, key,
+                              TrustGate({(link.companion_sysid, link.companion_compid)}, key, "fc")))
 
 
 class LockstepMavlink:
@@ -101,8 +122,10 @@ class LockstepMavlink:
 
     def __init__(self, profile: Profile, fc_controller: Any) -> None:
         self.wire = VirtualLink.for_profile(profile)
-        self.fc_end = FcEndpoint(fc_controller, name="companion")
-        self.companion = CompanionLink(odometry_hz=profile.link.odometry_hz)
+        ln = profile.link
+        self.fc_end = FcEndpoint(fc_controller, name="companion",
+                                 odometry_stale_ns=round(ln.odometry_stale_s * 1e9), stamped_setpoints=ln.signing)
+        self.companion = CompanionLink(odometry_hz=ln.odometry_hz, stale_s=ln.odometry_stale_s)
 
     def fc_receive(self, t_ns: int) -> None:
         """Before the fc steps: what reached it (setpoints, mode requests, commands)."""
