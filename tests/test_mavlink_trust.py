@@ -34,12 +34,13 @@ KEY = bytes(range(32))
 MPC = "profiles/step_mpc.yaml"
 
 
-def _packer(sysid: int, compid: int, key: bytes | None = None, stamp: int | None = None) -> mavlink.MAVLink:
+def _packer(sysid: int, compid: int, key: bytes | None = None, stamp: int | None = None,
+            link_id: int = 3) -> mavlink.MAVLink:
     mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
     if key is not None:
         mav.signing.secret_key = key
         mav.signing.sign_outgoing = True
-        mav.signing.link_id = 3
+        mav.signing.link_id = link_id
         mav.signing.timestamp = signing_timestamp() if stamp is None else stamp
     return mav
 
@@ -186,6 +187,53 @@ def test_hostile_mavlink_in_lockstep_leaves_the_flight_bit_identical(tmp_path: P
     assert gates["fc"].refused == {"foreign system:77": 4, "replayed:77": 49, "unsigned:1": 20,
                                    "bad signature:1": 10, "unsigned:66": 5000}, gates["fc"].refused
     assert gates["companion"].refused == {"unsigned:1": 30, "bad signature:1": 30}, gates["companion"].refused
+
+
+def _starved(tmp_path: Path, name: str, rerequest: bool) -> tuple[object, object]:
+    """Lockstep step_mpc whose ODOMETRY stream is turned off at t = 2 s by a key holder
+    speaking as the companion (the worst case: the gate lets it in)."""
+    prof = load_profile(REPO_ROOT / MPC, ["duration_s=6", "link.mode=mavlink"])
+    orig_init, orig_fc = virtual.LockstepMavlink.__init__, virtual.LockstepMavlink.fc_receive
+    seen: dict = {}
+
+    def init(self, profile, fc_controller) -> None:
+        orig_init(self, profile, fc_controller)
+        seen["mav"] = self
+        if not rerequest:
+            self.companion.stale_s = 0.0
+
+    def fc_receive(self, t_ns: int) -> None:
+        if t_ns >= 2_000_000_000 and "done" not in seen:
+            seen["done"] = True
+            off = mavlink.MAVLink_command_long_message(1, 1, px4.CMD_SET_MESSAGE_INTERVAL, 0,
+                                                       px4.ID["ODOMETRY"], -1, 0, 0, 0, 0, 0)
+            # its own signing stream (link id 9), as a second key holder has
+            self.wire.to_fc.inject(t_ns, _frame(off, _packer(1, 191, self.wire.to_fc.key, link_id=9)))
+        return orig_fc(self, t_ns)
+
+    virtual.LockstepMavlink.__init__ = init  # type: ignore[method-assign]
+    virtual.LockstepMavlink.fc_receive = fc_receive  # type: ignore[method-assign]
+    try:
+        res = fly(prof, tmp_path / name, "lockstep", analyze=False)
+    finally:
+        virtual.LockstepMavlink.__init__, virtual.LockstepMavlink.fc_receive = orig_init, orig_fc
+    return seen["mav"], load_recording(res.mcap)
+
+
+def test_starved_odometry_is_asked_for_again_or_the_fc_fails_over(tmp_path: Path) -> None:
+    """ODOMETRY turned off mid-flight: the companion asks for it again after
+    link.odometry_stale_s and flies on; a companion that does not (or cannot) is lost: the
+    fc refuses its setpoints (no odometry sent on the link) and holds after COM_OF_LOSS_T."""
+    mav, rec = _starved(tmp_path, "rerequest", True)
+    assert mav.companion.stream_rerequests >= 1
+    modes = [s.nav_state for s in rec.get("fc/status")]
+    assert "failsafe_hold" not in modes and modes[-1] == "offboard_accel", sorted(set(modes))
+    mav, rec = _starved(tmp_path, "silent", False)
+    refused = mav.fc_end.setpoints_refused
+    assert refused.get("no odometry sent on this link", 0) > 20, refused
+    modes = [(s.stamp_ns / 1e9, s.nav_state) for s in rec.get("fc/status")]
+    held = [t for t, m in modes if m == "failsafe_hold"]
+    assert held and 2.9 <= held[0] <= 3.4, modes  # 2 s + COM_OF_LOSS_T 1 s (+ the 10 Hz status)
 
 
 # ------------------------------------------------------------------------ refused before start

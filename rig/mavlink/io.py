@@ -29,7 +29,7 @@ from typing import Any
 
 from rig.errors import RigError
 from rig.mavlink.px4 import mavlink, mavutil
-from rig.mavlink.trust import TrustGate, sign_outgoing
+from rig.mavlink.trust import TrustGate, keep_time, sign_outgoing
 from rig.messages import LinkStats
 
 NET_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
@@ -345,6 +345,8 @@ class MavIO:
         return out
 
     def send(self, msg: Any) -> None:
+        if self.conn.mav.signing.sign_outgoing:
+            keep_time(self.conn.mav)
         try:
             self.conn.mav.send(msg)
             self.tx_msgs += 1

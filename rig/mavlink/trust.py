@@ -102,6 +102,14 @@ def sign_outgoing(mav: object, key: bytes, link_id: int) -> None:
     # and its check_signature would record a timestamp before checking the HMAC
 
 
+def keep_time(mav: object) -> None:
+    """Before a signed send: the timestamp follows the clock (the spec: current time, never
+    going back). pymavlink only adds 1 a frame, so a sender's stamps fall behind real time
+    and a frame of another key holder, stamped now, would lock its stream out."""
+    s = mav.signing  # type: ignore[attr-defined]
+    s.timestamp = max(s.timestamp, signing_timestamp())
+
+
 def signed_frame_ok(frame: bytes, key: bytes) -> bool:
     """The HMAC of a signed MAVLink 2 frame (signature = its last 6 bytes)."""
     return hashlib.sha256(key + frame[:-6]).digest()[:6] == frame[-6:]

@@ -30,7 +30,7 @@ from rig.mavlink import px4
 from rig.mavlink.companion_link import CompanionLink
 from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample
 from rig.mavlink.px4 import mavlink
-from rig.mavlink.trust import TrustGate, sign_outgoing
+from rig.mavlink.trust import TrustGate, keep_time, sign_outgoing
 from rig.messages import TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
 
@@ -64,6 +64,8 @@ class VirtualWire:
         self._queue.append((t_ns, t_ns + self.latency_ns, bytes(frame)))
 
     def send(self, t_ns: int, msgs: list[Any]) -> None:
+        if self.key is not None:
+            keep_time(self._packer)
         for m in msgs:
             frame = m.pack(self._packer)
             self._packer.seq = (self._packer.seq + 1) % 256  # as MAVLink.send does after packing
