@@ -10,7 +10,6 @@ the companion, a flood), and the ports/binds are real sockets.
 from __future__ import annotations
 
 import itertools
-import json
 import socket
 import subprocess
 import sys
@@ -323,16 +322,18 @@ class _Attacker:
 @pytest.mark.realtime
 @pytest.mark.integration
 def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_reaper: ProcReaper) -> None:
-    """During an MPC step over signed MAVLink: foreign-sysid setpoints (North 5 m/s^2, the
+    """During an MPC step over signed MAVLink, the fc listening (udpin, as a PX4 on a network
+    does, so that every frame reaches it): foreign-sysid setpoints (North 5 m/s^2, the
     fly-away), DO_SET_MODE / SET_MODE, SET_MESSAGE_INTERVAL(ODOMETRY, off), unsigned frames
-    claiming the companion, forged ODOMETRY (100 ms ahead) to the companion, and a 2 s
-    HEARTBEAT flood. Nothing reaches the controller: every setpoint the fc saw is the
-    companion's, no mode change but the companion's, the companion keeps its odometry and
-    answers nobody else, no state goes without its actuator output, and each attack is
-    counted under its reason and sysid."""
+    claiming the companion, forged ODOMETRY to the companion, and a 2 s HEARTBEAT flood.
+    Nothing reaches the controller: every setpoint the fc took is the companion's, no mode
+    change but the companion's, the companion keeps the fc's odometry and nobody else hears
+    from the rig; each frame at the fc is counted under its reason and sysid; no state goes
+    without its actuators, and their latency while flooded stays within 2x its p99 before."""
+    port = _free_udp()
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "rig.cli", "up", MPC, "--out", str(out), "--quiet", "--no-plots",
-           "--set", "duration_s=9", "--set", "link.mode=mavlink"]
+           "--set", "duration_s=9", "--set", "link.mode=mavlink", "--set", f"link.fc_url=udpin:127.0.0.1:{port}"]
     log = open(tmp_path / "up.log", "wb")  # noqa: SIM115 - closed below
     tree = proc_reaper.popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT)
     root = psutil.Process(tree.root.pid)
@@ -343,26 +344,25 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
         # secure by default: every MAVLink socket on loopback
         assert all(ip == "127.0.0.1" for ip, _ in fc_addrs + comp_addrs), (fc_addrs, comp_addrs)
         run_dir = next(p for p in out.iterdir() if p.is_dir())
-        comp_port = int(json.loads((run_dir / "mavlink.json").read_text())["companion"].split(":")[2])
-        att = _Attacker(fc_addrs[0], ("127.0.0.1", comp_port))
+        att = _Attacker(("127.0.0.1", port), comp_addrs[0])
         time.sleep(3.0)  # the step is flying
         foreign = _packer(77, 190)
-        sp = _frame(_setpoint(), foreign)
-        att.send("setpoint 77", sp, att.fc, 100)
+        att.send("setpoint 77", _frame(_setpoint(), foreign), att.fc, 100)
         att.send("set_mode 77", _frame(mavlink.MAVLink_command_long_message(
             1, 1, px4.CMD_DO_SET_MODE, 0, 1, px4.MAIN_POSCTL, 0, 0, 0, 0, 0), foreign), att.fc, 10)
-        att.send("set_mode msg 77", _frame(mavlink.MAVLink_set_mode_message(1, 1, px4.CUSTOM_POSITION), foreign), att.fc, 10)
+        att.send("set_mode msg 77", _frame(mavlink.MAVLink_set_mode_message(1, 1, px4.CUSTOM_POSITION), foreign),
+                 att.fc, 10)
         att.send("interval 77", _frame(mavlink.MAVLink_command_long_message(
             1, 1, px4.CMD_SET_MESSAGE_INTERVAL, 0, px4.ID["ODOMETRY"], -1, 0, 0, 0, 0, 0), foreign), att.fc, 10)
         # impersonating the companion (its ids, no key) and the fc (forged odometry, 100 ms ahead)
         att.send("unsigned companion", _frame(_setpoint(), _packer(1, 191)), att.fc, 50)
-        fake = _packer(1, 1)
         odo = mavlink.MAVLink_odometry_message(10**9, 1, 8, 0, 0, -30, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0,
                                                [0.0] * 21, [0.0] * 21, 0, 0, 100)
-        att.send("forged odometry", _frame(odo, fake), att.companion, 100)
-        att.send("forged interval to companion", _frame(mavlink.MAVLink_command_long_message(
-            1, 191, px4.CMD_SET_MESSAGE_INTERVAL, 0, px4.ID["ODOMETRY"], -1, 0, 0, 0, 0, 0), fake), att.companion, 10)
+        att.send("forged odometry", _frame(odo, _packer(1, 1)), att.companion, 100)
+        calm = (time.time_ns() - 2_000_000_000, time.time_ns())
+        flood_t0 = time.time_ns()
         flooded = att.flood(2.0)
+        flood_win = (flood_t0, time.time_ns())
         time.sleep(0.5)
         att.drain()
         code = tree.root.wait(timeout=60)
@@ -378,19 +378,27 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     switches = sum(1 for a, b in itertools.pairwise(modes) if a != b)
     assert set(modes) <= {"hold", "offboard_accel"} and switches <= 1, modes
     refused = rec.get("fc/status")[-1].mavlink_refused
-    by77 = refused.get("companion/foreign address:77", 0)
-    assert by77 == 130, refused  # 100 setpoints + 10 + 10 + 10 commands, each counted
-    assert refused.get("companion/foreign address:1", 0) == 50, refused
-    # every flood frame counted once: read and refused by address, or dropped by the kernel
-    # from the full queue (which may also drop a few genuine frames of those 2 s: <= 2 s of
-    # the companion's ~40 frames/s; a few flood frames may still sit in the socket at the end)
-    flood_seen = refused.get("companion/foreign address:66", 0) + refused.get("companion/queue overflow:?", 0)
+    assert refused.get("companion/unsigned:77", 0) == 130, refused  # 100 setpoints + 30 commands
+    assert refused.get("companion/unsigned:1", 0) == 50, refused
+    # every flood frame counted once: read and refused, or dropped by the kernel from the full
+    # queue (which may also drop a few genuine frames of those 2 s: <= 2 s of the companion's
+    # ~40 frames/s; a few flood frames may still sit in the socket at the end)
+    flood_seen = refused.get("companion/unsigned:66", 0) + refused.get("companion/queue overflow:?", 0)
     assert flooded - 1000 <= flood_seen <= flooded + 100, (refused, flooded)
     comp = rec.get("mavlink/companion")[-1]
-    assert comp.refused.get("unsigned:1", 0) == 110, comp.refused  # forged odometry + command
-    assert code == 0, text[-3000:]
-    states, acts = len(rec.get("sim/state")), len(rec.get("fc/actuators"))
-    assert acts >= states - 5, (states, acts)
+    assert comp.refused == {}, comp.refused  # its socket takes the fc's address only: nothing came in
     odo_z = [o.position[2] for o in rec.get("companion/odometry")]
     assert min(odo_z) > -2.6 and max(odo_z) < -1.4, "the companion flew on forged odometry"
     assert "stream re-requests 0" in comp.detail, comp.detail
+    assert code == 0, text[-3000:]
+    states, acts = len(rec.get("sim/state")), len(rec.get("fc/actuators"))
+    assert acts >= states - 5, (states, acts)
+    # state -> actuator latency while flooded: within 2x its p99 in the 2 s before the attack
+    sent = {m.seq: m.sent_ns for m in rec.get("sim/state")}
+    lat = [(sent[a.state_seq], a.sent_ns - sent[a.state_seq]) for a in rec.get("fc/actuators") if a.state_seq in sent]
+
+    def p99(win: tuple[int, int]) -> float:
+        v = sorted(d for t, d in lat if win[0] <= t < win[1])
+        return v[len(v) * 99 // 100] / 1e6
+
+    assert p99(flood_win) <= 2 * p99(calm), (p99(flood_win), p99(calm))

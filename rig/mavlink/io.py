@@ -34,12 +34,13 @@ from rig.messages import LinkStats
 
 NET_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux: the socket's drop count on each datagram
-RCVBUF = 1 << 20
-"""The fc's socket queue (Linux doubles it; capped by net.core.rmem_max): a flood fills it and
-the kernel drops the rest (counted), while a burst of genuine frames is absorbed."""
-MAX_FRAMES, MAX_DATAGRAMS, MAX_POLL_S = 200, 2000, 0.001
+RCVBUF = 1 << 18
+"""The socket queue (Linux doubles it; capped by net.core.rmem_max): a burst of genuine frames
+is absorbed; a flood fills it and the kernel drops the rest (counted: `queue overflow`)."""
+MAX_FRAMES, MAX_DATAGRAMS, MAX_POLL_S = 100, 256, 0.0003
 """One poll's budget: frames parsed, datagrams read, wall time. The fc polls once a state
-(250 Hz) after its actuators are out, so a flood delays nothing and costs <= 25 % of a core."""
+(250 Hz) after its actuators are out, so a flood delays no output and costs it <= 7.5 % of a
+core (its genuine traffic is ~1 frame a state); the kernel drops the rest, counted."""
 
 
 def udp_bound(url: str, bind: str) -> tuple[str, int]:
@@ -134,8 +135,8 @@ class TtyLink(mavutil.mavfile):  # type: ignore[misc]
 class UdpLink(mavutil.mavfile):  # type: ignore[misc]
     """A UDP MAVLink socket as a pymavlink connection (for sending; `poll` reads it).
 
-    udpout:H:P: bound to (bind, ephemeral), sends to H:P, and takes datagrams from H:P only
-    (any other source is `foreign address`). udpin:H:P: bound to H:P, takes datagrams from
+    udpout:H:P: bound to (bind, ephemeral) and connected to H:P: it sends there and the
+    kernel hands it datagrams from H:P only (others are refused with ICMP, never queued). udpin:H:P: bound to H:P, takes datagrams from
     anyone (the gate decides) and answers only `reply_to`: the address of the newest frame
     the gate trusted (MavIO sets it), so nothing is ever sent to an untrusted sender."""
 
@@ -154,6 +155,9 @@ class UdpLink(mavutil.mavfile):  # type: ignore[misc]
         self.dest: tuple[str, int] | None = None
         if kind == "udpout":
             self.dest = (socket.gethostbyname(host), int(port))
+            # connected: the kernel delivers datagrams from the destination only, so a flood
+            # from any other address never reaches this socket (nothing to read or count)
+            self.sock.connect(self.dest)
         self.reply_to: tuple[str, int] | None = None
         self.kernel_drops = 0  # datagrams the kernel dropped from the full queue (SO_RXQ_OVFL)
         self.unsent = 0  # udpin: frames not sent because no trusted peer was heard yet
