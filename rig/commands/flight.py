@@ -88,7 +88,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     elif args.what == "viewer":
         bench.bench_viewer(args.duration or 30.0, out=args.out)
     elif args.what == "mavlink":
-        from rig.bench_mavlink import bench_mavlink  # noqa: PLC0415 - pymavlink only here
+        from rig.mavlink.bench import bench_mavlink  # noqa: PLC0415 - pymavlink only here
 
         bench_mavlink(args.duration or 20.0, out=args.out)
     elif args.what == "mpc":

@@ -10,6 +10,9 @@
 - `uart`: the emulated UART: two pseudo-terminals and a relay throttled to baud/10 bytes/s.
 - `link`: endpoint URLs for a run (`rig up` writes them to `<run>/mavlink.json`).
 - `summary`: `link_summary(rec)` for the run summary (saturation and why).
+- `trust`: who may talk to an end: a gate on raw frames (framing, CRC, MAVLink 2 signing with
+  the run's key, the configured sender ids), the stale-odometry rule (docs/mavlink.md).
+- `bench`: `rig bench mavlink`, the cost of signing.
 
 MAVLink 2 is required (ODOMETRY is id 331): `MAVLINK20` is set before pymavlink loads.
 """

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rig.bench import REPO_ROOT, _print, _write
+from rig.bench import REPO_ROOT, _print, _write  # rig.mavlink may use the rest of rig
 from rig.fly import fly
 from rig.mavlink.px4 import mavlink
 from rig.mavlink.trust import TrustGate, sign_outgoing
