@@ -102,7 +102,9 @@ def test_seq_gaps_count_only_trusted_frames_and_no_repeats() -> None:
         frames = [_frame(hb, mine) for _ in range(5)]  # seq 0..4
         for f in frames + [frames[0]] * 50 + [_frame(hb, _packer(9, 9))] * 20:
             a.sendto(f, ("127.0.0.1", port))
-        assert wait_until(lambda: len(io.poll()) >= 0 and io.rx_msgs >= 55, 2.0)
+        # a generous budget: this test is about the counts, not the fc's per-state budget
+        assert wait_until(lambda: io.poll(max_s=0.5) is not None and io.rx_msgs >= 55
+                          and io.refused.get("foreign system:9", 0) >= 20, 10.0)
         assert io.seq_gaps == 0, io.seq_gaps
         assert io.refused.get("foreign system:9", 0) == 20
     finally:
