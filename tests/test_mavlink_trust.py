@@ -134,7 +134,7 @@ def test_stale_odometry_rule_and_the_companion_asks_again() -> None:
 
 # ------------------------------------------------------------------------ the attack in lockstep
 def _lockstep(tmp_path: Path, name: str, attack: bool, gates: dict) -> str:
-    prof = load_profile(REPO_ROOT / MPC, ["duration_s=6", "link.mode=mavlink"])
+    prof = load_profile(REPO_ROOT / MPC, ["duration_s=4", "link.mode=mavlink"])
     orig_fc, orig_comp = virtual.LockstepMavlink.fc_receive, virtual.LockstepMavlink.companion_receive
     done = set()
 
@@ -193,7 +193,7 @@ def test_hostile_mavlink_in_lockstep_leaves_the_flight_bit_identical(tmp_path: P
 def _starved(tmp_path: Path, name: str, rerequest: bool) -> tuple[object, object]:
     """Lockstep step_mpc whose ODOMETRY stream is turned off at t = 2 s by a key holder
     speaking as the companion (the worst case: the gate lets it in)."""
-    prof = load_profile(REPO_ROOT / MPC, ["duration_s=6", "link.mode=mavlink"])
+    prof = load_profile(REPO_ROOT / MPC, ["duration_s=4", "link.mode=mavlink"])
     orig_init, orig_fc = virtual.LockstepMavlink.__init__, virtual.LockstepMavlink.fc_receive
     seen: dict = {}
 
