@@ -155,7 +155,8 @@ def start_link(profile: Profile, run_dir: Path, nodes: tuple[str, ...],
     else:
         urls = _urls(profile)
     remote = urls.remote
-    ours = (("link.fc_url", urls.fc, "fc"), ("link.companion_url", urls.companion, "companion"),
+    comp_what = "link.companion_url" if ln.companion_url else "link.fc_url (the companion's end of it)"
+    ours = (("link.fc_url", urls.fc, "fc"), (comp_what, urls.companion, "companion"),
             ("link.gcs_url", urls.gcs, "fc"))
     for what, url, node in ours:
         if url:
