@@ -47,7 +47,6 @@ class _MavlinkSide:
         from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample  # noqa: PLC0415
         from rig.mavlink.io import MavIO  # noqa: PLC0415
         from rig.mavlink.link import resolve  # noqa: PLC0415
-
         from rig.mavlink.trust import fc_gates  # noqa: PLC0415
 
         urls = resolve(ctx.profile, ctx.run_dir)
