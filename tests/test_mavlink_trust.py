@@ -268,6 +268,31 @@ def test_bind_beyond_loopback_needs_listen(tmp_path: Path) -> None:
         or ("link.bind" in r.stderr and "--listen" in r.stderr and len(r.stderr.strip().splitlines()) == 1), r.stderr
 
 
+def test_sockets_bind_loopback_unless_opened() -> None:
+    """pymavlink's udpout leaves its socket to the kernel, which binds 0.0.0.0 on the first
+    send (reachable from the network); the rig's binds link.bind, 127.0.0.1 by default, and
+    opens beyond it only when asked."""
+    from rig.mavlink.link import check_bind
+    from rig.mavlink.px4 import mavutil
+
+    port = _free_udp()
+    theirs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1)
+    ours = MavIO.open(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, side="fc")
+    try:
+        hb = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+        theirs.mav.send(hb)
+        ours.send(hb)
+        assert theirs.port.getsockname()[0] == "0.0.0.0"
+        assert ours.conn.local()[0] == "127.0.0.1"
+    finally:
+        theirs.close()
+        ours.close()
+    prof = load_profile(REPO_ROOT / MPC, ["link.mode=mavlink", "link.bind=0.0.0.0"])
+    check_bind(prof, allow_remote=True)  # rig up --listen
+    with pytest.raises(Exception, match="not loopback"):
+        check_bind(prof, allow_remote=False)
+
+
 # ------------------------------------------------------------------------ the hostile run
 def _node(root: psutil.Process, name: str) -> psutil.Process | None:
     for p in root.children(recursive=True):
