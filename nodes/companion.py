@@ -59,7 +59,10 @@ class _MavlinkLink:
     def receive(self) -> VehicleOdometry | None:
         wall = time.time_ns()
         newest = None
-        for msg in self.io.poll():
+        # all the fc's streams of one Ts (~400 frames/s): a budget of its own, larger than the
+        # fc's per state, so a companion starved of CPU catches up instead of flying on ever
+        # older odometry (the fc would refuse its setpoints as stale)
+        for msg in self.io.poll(limit=1000, max_datagrams=4000, max_s=0.005):
             od = self.core.handle(msg, wall)
             if od is not None:
                 newest = od
