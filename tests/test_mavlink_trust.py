@@ -9,6 +9,8 @@ the companion, a flood), and the ports/binds are real sockets.
 
 from __future__ import annotations
 
+import itertools
+import json
 import socket
 import subprocess
 import sys
@@ -303,12 +305,6 @@ def _node(root: psutil.Process, name: str) -> psutil.Process | None:
     return None
 
 
-def _backlog_drops() -> int:
-    """Packets the kernel dropped before any socket (the per-CPU backlog a loopback flood
-    overflows): the second column of /proc/net/softnet_stat, summed over CPUs."""
-    return sum(int(line.split()[1], 16) for line in Path("/proc/net/softnet_stat").read_text().splitlines())
-
-
 def _udp_addrs(p: psutil.Process) -> list[tuple[str, int]]:
     return [(c.laddr.ip, c.laddr.port) for c in p.net_connections(kind="udp")]
 
@@ -354,22 +350,22 @@ class _Attacker:
 @pytest.mark.realtime
 @pytest.mark.integration
 def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_reaper: ProcReaper) -> None:
-    """During an MPC step over signed MAVLink, the fc listening (udpin, as a PX4 on a network
-    does, so that every frame reaches it): foreign-sysid setpoints (North 5 m/s^2, the
-    fly-away), DO_SET_MODE / SET_MODE, SET_MESSAGE_INTERVAL(ODOMETRY, off), unsigned frames
-    claiming the companion, forged ODOMETRY to the companion, and a 1.5 s HEARTBEAT flood.
-    Nothing reaches the controller: every setpoint the fc took is the companion's, no mode
-    but the companion's offboard and the fc's own failsafe hold, the companion keeps the
-    fc's odometry and nobody else hears from the rig; each frame at the fc is counted under
-    its reason and sysid. Flooded, the fc
-    misses no more states and answers no later (p99, within 2x) than under the same flood
-    sent to a port nobody reads: on this 2-core machine the flooding process's own CPU is
-    most of what a flood costs, so that is the fair control (a quiet machine compares with
-    the calm before)."""
-    port = _free_udp()
+    """During an MPC step over signed MAVLink in the default layout (the fc's socket connected
+    to the companion's, the companion listening): foreign-sysid setpoints (North 5 m/s^2,
+    the fly-away), DO_SET_MODE / SET_MODE, SET_MESSAGE_INTERVAL(ODOMETRY, off) and unsigned
+    frames claiming the companion, all at the fc's port; forged ODOMETRY (sysid 1, unsigned)
+    at the companion's; a 1.5 s HEARTBEAT flood at the fc. The kernel refuses everything at
+    the fc (nothing of it reaches its gate: not counted, not read), the companion's gate
+    refuses and counts the forged odometry, nobody else hears from the rig, and the flight
+    is the companion's alone: its setpoints only, offboard throughout, no failover. Flooded,
+    the fc misses no more states and answers no later (p99, within 2x) than under the same
+    flood sent to a port nobody reads: on this 2-core machine the flooding process's own CPU
+    is most of what a flood costs, so that is the fair control. (The listening layout,
+    where each foreign frame reaches the gate and is counted per sysid, is the lockstep
+    test's above: the same gate.)"""
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "rig.cli", "up", MPC, "--out", str(out), "--quiet", "--no-plots",
-           "--set", "duration_s=10", "--set", "link.mode=mavlink", "--set", f"link.fc_url=udpin:127.0.0.1:{port}"]
+           "--set", "duration_s=10", "--set", "link.mode=mavlink"]
     log = open(tmp_path / "up.log", "wb")  # noqa: SIM115 - closed below
     tree = proc_reaper.popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT)
     root = psutil.Process(tree.root.pid)
@@ -380,7 +376,8 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
         # secure by default: every MAVLink socket on loopback
         assert all(ip == "127.0.0.1" for ip, _ in fc_addrs + comp_addrs), (fc_addrs, comp_addrs)
         run_dir = next(p for p in out.iterdir() if p.is_dir())
-        att = _Attacker(("127.0.0.1", port), comp_addrs[0])
+        comp_port = int(json.loads((run_dir / "mavlink.json").read_text())["companion"].split(":")[2])
+        att = _Attacker(fc_addrs[0], ("127.0.0.1", comp_port))
         time.sleep(3.0)  # the step is flying
         foreign = _packer(77, 190)
         att.send("setpoint 77", _frame(_setpoint(), foreign), att.fc, 100)
@@ -398,9 +395,7 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
         calm = (time.time_ns() - 2_000_000_000, time.time_ns())
         # the control: the same flood to a port nobody reads costs the machine as much CPU
         _, dead_win = att.flood(1.5, ("127.0.0.1", _free_udp()))
-        backlog0 = _backlog_drops()
         flooded, flood_win = att.flood(1.5, att.fc)
-        backlog = _backlog_drops() - backlog0
         time.sleep(0.5)
         att.drain()
         code = tree.root.wait(timeout=60)
@@ -412,24 +407,13 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     sps = rec.get("mavlink/setpoint")
     assert sps and all(s.sender == "companion" for s in sps)
     assert all(s.type_mask != 3135 or s.acceleration[0] != 5.0 for s in sps), "a foreign setpoint flew"
-    # no mode but the companion's offboard and the fc's own hold: the listening fc shares its
-    # socket queue with the flood, so the kernel may drop enough of the companion's setpoints
-    # for the fc to fail over to hold (1 s without one), as it must; the connected default
-    # layout, where the kernel refuses the flood, keeps them all (docs/mavlink.md)
     modes = [s.nav_state for s in rec.get("fc/status")]
-    assert set(modes) <= {"hold", "offboard_accel", "failsafe_hold"}, sorted(set(modes))
-    assert not [e for e in rec.get("fc/event") if e.kind == "mode_changed" and "position" in e.detail]
-    refused = rec.get("fc/status")[-1].mavlink_refused
-    assert refused.get("companion/unsigned:77", 0) == 130, refused  # 100 setpoints + 30 commands
-    assert refused.get("companion/unsigned:1", 0) == 50, refused
-    # every flood frame counted once: read and refused, or dropped by the kernel from the full
-    # queue (which may also drop a few genuine frames of that 1.5 s: the companion's ~40
-    # frames/s; a few flood frames may still sit in the socket at the end)
-    flood_seen = refused.get("companion/unsigned:66", 0) + refused.get("companion/queue overflow:?", 0)
-    # (and the kernel's backlog drops before the socket, counted by the kernel, not by us)
-    assert flooded - 1000 <= flood_seen + backlog and flood_seen <= flooded + 100, (refused, flooded, backlog)
+    switches = sum(1 for a, b in itertools.pairwise(modes) if a != b)
+    assert set(modes) <= {"hold", "offboard_accel"} and switches <= 1, modes
+    assert rec.get("fc/status")[-1].mavlink_refused == {}  # the kernel refused it all
+    assert flooded > 5000, flooded
     comp = rec.get("mavlink/companion")[-1]
-    assert comp.refused == {}, comp.refused  # its socket takes the fc's address only: nothing came in
+    assert comp.refused == {"unsigned:1": 100}, comp.refused
     assert not [o for o in rec.get("companion/odometry") if o.position[2] == -30.0], "forged odometry got in"
     assert "stream re-requests 0" in comp.detail, comp.detail
     assert code in (0, 1), text[-3000:]  # a flight, judged (no node failed, no bad input)
