@@ -113,6 +113,37 @@ def test_seq_gaps_count_only_trusted_frames_and_no_repeats() -> None:
         a.close()
 
 
+def test_a_listening_end_locks_onto_its_trusted_peer(monkeypatch: pytest.MonkeyPatch) -> None:
+    """udpin: the first trusted sender's address becomes the only one the kernel delivers
+    (and the only one answered); silent for UNLOCK_AFTER_S, the end listens to all again."""
+    from rig.mavlink import io as mio
+
+    monkeypatch.setattr(mio, "UNLOCK_AFTER_S", 0.3)
+    port = _free_udp()
+    end = MavIO.open(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1, side="fc",
+                     gate=TrustGate({(1, 191)}, KEY, "fc"))
+    first, second = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    first.bind(("127.0.0.1", 0))
+    second.bind(("127.0.0.1", 0))
+    try:
+        first.sendto(_frame(_setpoint(), _packer(1, 191, KEY, link_id=3)), ("127.0.0.1", port))
+        assert wait_until(lambda: len(end.poll()) == 1 or end.conn.dest is not None, 2.0)
+        assert end.conn.dest == first.getsockname()
+        second.sendto(_frame(_setpoint(), _packer(1, 191, KEY, link_id=4)), ("127.0.0.1", port))
+        time.sleep(0.1)
+        assert end.poll() == [] and end.refused == {}  # refused by the kernel, unread
+        time.sleep(0.4)
+        end.poll()  # silent past UNLOCK_AFTER_S: listening to all again
+        assert end.conn.dest is None
+        second.sendto(_frame(_setpoint(), _packer(1, 191, KEY, link_id=4)), ("127.0.0.1", port))
+        assert wait_until(lambda: end.poll() != [] or end.conn.dest == second.getsockname(), 2.0)
+        assert end.conn.dest == second.getsockname()
+    finally:
+        end.close()
+        first.close()
+        second.close()
+
+
 def test_stale_odometry_rule_and_the_companion_asks_again() -> None:
     ms = 1_000_000
     assert stale_setpoint(1000 * ms, 990, 995 * ms, 250 * ms, True) == ""
@@ -354,9 +385,10 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     to the companion's, the companion listening): foreign-sysid setpoints (North 5 m/s^2,
     the fly-away), DO_SET_MODE / SET_MODE, SET_MESSAGE_INTERVAL(ODOMETRY, off) and unsigned
     frames claiming the companion, all at the fc's port; forged ODOMETRY (sysid 1, unsigned)
-    at the companion's; a 1.5 s HEARTBEAT flood at the fc. The kernel refuses everything at
-    the fc (nothing of it reaches its gate: not counted, not read), the companion's gate
-    refuses and counts the forged odometry, nobody else hears from the rig, and the flight
+    at the companion's; a 1.5 s HEARTBEAT flood at the fc. The kernel refuses everything: the
+    fc's socket is connected to the companion's, and the companion's locked onto the fc's
+    at its first trusted frame (nothing reaches a gate: not read, not counted); nobody else
+    hears from the rig, and the flight
     is the companion's alone: its setpoints only, offboard throughout, no failover. Flooded,
     the fc misses no more states and answers no later (p99, within 2x) than under the same
     flood sent to a port nobody reads: on this 2-core machine the flooding process's own CPU
@@ -413,7 +445,7 @@ def test_hostile_mavlink_changes_nothing_and_is_counted(tmp_path: Path, proc_rea
     assert rec.get("fc/status")[-1].mavlink_refused == {}  # the kernel refused it all
     assert flooded > 5000, flooded
     comp = rec.get("mavlink/companion")[-1]
-    assert comp.refused == {"unsigned:1": 100}, comp.refused
+    assert comp.refused == {}, comp.refused  # locked onto the fc: the kernel refused the forgery too
     assert not [o for o in rec.get("companion/odometry") if o.position[2] == -30.0], "forged odometry got in"
     assert "stream re-requests 0" in comp.detail, comp.detail
     assert code in (0, 1), text[-3000:]  # a flight, judged (no node failed, no bad input)

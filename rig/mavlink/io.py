@@ -34,6 +34,9 @@ from rig.messages import LinkStats
 
 NET_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux: the socket's drop count on each datagram
+UNLOCK_AFTER_S = 3.0
+"""A listening (udpin) end locks onto the first sender the gate trusts; silent this long, it
+listens to all again (a peer restarted on another port is heard again)."""
 RCVBUF = 1 << 18
 """The socket queue (Linux doubles it; capped by net.core.rmem_max): a burst of genuine frames
 is absorbed; a flood fills it and the kernel drops the rest (counted: `queue overflow`)."""
@@ -159,6 +162,7 @@ class UdpLink(mavutil.mavfile):  # type: ignore[misc]
             # from any other address never reaches this socket (nothing to read or count)
             self.sock.connect(self.dest)
         self.reply_to: tuple[str, int] | None = None
+        self.locked_s = 0.0  # udpin: when it locked onto its peer (0: listening to all)
         self.kernel_drops = 0  # datagrams the kernel dropped from the full queue (SO_RXQ_OVFL)
         self.unsent = 0  # udpin: frames not sent because no trusted peer was heard yet
         self._cmsg = socket.CMSG_SPACE(4)
@@ -167,6 +171,28 @@ class UdpLink(mavutil.mavfile):  # type: ignore[misc]
 
     def local(self) -> tuple[str, int]:
         return self.sock.getsockname()  # type: ignore[no-any-return]
+
+    def lock(self, peer: tuple[str, int]) -> None:
+        """udpin: from now on this socket is point to point with `peer` (a trusted sender):
+        the kernel refuses every other source, as for udpout."""
+        self.sock.connect(peer)
+        self.dest = self.reply_to = peer
+        self.locked_s = time.monotonic()
+
+    def unlock(self) -> None:
+        """udpin: the locked peer went silent (restarted on a new port?): listen to all again,
+        on the same port (a connected UDP socket cannot be unconnected in Python: reopen it)."""
+        addr = self.sock.getsockname()
+        old = self.sock
+        new = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        new.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF)
+        new.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+        old.close()
+        new.bind(addr)
+        new.setblocking(False)
+        self.sock, self.fd = new, new.fileno()
+        self.dest = None
+        self.kernel_drops = 0
 
     def recv_datagram(self) -> tuple[bytes, tuple[str, int]] | None:
         try:
@@ -227,6 +253,7 @@ class MavIO:
     _tail: bytes = b""
     _drops0: int = 0
     _parser: Any = None
+    _trusted_s: float = 0.0
 
     @classmethod
     def open(cls, url: str, *, source_system: int, source_component: int, side: str,
@@ -287,11 +314,17 @@ class MavIO:
                     gate.refuse_unread("foreign address", 1, _sysid(data))
                     continue
                 mine = gate.admit(data)
-                if mine and self.conn.kind != "udpout":
-                    self.conn.reply_to = addr
+                if mine:
+                    self._trusted_s = time.monotonic()
+                    if self.conn.kind != "udpout" and self.conn.dest is None:
+                        self.conn.lock(addr)
                 frames.extend(mine)
                 if len(frames) >= limit or time.perf_counter() > t_end:
                     break
+            if (self.conn.kind != "udpout" and self.conn.dest is not None
+                    and time.monotonic() - self._trusted_s > UNLOCK_AFTER_S):
+                self.conn.unlock()
+                self._drops0 = 0
             drops = self.conn.kernel_drops - self._drops0
             if drops > 0:  # the full socket queue: datagrams never read, sender unknown
                 gate.refuse_unread("queue overflow", drops)
