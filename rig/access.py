@@ -40,9 +40,8 @@ from typing import Any
 
 from rig import registry
 from rig.errors import RigError
+from rig.paths import CREDENTIALS_ENV, MAVLINK_KEY_FILE
 
-CREDENTIALS_ENV = "RIG_ZENOH_CREDENTIALS"
-"""A node's own credential file (JSON: zenoh config fragment), set by the launcher."""
 SECRETS_ENV = "RIG_SECRETS"
 """A credentials folder to use instead of fresh ones: for `rig up --connect` on another host,
 the desktop run's `secrets/` folder (copied over); for the desktop's `rig up`, a folder made
@@ -57,8 +56,6 @@ credentials, which only the user can read. `viewer` (a live view, a test's obser
 everything and puts nothing."""
 
 ROLES = tuple(PUBLISHES)
-MAVLINK_KEY_FILE = "mavlink.key"
-"""The run's MAVLink 2 signing key (32 bytes, hex) in the secrets folder (rig/mavlink/trust.py)."""
 OFF_PATH_RCVBUF = 4 * 1024 * 1024
 """SO_RCVBUF of the recorder's and live view's links (Linux doubles it; capped by
 net.core.rmem_max): ~10 s of a normal run's traffic."""

@@ -18,3 +18,9 @@ PROFILES = REPO_ROOT / "profiles"
 HOME = Path(os.environ.get("RIG_HOME") or REPO_ROOT).expanduser()
 MODELS = HOME / "models"
 RECORDINGS = HOME / "recordings"
+
+CREDENTIALS_ENV = "RIG_ZENOH_CREDENTIALS"
+"""A node's own credential file (JSON: zenoh config fragment), set by the launcher
+(rig/access.py); the run's other secrets lie beside it."""
+MAVLINK_KEY_FILE = "mavlink.key"
+"""The run's MAVLink 2 signing key (32 bytes, hex) in the secrets folder (rig/mavlink/trust.py)."""

@@ -36,7 +36,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("studies and tools: sweeps, comparisons, benchmarks, fuzzing, results", (
         "rig.analysis.sweep", "rig.analysis.sweep_exec", "rig.analysis.sweep_progress",
         "rig.analysis.sweep_run", "rig.analysis.compare", "rig.bench_floor", "rig.bench",
-        "rig.fuzz", "rig.results", "rig.margin", "rig.benchprocs")),
+        "rig.fuzz", "rig.results", "rig.margin", "rig.benchprocs", "rig.mavlink.bench")),
     ("the command line", ("rig.commands", "rig.cli", "rig.__main__")),
     ("node processes", ("nodes",)),
 )

@@ -229,8 +229,8 @@ def _starved(tmp_path: Path, name: str, rerequest: bool) -> tuple[object, object
     orig_init, orig_fc = virtual.LockstepMavlink.__init__, virtual.LockstepMavlink.fc_receive
     seen: dict = {}
 
-    def init(self, profile, fc_controller) -> None:
-        orig_init(self, profile, fc_controller)
+    def init(self, profile, fc_controller, commander=None) -> None:
+        orig_init(self, profile, fc_controller, commander)
         seen["mav"] = self
         if not rerequest:
             self.companion.stale_s = 0.0

@@ -36,9 +36,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rig.access import CREDENTIALS_ENV, MAVLINK_KEY_FILE
 from rig.errors import RigError
 from rig.mavlink.px4 import mavlink
+from rig.paths import CREDENTIALS_ENV, MAVLINK_KEY_FILE
 
 try:  # pymavlink's optional C CRC; the pure-Python one is ~7x slower
     from fastcrc.crc16 import mcrf4xx as _crc16
