@@ -88,6 +88,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="one process on sim time: faster than real time, deterministic (no %%CPU)")
     up.add_argument("--no-compute-delay", action="store_true",
                     help="lockstep: do not apply the solve time as actuation delay")
+    up.add_argument("--no-cause", action="store_true", help="a verdict that is not stable gets no "
+                    "cause (default: one or two lockstep twins find it: docs/answer.md)")
     up.add_argument("--foxglove", action="store_true",
                     help="serve the run live to Foxglove on 127.0.0.1 (profile foxglove.enabled)")
     up.add_argument("--foxglove-port", type=int, default=None, metavar="N",
@@ -127,6 +129,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--grid", action="append", default=[], metavar="KEY=[V,...]",
                     help="replace one grid axis's values (e.g. fly a subset of a study)")
     sw.add_argument("--quiet", action="store_true", help="no progress, only the outcome")
+    sw.add_argument("--no-cause", action="store_true", help="no lockstep twins: a point that is not "
+                    "stable gets no cause (default: the sweep file's `cause`, true)")
 
     cp = sub.add_parser("compare", help="overlay runs and tabulate their metrics")
     cp.add_argument("runs", type=Path, nargs="+")

@@ -79,8 +79,10 @@ def recording_metadata(profile: Profile, ns: str, mode: Mode) -> dict[str, dict[
 
 def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "",
         options: LaunchOptions | None = None, analyze: bool = True, plots: bool = False,
-        compute_delay: bool = True, say: Callable[[str], None] = print) -> RunResult:
-    """Fly `profile` into `run_dir` (created if needed) and summarize it; see the module doc."""
+        compute_delay: bool = True, cause: bool = False, say: Callable[[str], None] = print) -> RunResult:
+    """Fly `profile` into `run_dir` (created if needed) and summarize it; see the module doc.
+    `cause`: a verdict that is not stable gets its cause from lockstep twins
+    (rig/analysis/cause.py: one or two more lockstep flights, under `run_dir/twins/`)."""
     opts = options or LaunchOptions()
     fc_params(profile)  # a vehicle that cannot hover its payload: bad input, before anything
     # the model first: a missing or incompatible one is an error before anything is written
@@ -103,7 +105,18 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
                         failures=lr.failures, stopped_by_user=lr.stopped_by_user)
     if analyze and (mode == "lockstep" or "recorder" in opts.nodes):
         res.summary = _summarize(res, profile, plots, written)
+        if cause and compute_delay and not res.failed_node and not res.stopped_by_user:
+            add_cause(res.summary, profile, mode, run_dir)
     return res
+
+
+def add_cause(summary: dict[str, Any], profile: Profile, mode: str, run_dir: Path) -> None:
+    """Find the cause of `summary`'s verdict (rig/analysis/cause.py) and put it in the
+    summary and its summary.json."""
+    from rig.analysis.cause import cause_fields, find_cause  # noqa: PLC0415 - only when asked
+
+    summary.update(cause_fields(find_cause(profile, mode, summary, run_dir)))
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
 
 
 def _summarize(res: RunResult, profile: Profile, plots: bool, written: Recording | None = None

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from rig.analysis.cause import format_cause, read_cause
 from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator_latency_s, trace_from_recording
 from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.verdict import verdict, verdict_matches
@@ -113,6 +114,9 @@ def format_summary(s: dict[str, Any]) -> str:
              f"verdict {s['verdict'].upper()}"
              + ("" if s["verdict_as_expected"] in (True, None) else f"  (expected {s['expected_verdict']})")]
     lines += [f"   {r}" for r in s["verdict_reasons"]]
+    cause = format_cause(s)
+    if cause:
+        lines.append(cause)
     st, sw = s.get("step"), s.get("swing")
     if st:
         lines.append(f"step        rise {_f(st['rise_time_s'], '.2f', ' s')}  overshoot "
@@ -170,6 +174,7 @@ def write_plots(rec: Path | Recording, out_dir: Path) -> list[Path]:
 def analyze_path(path: Path, plots: bool = False, as_json: bool = False) -> int:
     s = analyze_recording(path)
     run_dir = path if path.is_dir() else path.parent
+    s.update({k: v for k, v in read_cause(run_dir).items() if k != "twins"})  # found when it flew
     rec_path = path / "run.mcap" if path.is_dir() else path
     (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
     if plots:

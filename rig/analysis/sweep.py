@@ -11,6 +11,7 @@ A sweep file::
     figures: [cpu_vs_q, ram_vs_q]           # see FIGURES
     expect:                                 # optional: point label -> verdict (CI checks it)
       q=50: stable
+    cause: true                             # default: a point not stable gets its cause
 
 Every point is flown once: a verdict is never retried. Asserted verdicts belong in lockstep
 sweeps, where a rerun gives the same bytes; a real-time sweep measures compute and transport.
@@ -44,7 +45,7 @@ from msgspec import Meta
 from rig.analysis.verdict import verdict_matches
 from rig.config import check_regular_file, convert, describe, parse_yaml, read_yaml
 from rig.errors import PhysicsError, ProfileError, RigError
-from rig.fly import fly
+from rig.fly import add_cause, fly
 from rig.models import ensure_model
 from rig.profile import NAME_PATTERN, VERDICTS, apply_overrides, load_profile, profile_from_dict, safe_name
 from rig.summary import analyze_recording
@@ -64,6 +65,7 @@ class SweepCfg:
     figures: list[str] = field(default_factory=list)
     expect: dict[str, str] = field(default_factory=dict)  # point label -> verdict (CI)
     path: Path = Path(".")
+    cause: bool = True  # a point that is not stable gets its cause (rig/analysis/cause.py)
 
 
 MAX_POINTS = 10_000
@@ -81,6 +83,9 @@ class SweepFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     grid: Annotated[dict[str, Annotated[list[Any], Meta(min_length=1, max_length=MAX_POINTS)]],
                     Meta(max_length=32)] = {}
     figures: list[Literal[FIGURES]] = []
+    cause: Annotated[bool, Meta(description=(
+        "a point that is not stable gets its cause from one or two lockstep twins "
+        "(rig/analysis/cause.py); false: none (rig sweep --no-cause)"))] = True
     expect: dict[str, VERDICTS] = {}
 
 
@@ -119,7 +124,7 @@ def load_sweep(path: Path, grid_override: list[str] | None = None) -> SweepCfg:
         raise ProfileError(f"{path}: grid: {n_points} points; a sweep has at most {MAX_POINTS}")
     cfg = SweepCfg(name=raw.name or safe_name(path.stem), base=base, mode=raw.mode, set=raw.set,
                    grid=raw.grid, figures=list(raw.figures), expect=dict(raw.expect),
-                   path=path)
+                   path=path, cause=raw.cause)
     labels = {label(p) for p in points(cfg)}
     for k in cfg.expect:
         if k not in labels:
@@ -171,7 +176,8 @@ class SweepResult:
 ROW_FIELDS = ("verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max", "companion_rss_mb",
               "solve_p50_ms", "solve_p99_ms", "solve_max_ms", "deadline_misses", "deadline_miss_frac",
               "fallbacks", "swing_rms_deg", "swing_peak_deg", "swing_settling_s", "rise_s", "settling_s",
-              "overshoot_pct", "realtime_factor", "seq_gaps")
+              "overshoot_pct", "realtime_factor", "seq_gaps", "cause", "cause_twin", "cause_twin_verdict",
+              "cause_twin_reason")
 
 
 def summary_row(s: dict[str, Any]) -> dict[str, Any]:
@@ -190,6 +196,7 @@ def summary_row(s: dict[str, Any]) -> dict[str, Any]:
         "settling_s": st.get("settling_time_s"), "overshoot_pct": st.get("overshoot_pct"),
         "realtime_factor": s.get("realtime_factor"),
         "seq_gaps": sum(t.get("gaps", 0) for t in (s.get("topics") or {}).values()),
+        **{k: s.get(k, "") for k in ("cause", "cause_twin", "cause_twin_verdict", "cause_twin_reason")},
     }
 
 
@@ -218,10 +225,11 @@ def run_point(cfg: SweepCfg, point: dict[str, Any], run_dir: Path, say: Callable
     return fly_point(point_profile(cfg, point), cfg.mode, run_dir, say)
 
 
-def fly_point(prof: Any, mode: str, run_dir: Path, say: Callable[[str], None]) -> dict[str, Any]:
-    """Fly one resolved profile into run_dir (rig.fly) and return its summary."""
+def fly_point(prof: Any, mode: str, run_dir: Path, say: Callable[[str], None], cause: bool = True) -> dict[str, Any]:
+    """Fly one resolved profile into run_dir (rig.fly) and return its summary; `cause`: with
+    the cause of a verdict that is not stable (rig/analysis/cause.py)."""
     try:
-        res = fly(prof, run_dir, mode, ns=f"sw{secrets.token_hex(4)}", say=say)  # type: ignore[arg-type]
+        res = fly(prof, run_dir, mode, ns=f"sw{secrets.token_hex(4)}", cause=cause, say=say)  # type: ignore[arg-type]
     except PhysicsError as exc:  # a lockstep flight diverged: unstable, as a crashed sim in real time
         try:
             s = analyze_recording(run_dir, prof)
@@ -230,6 +238,8 @@ def fly_point(prof: Any, mode: str, run_dir: Path, say: Callable[[str], None]) -
         s.update(verdict="unstable", verdict_as_expected=False, launch={"mode": mode, "reason": str(exc)})
         s["verdict_reasons"] = [*s.get("verdict_reasons", []), f"run ended: {exc}"]
         (run_dir / "summary.json").write_text(json.dumps(s, indent=2))
+        if cause:
+            add_cause(s, prof, mode, run_dir)
         return s
     assert res.summary is not None
     return res.summary
@@ -299,7 +309,7 @@ def markdown_table(rows: list[dict[str, Any]], cols: list[str]) -> str:
 
 def write_sweep_report(cfg: SweepCfg, rows: list[dict[str, Any]], figs: list[Path], out: Path,
                        wall_s: float, execution: dict[str, Any] | None = None) -> Path:
-    cols = ["point", "verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max",
+    cols = ["point", "verdict", "cause", "cause_twin_verdict", "companion_cpu_mean", "companion_cpu_max", "companion_ram_max",
             "solve_p50_ms", "solve_p99_ms", "deadline_misses", "fallbacks", "swing_rms_deg", "rise_s"]
     if any("expected" in r for r in rows):
         cols[2:2] = ["expected", "as_expected"]

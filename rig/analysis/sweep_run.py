@@ -11,6 +11,7 @@ one when a worker died mid-point and Dask flew it again elsewhere).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -28,9 +29,12 @@ from rig.analysis.sweep_progress import SweepProgress
 
 def run_sweep(path: Path, *, out_root: Path | None = None, say: Callable[[str], None] = print,
               workers: int | None = None, scheduler: str | None = None, grid: list[str] | None = None,
-              live: bool = False, quiet: bool = False) -> SweepResult:
-    """Fly every point not done before (`fly_points`), then the figures and the report."""
+              live: bool = False, quiet: bool = False, cause: bool | None = None) -> SweepResult:
+    """Fly every point not done before (`fly_points`), then the figures and the report.
+    `cause`: find the cause of every point not stable (default: the sweep file's `cause`)."""
     cfg = load_sweep(path, grid)
+    if cause is not None:
+        cfg.cause = cause
     out = (out_root or REPO_ROOT / "recordings" / "sweeps") / cfg.name
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -56,7 +60,7 @@ def fly_points(cfg: SweepCfg, out: Path, *, workers: int | None, scheduler: str 
     failed: dict[str, str] = {}
     skipped = 0
     progress = SweepProgress(n, live=live, quiet=quiet, say=say)
-    executor = make_executor(fly_point, prepare_point, workers=workers or default_workers(), scheduler=scheduler,
+    executor = make_executor(functools.partial(fly_point, cause=cfg.cause), prepare_point, workers=workers or default_workers(), scheduler=scheduler,
                              realtime=cfg.mode == "realtime")
 
     def on_start(msg: dict[str, Any], starts: list[str]) -> None:

@@ -72,7 +72,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     try:
         res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts,
                   plots=args.plots and not args.no_plots, compute_delay=not args.no_compute_delay,
-                  say=lambda m: print(m, flush=True))
+                  cause=not args.no_cause and "recorder" in nodes, say=lambda m: print(m, flush=True))
     except (RigError, OSError) as exc:
         if not any((run_dir / "logs").glob("*.log")):  # nothing started: leave nothing behind
             shutil.rmtree(run_dir, ignore_errors=True)
