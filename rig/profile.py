@@ -156,7 +156,12 @@ class MpcCfg(_Cfg):
     w_swing_rate: Annotated[Weight, Meta(description="swing rate weight")] = 15.0
     w_swing: Annotated[Weight, Meta(description="swing angle weight")] = 0.0
     w_input: Annotated[Weight, Meta(description="input weight")] = 0.1
-    w_input_rate: Annotated[Weight, Meta(description="input rate weight")] = 10.0
+    w_input_rate: Annotated[Weight, Meta(description=(
+        "input rate weight, on du/dt: its weight on the per-step change at input_rate_ref_ts_s "
+        "(so one design at every Ts; rig/control/mpc.py)"))] = 10.0
+    input_rate_ref_ts_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
+        "the sample time w_input_rate is stated at (the thesis's 0.03 s); 0: on the per-step "
+        "change at every Ts (the old design, whose rate weight scales with Ts^2)"))] = 0.03
     solve_time_frac: Annotated[float, Meta(gt=0, le=1, description="solver time limit as a fraction of Ts")] = 0.5
     adaptive_rho: Annotated[bool, Meta(description=(
         "OSQP re-tunes rho during solves (a refactorisation: an occasional long solve); off: "

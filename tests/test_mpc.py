@@ -107,7 +107,7 @@ def simulated_cost(ctrl: MpcController, x0: np.ndarray, d: np.ndarray, r_t: floa
         u = U[min(i, ctrl.n_ctrl - 1)]
         J += float(np.sum((cfg.w_input * (u - u_ss)) ** 2))
         if i < ctrl.n_ctrl:
-            J += float(np.sum((cfg.w_input_rate * (u - u_last)) ** 2))
+            J += float(np.sum((cfg.w_du_step * (u - u_last)) ** 2))
             u_last = u
         x = m.A @ x + m.B @ u
         x[ctrl.d_idx] += d

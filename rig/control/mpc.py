@@ -17,7 +17,13 @@ moves (the input is held after ``Nc``):
     J = sum_{i=1..Np} (w_v (v_i - r))^2 + (w_sr (theta_i - theta_{i-1}) / Ts)^2 + (w_s theta_i)^2
       + sum_{i=0..Np-1} (w_u (u_i - u_ss))^2 + sum_{i=0..Nc-1} (w_du (u_i - u_{i-1}))^2
 
-where the swing reference is 0 (absolute) and ``u_ss`` is the steady-state input that holds
+where ``w_du = w_input_rate x rate_ref_ts_s / Ts`` (``MpcConfig.w_du_step``): the input-rate
+weight is stated on the rate du/dt, as the swing-rate term already is, so that every term of
+the cost per second of horizon keeps its weight when Ts changes (one controller at every Ts;
+the thesis's weights, stated at 30 ms, give the same cost at 30 ms as a per-step weight). With
+the weight on Du itself the rate term's share would scale with Ts^2 (0.44x at 20 ms against
+30 ms), and the 20 ms loop would be a different, lightly damped design.
+The swing reference is 0 (absolute) and ``u_ss`` is the steady-state input that holds
 ``v = r`` under the current disturbance estimate (see below). Bounds: ``|u_i + u_mean| <= u_max``.
 
 Offset-free scheme (the thesis' "unmeasured input disturbance on v", made to work here):
@@ -218,7 +224,7 @@ class MpcController:
 
         self.problem = QpProblem(
             A=A, B=B, E=E, Cz=self.Cz, zv=np.array(zv), zc=np.array(zc),
-            w_input=cfg.w_input, w_input_rate=cfg.w_input_rate,
+            w_input=cfg.w_input, w_input_rate=cfg.w_du_step,
             n_pred=self.n_pred, n_ctrl=self.n_ctrl, u_lo=self.u_lo, u_hi=self.u_hi,
         )
         t0 = time.perf_counter()

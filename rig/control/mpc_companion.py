@@ -49,7 +49,7 @@ def mpc_config(profile: Profile, *, modelled: bool = False) -> MpcConfig:
     return MpcConfig(ts_s=profile.nodes.companion.ts_s, horizon_s=m.horizon_s,
                      control_horizon_s=m.control_horizon_s, w_velocity=m.w_velocity,
                      w_swing_rate=m.w_swing_rate, w_swing=m.w_swing, w_input=m.w_input,
-                     w_input_rate=m.w_input_rate, u_max=FcParams().acc_hor_max,
+                     w_input_rate=m.w_input_rate, rate_ref_ts_s=m.input_rate_ref_ts_s, u_max=FcParams().acc_hor_max,
                      formulation=m.formulation, solver=m.solver, solve_time_limit_frac=m.solve_time_frac / slow,
                      estimator=m.estimator, disturbance_model=m.disturbance_model,
                      disturbance_gain=m.disturbance_gain, meas_std=meas,

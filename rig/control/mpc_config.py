@@ -50,7 +50,8 @@ class MpcConfig:
     w_swing_rate: float = 15.0
     w_swing: float = 0.0
     w_input: float = 0.1
-    w_input_rate: float = 10.0
+    w_input_rate: float = 10.0  # on the rate du/dt, stated as its weight on Du at rate_ref_ts_s
+    rate_ref_ts_s: float = 0.03  # the sample time the input-rate weight is stated at (<= 0: per step)
     u_max: float = 5.0  # MPC_ACC_HOR_MAX, m/s^2, on the absolute input u + u_mean
     formulation: Literal["condensed", "sparse"] = "condensed"
     solver: Literal["daqp", "osqp"] = "daqp"  # daqp: condensed only
@@ -72,6 +73,15 @@ class MpcConfig:
     velocity_index: int = 0  # index of v_n in y
     swing_index: int = 1  # index of swing_n in y
     horizon_rounding_tol: float = 0.01  # max relative rounding error of a horizon
+
+    @property
+    def w_du_step(self) -> float:
+        """The weight on the per-step change Du that puts `w_input_rate` on the rate du/dt:
+        (w Du)^2 with w = w_input_rate x rate_ref_ts_s / ts_s, so the cost per second of horizon
+        is the same at every Ts (and today's at rate_ref_ts_s, the thesis's 30 ms)."""
+        if self.rate_ref_ts_s <= 0:
+            return self.w_input_rate
+        return self.w_input_rate * self.rate_ref_ts_s / self.ts_s
 
     def osqp_settings(self) -> dict:
         s: dict = {
