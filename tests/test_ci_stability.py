@@ -37,8 +37,8 @@ def _sweep(path: Path, out: Path, timeout_s: float, grid: str | None = None
 
 @pytest.fixture(scope="module")
 def lockstep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    # six 20 s flights at >= 5x real time; a timeout is a failure
-    return _sweep(LOCKSTEP, tmp_path_factory.mktemp("ci_lockstep"), timeout_s=180)
+    # nine 20 s flights and two twins (~4 s of CPU each); a timeout is a failure
+    return _sweep(LOCKSTEP, tmp_path_factory.mktemp("ci_lockstep"), timeout_s=300)
 
 
 def _realtime(base: str, out: Path) -> tuple[subprocess.CompletedProcess[str], list[dict[str, str]]]:
@@ -48,13 +48,14 @@ def _realtime(base: str, out: Path) -> tuple[subprocess.CompletedProcess[str], l
 
 
 def _by_point(rows: list[dict[str, str]], base: str) -> dict[float, dict[str, str]]:
+    # a base ending in "," names it exactly: "step_mpc," is not "step_mpc_seed_design"
     return {float(r["nodes.companion.ts_s"]): r for r in rows if f"base={base}" in r["point"]}
 
 
 @pytest.mark.integration
 def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignore[no-untyped-def]
     r, rows = lockstep
-    assert len(rows) == 6 and all(row.get("expected") for row in rows), rows
+    assert len(rows) == 9 and all(row.get("expected") for row in rows), rows
     assert all(row["expected"] in ("stable", "marginal", "unstable") for row in rows), \
         "CI declares exact verdicts"
     wrong = [(row["point"], row["verdict"], row["expected"], row["verdict_reasons"])
@@ -65,13 +66,26 @@ def test_lockstep_verdicts_exactly_as_declared(lockstep) -> None:  # type: ignor
 
 
 @pytest.mark.integration
+def test_lockstep_causes(lockstep) -> None:  # type: ignore[no-untyped-def]
+    """Each point that is not stable says why, from its instant-compute twin: the slow
+    companion at 20 ms fails because of compute (without it the same flight is stable); the
+    seed's design at 20 ms fails with instant compute too (control design). Stable points
+    have no cause and fly no twin."""
+    _, rows = lockstep
+    causes = {row["point"]: (row["cause"], row["cause_twin"], row["cause_twin_verdict"]) for row in rows}
+    assert causes.pop("base=companion_slow,ts_s=0.02") == ("compute", "instant compute", "stable")
+    assert causes.pop("base=step_mpc_seed_design,ts_s=0.02") == ("control design", "instant compute", "unstable")
+    assert all(c == ("", "", "") for c in causes.values()), causes
+
+
+@pytest.mark.integration
 def test_lockstep_slow_companion_compute_crossover(lockstep) -> None:  # type: ignore[no-untyped-def]
     """The slow companion's modelled update (profiles/companion_slow.yaml: 21-26 ms for OSQP's
     10-20 iterations) misses every 20 ms deadline and none at 30 or 40 ms; its modelled %CPU
     falls with Ts (seed Figure 7.21; the thesis's Jetson: 82.8 % at 30 ms). The fast one has
     room to spare everywhere."""
     _, rows = lockstep
-    slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc")
+    slow, fast = _by_point(rows, "companion_slow"), _by_point(rows, "step_mpc,")
     assert float(slow[0.02]["deadline_miss_frac"]) > 0.5, slow[0.02]
     assert float(slow[0.03]["deadline_miss_frac"]) == 0.0, slow[0.03]
     assert float(slow[0.04]["deadline_miss_frac"]) == 0.0, slow[0.04]
