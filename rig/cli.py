@@ -32,13 +32,13 @@ from rig.errors import RigError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
-SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
+SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "margin", "margin_slow", "compare", "agreement", "sweep_speedup", "viewer",
             "sysid", "mpc_tuning", "hook", "payload")
 """rig/results.py's sections (checked there too), named here so `--help` needs no import."""
 
 COMMANDS = {
     "up": "up", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
-    "results": "flight",
+    "results": "flight", "margin": "margin",
     "analyze": "analysis", "identify": "analysis", "estimate-length": "analysis",
     "compare": "analysis", "calibrate": "analysis", "hash": "analysis", "recover": "analysis",
     "render": "analysis",
@@ -165,6 +165,19 @@ def _parser() -> argparse.ArgumentParser:
 
     ca = sub.add_parser("calibrate", help="fit the companion's compute model from a real-time run")
     ca.add_argument("run", type=Path, help="a real-time run (folder or run.mcap) with companion/stats")
+
+    mg = sub.add_parser("margin", help="how much slower a companion may be before the controller "
+                        "fails: lockstep bisection per Ts, beside the linear prediction")
+    mg.add_argument("profile", type=Path)
+    mg.add_argument("--ts", default="0.02,0.03,0.04", help="sample times, s, comma-separated")
+    mg.add_argument("--q", default="", help="delay-embedding depths, comma-separated (default: the profile's)")
+    mg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    mg.add_argument("--tol", type=float, default=0.05, help="relative width of the final bracket (default 0.05)")
+    mg.add_argument("--workers", type=int, default=None, help="parallel flights (default: every core)")
+    mg.add_argument("--out", type=Path, default=None, help="folder (default recordings/margin/<profile>)")
+    mg.add_argument("--no-linear", action="store_true", help="no linear prediction")
+    mg.add_argument("--dynamics", action="store_true", help="the boundary of the flight's dynamics: a "
+                    "flight marginal for its deadline misses alone counts as stable")
 
     rs = sub.add_parser("results", help="run the benchmarks and sweeps; write docs/results.md")
     rs.add_argument("--only", nargs="+", default=None, metavar="SECTION",

@@ -51,9 +51,23 @@ SECTIONS = (
             "Solve times of the condensed QP against q, both solvers on the same QPs."),
     Section("ci_stability", "The CI stability test (lockstep)",
             (*RIG, "sweep", "profiles/ci_stability.yaml", "--out", "recordings/results"),
-            "The six points of profiles/ci_stability.yaml in lockstep: verdicts, modelled "
-            "deadline misses and %CPU. Deterministic: any machine prints the same table.",
+            "The nine points of profiles/ci_stability.yaml in lockstep: verdicts and their causes "
+            "(lockstep twins), modelled deadline misses and %CPU. Deterministic: any machine prints "
+            "the same table.",
             report="recordings/results/ci_stability/report.md", fresh="recordings/results/ci_stability"),
+    Section("margin", "Compute margin: the fast MPC (step_mpc)",
+            (*RIG, "margin", "profiles/step_mpc.yaml", "--set", "nodes.fc.velocity_hz=100",
+             "--out", "recordings/results/margin_step_mpc"),
+            "`rig margin` (docs/answer.md): per Ts, the factor on this machine's compute model at "
+            "which the lockstep verdict leaves stable (bracketing, then bisection to 5 %), beside "
+            "the linear prediction (the unconstrained MPC + Kalman around the DMDc model, the compute "
+            "time as an input delay). Deterministic: reruns print the same numbers.", timeout_s=3600.0),
+    Section("margin_slow", "Compute margin: the emulated Jetson (companion_slow)",
+            (*RIG, "margin", "profiles/companion_slow.yaml", "--set", "nodes.fc.velocity_hz=100",
+             "--out", "recordings/results/margin_companion_slow"),
+            "The same for profiles/companion_slow.yaml (OSQP, its compute model x 35): factor 1 is "
+            "the emulated Jetson, so a factor below 1 at a Ts means it does not fit there.",
+            timeout_s=3600.0),
     Section("compare", "MPC against PID on the default plant (real time)",
             (*RIG, "sweep", "profiles/compare_mpc_pid.yaml", "--out", "recordings/results"),
             "One real-time run of each, q = 50, Ts = 30 ms (seed Figures 7.22, 7.23); the "
