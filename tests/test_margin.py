@@ -79,20 +79,21 @@ def test_factor_scales_the_whole_compute_model() -> None:
 
 @pytest.mark.integration
 def test_search_on_cheap_lockstep_flights(tmp_path: Path) -> None:
-    """Real lockstep flights of a short step (6 s), bisected to 50 %: the boundary brackets
-    the deadline (solve_time_frac 0.5 x Ts) where the verdict's deadline-miss rule acts."""
+    """Real lockstep flights of a short step (6 s) with a fixed 5 ms update, bisected to
+    50 %: the boundary brackets 15 ms, the deadline (solve_time_frac 0.5 x Ts 30 ms) where the
+    verdict's deadline-miss rule acts: f = 3. Five flights: 0, 1, 2, 4, then 2.83."""
     from rig.analysis.margin import run_margin  # noqa: PLC0415
 
-    sets = ["duration_s=6", "scenario.step_time_s=1", "nodes.companion.mpc.horizon_s=2",
-            "nodes.companion.mpc.control_horizon_s=1"]
+    sets = ["duration_s=6", "scenario.step_time_s=1", "nodes.companion.mpc.horizon_s=3",
+            "nodes.companion.mpc.control_horizon_s=1", "nodes.companion.compute.model=fixed",
+            "nodes.companion.compute.fixed_s=0.005"]
     res = run_margin(REPO / "profiles" / "step_mpc.yaml", ts=[0.03], sets=sets, tol=0.5, out=tmp_path,
                      workers=1, linear=False, say=lambda _m: None)
     (row,) = res["rows"]
-    assert row["lo"] is not None and row["hi"] / row["lo"] <= 1.5
-    # the update at the boundary is half of Ts (the deadline), within the bracket
-    lo_ms = row["lo"] * row["update_ms_at_1"]
-    hi_ms = row["hi"] * row["update_ms_at_1"]
-    assert lo_ms <= 15.0 < hi_ms * 1.0001, (lo_ms, hi_ms)
+    assert [round(fl["f"], 3) for fl in row["flights"]] == [0.0, 1.0, 2.0, 4.0, 2.828]
+    assert row["lo"] < 3.0 <= row["hi"] and row["hi"] / row["lo"] <= 1.5
+    assert row["update_ms_at_1"] == pytest.approx(5.0)
+    assert row["cause"] == "compute" and "deadline misses" in row["boundary"]
     assert (tmp_path / "margin.json").is_file() and (tmp_path / "margin.png").is_file()
 
 

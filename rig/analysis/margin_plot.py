@@ -32,7 +32,7 @@ def _jetson_ms(ts_ms: float) -> float:
 
 def plot_margin(res: dict[str, Any], path: Path) -> Path:
     rows = sorted(res["rows"], key=lambda r: (r["q"], r["ts_s"]))
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 5.5))
     ts = [r["ts_s"] * 1e3 for r in rows]
     crit = [r["critical_update_ms"] if r["critical_update_ms"] is not None else math.nan for r in rows]
     ax.fill_between(ts, 0, crit, color="tab:green", alpha=0.15, label="stable (lockstep)")
@@ -53,7 +53,7 @@ def plot_margin(res: dict[str, Any], path: Path) -> Path:
     ax.set_ylabel("compute time per update (ms)")
     ax.set_yscale("log")
     ax.set_title(f"{name}: compute margin")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     ax.grid(True, which="both", alpha=0.3)
     for r in rows:
         curve = (r.get("linear") or {}).get("cost_curve") or []
@@ -65,7 +65,8 @@ def plot_margin(res: dict[str, Any], path: Path) -> Path:
     ax2.set_yscale("log")
     ax2.set_title("linear loop: stationary cost against delay")
     ax2.grid(True, which="both", alpha=0.3)
-    ax2.legend(fontsize=7)
+    if ax2.lines:
+        ax2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
