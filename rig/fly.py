@@ -105,7 +105,9 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
                         failures=lr.failures, stopped_by_user=lr.stopped_by_user)
     if analyze and (mode == "lockstep" or "recorder" in opts.nodes):
         res.summary = _summarize(res, profile, plots, written)
-        if cause and compute_delay and not res.failed_node and not res.stopped_by_user:
+        # a node that failed (or was restarted) is the run's cause already: no twin for it
+        if (cause and compute_delay and not res.failed_node and not res.stopped_by_user
+                and not res.failures and not any(res.restarts.values())):
             add_cause(res.summary, profile, mode, run_dir)
     return res
 

@@ -52,6 +52,7 @@ class Flight:
     deadline_miss_frac: float | None
     fallbacks: int | None
     deadline_only: bool = False  # marginal for its deadline misses alone (the dynamics were fine)
+    period_p50_ms: float | None = None  # the controller's period: above Ts, ticks are skipped
 
 
 @dataclass
@@ -153,7 +154,7 @@ def _flight(f: float, s: dict[str, Any]) -> Flight:
     reasons = s.get("verdict_reasons") or [""]
     return Flight(f=f, verdict=s["verdict"], reason=reasons[0],
                   update_p50_ms=c.get("solve_p50_ms"), deadline_miss_frac=c.get("deadline_miss_frac"),
-                  fallbacks=s.get("fallbacks"),
+                  fallbacks=s.get("fallbacks"), period_p50_ms=c.get("period_p50_ms"),
                   deadline_only=s["verdict"] == "marginal" and all(r.startswith("deadline missed") for r in reasons))
 
 
@@ -224,10 +225,15 @@ def result_row(p: Point) -> dict[str, Any]:
         cause, how = "", f"stable up to compute x {F_MAX:g}"
     else:
         miss = hi_fl.deadline_miss_frac or 0.0
-        how = (f"deadline misses {100 * miss:.0f} %, {hi_fl.fallbacks} fallbacks" if miss > 0
-               else "setpoint delay, no deadline miss")
+        if (hi_fl.period_p50_ms or 0.0) > p.ts_s * 1e3 + 0.5:
+            how = f"update over Ts: ticks skipped (period {hi_fl.period_p50_ms:.0f} ms)"
+        elif miss > 0:
+            how = f"deadline misses {100 * miss:.0f} %, {hi_fl.fallbacks} fallbacks"
+        else:
+            how = "setpoint delay, no deadline miss"
         cause = "compute"
-    return {"ts_s": p.ts_s, "q": p.q, "criterion": s.criterion, "critical_factor": fc, "lo": s.lo, "hi": s.hi, "tol": s.tol,
+    return {"ts_s": p.ts_s, "q": p.q, "criterion": s.criterion, "critical_factor": fc,
+            "slowdown": p.profile.nodes.companion.emulation.slowdown, "lo": s.lo, "hi": s.hi, "tol": s.tol,
             "critical_update_ms": crit_ms,
             "critical_load_pct": None if crit_ms is None else 100 * crit_ms / (p.ts_s * 1e3),
             "update_ms_at_1": None if one is None else one.update_p50_ms,
@@ -303,9 +309,17 @@ def format_table(res: dict[str, Any]) -> str:
         fc = r["critical_factor"]
         if fc is None:
             continue
-        says = ("fails even with instant compute" if fc == 0 else
-                f"tolerates a companion up to {_g(fc, '.3g')} times slower than the profile's "
-                f"({_g(r['critical_update_ms'], '.1f')} ms per update)")
-        lines.append(f"At Ts {r['ts_s'] * 1e3:.0f} ms (q {r['q']}) this controller {says}."
+        ms = f"{_g(r['critical_update_ms'], '.1f')} ms per update"
+        here = (f"; {_g(fc * r['slowdown'], '.3g')} times this machine's model"
+                if r.get("slowdown", 1.0) != 1.0 and math.isfinite(fc) else "")
+        if fc == 0:
+            says = "fails even with instant compute (control design)"
+        elif fc >= 1:
+            says = f"tolerates a companion up to {_g(fc, '.3g')} times slower than the profile's ({ms}{here})"
+        else:
+            says = (f"does not fit the profile's companion: it needs one {1 / fc:.3g} times faster "
+                    f"({ms}{here})")
+        lines.append(f"At Ts {r['ts_s'] * 1e3:.0f} ms (q {r['q']}) this controller {says}"
+                     + (" [criterion: dynamics]." if r.get("criterion") == "dynamics" else ".")
                      + ("" if r["monotone"] else " (not monotone: a stable flight above the boundary)"))
     return "\n".join(lines)
