@@ -32,7 +32,8 @@ from rig.errors import RigError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
-SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "margin", "margin_slow", "compare", "agreement", "sweep_speedup", "viewer",
+SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "margin", "margin_slow", "margin_dynamics",
+            "compare", "agreement", "sweep_speedup", "viewer",
             "sysid", "mpc_tuning", "hook", "payload")
 """rig/results.py's sections (checked there too), named here so `--help` needs no import."""
 

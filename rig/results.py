@@ -68,6 +68,12 @@ SECTIONS = (
             "The same for profiles/companion_slow.yaml (OSQP, its compute model x 35): factor 1 is "
             "the emulated Jetson, so a factor below 1 at a Ts means it does not fit there.",
             timeout_s=3600.0),
+    Section("margin_dynamics", "Compute margin of the flight itself (step_mpc, --dynamics)",
+            (*RIG, "margin", "profiles/step_mpc.yaml", "--dynamics", "--no-linear", "--set",
+             "nodes.fc.velocity_hz=100", "--out", "recordings/results/margin_step_mpc_dynamics"),
+            "As `margin`, but a flight marginal only for its deadline misses counts as stable: the "
+            "boundary is where the flight degrades (docs/answer.md: where the update passes Ts and "
+            "ticks are skipped).", timeout_s=3600.0),
     Section("compare", "MPC against PID on the default plant (real time)",
             (*RIG, "sweep", "profiles/compare_mpc_pid.yaml", "--out", "recordings/results"),
             "One real-time run of each, q = 50, Ts = 30 ms (seed Figures 7.22, 7.23); the "
