@@ -81,7 +81,7 @@ class MpcConfig:
         is the same at every Ts (and today's at rate_ref_ts_s, the thesis's 30 ms)."""
         if self.rate_ref_ts_s <= 0:
             return self.w_input_rate
-        return self.w_input_rate * self.rate_ref_ts_s / self.ts_s
+        return self.w_input_rate * (self.rate_ref_ts_s / self.ts_s)  # exactly w at the reference Ts
 
     def osqp_settings(self) -> dict:
         s: dict = {
