@@ -292,6 +292,12 @@ def _g(x: float | None, fmt: str) -> str:
     return format(x, fmt)
 
 
+def _lin_ms(x: float | None) -> str:
+    if x is None:
+        return "-"
+    return "none up to 300" if math.isinf(x) else f"{x:.1f}"
+
+
 def format_table(res: dict[str, Any]) -> str:
     """The plain-text table `rig margin` prints (and docs/results.md carries)."""
     head = ("| Ts ms | q | verdict at x1 | update at x1 ms | critical factor | critical update ms "
@@ -303,7 +309,7 @@ def format_table(res: dict[str, Any]) -> str:
             f"| {r['ts_s'] * 1e3:.0f} | {r['q']} | {r['verdict_at_1'] or '-'} | {_g(r['update_ms_at_1'], '.2f')} "
             f"| {_g(r['critical_factor'], '.3g')} | {_g(r['critical_update_ms'], '.2f')} "
             f"| {_g(r['critical_load_pct'], '.0f')} | {r['cause'] or '-'} ({r['boundary']}) "
-            f"| {_g(lin.get('delay_margin_ms'), '.1f')} | {_g(lin.get('cost_ratio_at_1'), '.3f')} |")
+            f"| {_lin_ms(lin.get('delay_margin_ms'))} | {_g(lin.get('cost_ratio_at_1'), '.3f')} |")
     lines.append("")
     for r in res["rows"]:
         fc = r["critical_factor"]

@@ -24,9 +24,10 @@ def _floats(text: str, flag: str, lo: float, hi: float) -> list[float]:
 
 def cmd_margin(args: argparse.Namespace) -> int:
     ts = _floats(args.ts, "--ts", 0.005, 1.0)
-    qs = [int(q) for q in _floats(args.q, "--q", 2, 200)] if args.q else None
-    if qs and any(q != float(int(q)) for q in qs):
+    qf = _floats(args.q, "--q", 2, 200) if args.q else None
+    if qf and any(q != int(q) for q in qf):
         raise RigError(f"--q {args.q}: expected whole numbers")
+    qs = [int(q) for q in qf] if qf else None
     if not (0.001 <= args.tol <= 1.0):
         raise RigError(f"--tol {args.tol}: expected a number in [0.001, 1]")
     if args.workers is not None and args.workers < 1:
