@@ -34,7 +34,7 @@ from rig.paths import RECORDINGS
 EXIT_USAGE = 2
 COMMANDS = {
     "up": "up", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
-    "results": "flight",
+    "results": "flight", "margin": "margin",
     "analyze": "analysis", "identify": "analysis", "estimate-length": "analysis",
     "compare": "analysis", "calibrate": "analysis", "hash": "analysis", "recover": "analysis",
     "render": "analysis", "export-ulog": "analysis",
@@ -84,6 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="one process on sim time: faster than real time, deterministic (no %%CPU)")
     up.add_argument("--no-compute-delay", action="store_true",
                     help="lockstep: do not apply the solve time as actuation delay")
+    up.add_argument("--no-cause", action="store_true", help="a verdict that is not stable gets no "
+                    "cause (default: one or two lockstep twins find it: docs/answer.md)")
     up.add_argument("--foxglove", action="store_true",
                     help="serve the run live to Foxglove on 127.0.0.1 (profile foxglove.enabled)")
     up.add_argument("--foxglove-port", type=int, default=None, metavar="N",
@@ -134,6 +136,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--grid", action="append", default=[], metavar="KEY=[V,...]",
                     help="replace one grid axis's values (e.g. fly a subset of a study)")
     sw.add_argument("--quiet", action="store_true", help="no progress, only the outcome")
+    sw.add_argument("--no-cause", action="store_true", help="no lockstep twins: a point that is not "
+                    "stable gets no cause (default: the sweep file's `cause`, true)")
 
     cp = sub.add_parser("compare", help="overlay runs and tabulate their metrics")
     cp.add_argument("runs", type=Path, nargs="+")
@@ -168,6 +172,19 @@ def _parser() -> argparse.ArgumentParser:
 
     ca = sub.add_parser("calibrate", help="fit the companion's compute model from a real-time run")
     ca.add_argument("run", type=Path, help="a real-time run (folder or run.mcap) with companion/stats")
+
+    mg = sub.add_parser("margin", help="how much slower a companion may be before the controller "
+                        "fails: lockstep bisection per Ts, beside the linear prediction")
+    mg.add_argument("profile", type=Path)
+    mg.add_argument("--ts", default="0.02,0.03,0.04", help="sample times, s, comma-separated")
+    mg.add_argument("--q", default="", help="delay-embedding depths, comma-separated (default: the profile's)")
+    mg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    mg.add_argument("--tol", type=float, default=0.05, help="relative width of the final bracket (default 0.05)")
+    mg.add_argument("--workers", type=int, default=None, help="parallel flights (default: every core)")
+    mg.add_argument("--out", type=Path, default=None, help="folder (default recordings/margin/<profile>)")
+    mg.add_argument("--no-linear", action="store_true", help="no linear prediction")
+    mg.add_argument("--dynamics", action="store_true", help="the boundary of the flight's dynamics: a "
+                    "flight marginal for its deadline misses alone counts as stable")
 
     rs = sub.add_parser("results", help="run the benchmarks and sweeps; write docs/results.md")
     rs.add_argument("--only", nargs="+", default=None, metavar="SECTION",

@@ -81,7 +81,8 @@ def recording_metadata(profile: Profile, ns: str, mode: Mode) -> dict[str, dict[
 def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "",
         options: LaunchOptions | None = None, analyze: bool = True, plots: bool = False,
         compute_delay: bool = True, say: Callable[[str], None] = print) -> RunResult:
-    """Fly `profile` into `run_dir` (created if needed) and summarize it; see the module doc."""
+    """Fly `profile` into `run_dir` (created if needed) and summarize it; see the module doc.
+    A verdict's cause (lockstep twins) is rig/twins.py's `fly_with_cause`, one layer up."""
     opts = options or LaunchOptions()
     fc_params(profile)  # a vehicle that cannot hover its payload: bad input, before anything
     pf = params_file(profile)  # a bad PX4 parameter file too; its unknown names are warnings

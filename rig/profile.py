@@ -31,6 +31,7 @@ from msgspec import Meta, field
 
 from rig.config import apply_overrides, convert, describe, read_yaml
 from rig.errors import ProfileError
+from rig.linkcheck import check_link_fields
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9 _.+-]{0,63}$"
 """A profile name is one safe path component (it names the run folder): no `/`, no `..`,
@@ -164,7 +165,12 @@ class MpcCfg(_Cfg):
     w_swing_rate: Annotated[Weight, Meta(description="swing rate weight")] = 15.0
     w_swing: Annotated[Weight, Meta(description="swing angle weight")] = 0.0
     w_input: Annotated[Weight, Meta(description="input weight")] = 0.1
-    w_input_rate: Annotated[Weight, Meta(description="input rate weight")] = 10.0
+    w_input_rate: Annotated[Weight, Meta(description=(
+        "input rate weight, on du/dt: its weight on the per-step change at input_rate_ref_ts_s "
+        "(so one design at every Ts; rig/control/mpc.py)"))] = 10.0
+    input_rate_ref_ts_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
+        "the sample time w_input_rate is stated at (the thesis's 0.03 s); 0: on the per-step "
+        "change at every Ts (the old design, whose rate weight scales with Ts^2)"))] = 0.03
     solve_time_frac: Annotated[float, Meta(gt=0, le=1, description="solver time limit as a fraction of Ts")] = 0.5
     adaptive_rho: Annotated[bool, Meta(description=(
         "OSQP re-tunes rho during solves (a refactorisation: an occasional long solve); off: "
@@ -385,7 +391,6 @@ def _usable_cpus() -> set[int]:
 
 
 def _check_cross_fields(p: Profile) -> None:
-    from rig.linkcheck import check_link_fields  # noqa: PLC0415 - one module for the link's rules
 
     """Rules between keys (the per-key bounds are in the schema)."""
     sim = p.nodes.sim

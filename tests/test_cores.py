@@ -187,7 +187,8 @@ def test_sim_core_steps_to_its_next_output_as_single_steps() -> None:
 
 
 # -- the import graph ------------------------------------------------------------------------
-LAZY_OK = ("rig.mavlink", "rig.analysis.plots", "rig.analysis.compare", "rig.viz.render")
+LAZY_OK = ("rig.mavlink", "rig.analysis.plots", "rig.analysis.compare", "rig.viz.render",
+           "rig.analysis.margin_plot")
 """Heavy optional dependencies a module may import inside a function (pymavlink, matplotlib)."""
 
 

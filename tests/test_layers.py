@@ -32,11 +32,12 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("processes and schedulers", (
         "rig.node", "rig.nodeproc", "rig.watchdog", "rig.supervise", "rig.launch",
         "rig.lockstep")),
-    ("flights", ("rig.models", "rig.fly", "rig.replay", "rig.warm")),
+    ("flights", ("rig.models", "rig.fly", "rig.replay", "rig.warm", "rig.twins")),
     ("studies and tools: sweeps, comparisons, benchmarks, fuzzing, results", (
         "rig.analysis.sweep", "rig.analysis.sweep_exec", "rig.analysis.sweep_progress",
         "rig.analysis.sweep_run", "rig.analysis.compare", "rig.bench_floor", "rig.bench",
-        "rig.fuzz", "rig.results", "rig.margin", "rig.benchprocs", "rig.mavlink.bench")),
+        "rig.fuzz", "rig.results", "rig.benchprocs", "rig.mavlink.bench", "rig.analysis.margin",
+        "rig.analysis.linear_margin", "rig.analysis.margin_plot")),
     ("the command line", ("rig.commands", "rig.cli", "rig.__main__")),
     ("node processes", ("nodes",)),
 )

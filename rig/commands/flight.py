@@ -29,7 +29,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_writable(args.out, "--out")
     res = run_sweep(args.sweep, out_root=args.out, say=lambda m: print(m, flush=True), workers=args.workers,
-                    scheduler=args.scheduler, grid=args.grid, live=sys.stdout.isatty(), quiet=args.quiet)
+                    scheduler=args.scheduler, grid=args.grid, live=sys.stdout.isatty(), quiet=args.quiet,
+                    cause=False if args.no_cause else None)
     bad = [r["point"] for r in res.rows if r["verdict"] == "unstable"]
     print(f"{len(res.rows)} points; unstable: {', '.join(bad) if bad else 'none'}")
     if res.execution.get("reflown"):

@@ -14,12 +14,13 @@ import sys
 from rig.bus import check_endpoints, make_config
 from rig.checks import check_endpoint_syntax, check_open_files, check_out, check_reachable, check_up_flags
 from rig.errors import RigError
-from rig.fly import fly, new_run_dir
+from rig.fly import new_run_dir
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.linkcheck import check_link_host
 from rig.profile import Profile, load_profile
 from rig.summary import EXIT_VERDICT, format_summary
 from rig.supervise import EXIT_NODE_FAILED
+from rig.twins import fly_with_cause
 from rig.viz.live import check_port
 
 
@@ -78,9 +79,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     mode = "lockstep" if args.lockstep else "realtime"
     print(f"run {run_dir}", flush=True)
     try:
-        res = fly(profile, run_dir, mode, ns=args.ns or run_id, options=opts,
-                  plots=args.plots and not args.no_plots, compute_delay=not args.no_compute_delay,
-                  say=lambda m: print(m, flush=True))
+        res = fly_with_cause(profile, run_dir, mode, cause=not args.no_cause and "recorder" in nodes,
+                             ns=args.ns or run_id, options=opts, plots=args.plots and not args.no_plots,
+                             compute_delay=not args.no_compute_delay, say=lambda m: print(m, flush=True))
     except (RigError, OSError) as exc:
         started = any((run_dir / "logs").glob("*.log"))
         if not started:  # nothing started: leave nothing behind

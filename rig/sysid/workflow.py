@@ -20,6 +20,7 @@ import psutil
 
 from rig import __version__
 from rig.analysis.extract import recorded_profile
+from rig.analysis.metrics import find_extrema
 from rig.control.px4 import ALPHA_REF_RP, FcParams
 from rig.errors import RigError
 from rig.physics import VEHICLES
@@ -222,7 +223,6 @@ MIN_SWING_PP_DEG = 1.0
 
 def _check_swings(path: Path, t: np.ndarray, theta: np.ndarray) -> None:
     """One line, not a traceback, when the recording has no swing to read a length from."""
-    from rig.analysis.metrics import find_extrema  # noqa: PLC0415 - only this check needs it
 
     n = len(find_extrema(t, np.degrees(theta), MIN_SWING_PP_DEG).t) if theta.size >= 3 else 0
     if n < MIN_SWING_EXTREMA:
