@@ -13,6 +13,10 @@ MAVLink instead (rig/mavlink/companion_link.py: ODOMETRY + the swing DEBUG_VECT 
 `link.odometry_hz`, SET_POSITION_TARGET_LOCAL_NED, DO_SET_MODE offboard, TIMESYNC); the
 controller, its clock and `companion/stats` are the same. The odometry it got is recorded
 on `companion/odometry`, the link's statistics on `mavlink/companion` once a second.
+
+`controller: "package.module:Class"` runs a user's class instead (rig/control/plugin.py);
+`command: [argv...]` makes the companion a user's program, which this node starts and
+supervises (rig/external.py).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from rig.clock import Ticker
 from rig.control.compute import ComputeModel
 from rig.cores.companion import CompanionCore
 from rig.errors import RigError
+from rig.external import run_external
 from rig.messages import CompanionStats, LinkStats, TrajectorySetpoint, VehicleOdometry
 from rig.node import NodeContext, log, run_node
 
@@ -91,8 +96,12 @@ def _mode_name(custom_mode: int | None) -> str:
 def run(ctx: NodeContext) -> None:
     prof = ctx.profile
     cfg = prof.nodes.companion
+    if cfg.command:  # the companion is a user's program: start and supervise it (rig/external.py)
+        run_external(ctx)
+        return
     bus = ctx.bus
-    model = ctx.run_dir / "model.npz" if cfg.controller == "mpc" else None  # staged by fly()
+    staged = ctx.run_dir / "model.npz"  # staged by fly() for the MPC or a plug-in that needs it
+    model = staged if staged.is_file() else None
     core = CompanionCore(prof, model, ComputeModel.from_profile(prof, lockstep=False),
                          clock_scale=prof.nodes.sim.time_scale,
                          emulation_name=f"hitl-rig-{ctx.run_dir.name}")

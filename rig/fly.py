@@ -23,6 +23,7 @@ import yaml
 
 from rig import __version__
 from rig.errors import RigError
+from rig.external import check_companion
 from rig.cores.fc import fc_params
 from rig.launch import LaunchOptions, LaunchResult, launch
 from rig.lockstep import run_lockstep
@@ -85,6 +86,7 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
     fc_params(profile)  # a vehicle that cannot hover its payload: bad input, before anything
     # the model first: a missing or incompatible one is an error before anything is written
     src = ensure_model(profile, fly, say) if "companion" in opts.nodes else None
+    check_companion(profile, src, mode, opts.nodes)  # a plug-in or program that cannot fly: exit 2
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(profile), sort_keys=False))
     model = stage_model(src, run_dir)

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from rig.control.mpc_companion import check_model
+from rig.control.plugin import is_plugin
+from rig.control.plugin import needs_model as plugin_needs_model
 from rig.control.px4 import FC_BEHAVIOUR
 from rig.errors import ModelFileError
 from rig.profile import Profile, load_profile, to_dict
@@ -54,7 +56,13 @@ def model_path(profile: Profile) -> Path:
 
 
 def needs_model(profile: Profile) -> bool:
-    return profile.nodes.companion.controller == "mpc"
+    """The MPC, or a plug-in that sets `needs_model = True` (rig/control/protocol.py)."""
+    controller = profile.nodes.companion.controller
+    if profile.nodes.companion.command:
+        return False
+    if is_plugin(controller):
+        return plugin_needs_model(profile)
+    return controller == "mpc"
 
 
 Fly = Callable[..., Any]

@@ -37,6 +37,9 @@ NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9 _.+-]{0,63}$"
 """A profile name is one safe path component (it names the run folder): no `/`, no `..`,
 no NUL, at most 64 characters."""
 
+CONTROLLER_PATTERN = r"^(pid|mpc|[A-Za-z_][A-Za-z0-9_.]{0,200}:[A-Za-z_][A-Za-z0-9_.]{0,100})$"
+"""`pid`, `mpc`, or a plug-in class `package.module:Class` (rig/control/plugin.py)."""
+
 
 class _Cfg(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     """Base of every profile section: unknown keys are errors."""
@@ -219,7 +222,16 @@ class ComputeCfg(_Cfg):
 class CompanionNodeCfg(_Cfg):
     """companion node"""
 
-    controller: Annotated[Literal["pid", "mpc"], Meta(description="pid: velocity pass-through; mpc: acceleration")] = "pid"
+    controller: Annotated[str, Meta(pattern=CONTROLLER_PATTERN, description=(
+        "pid: velocity pass-through; mpc: acceleration; \"package.module:Class\": your own class "
+        "(the protocol: rig/control/protocol.py; docs/bring_your_own.md)"))] = "pid"
+    command: Annotated[list[Annotated[str, Meta(min_length=1, max_length=4096)]], Meta(max_length=256, description=(
+        "run this program (argv) as the companion instead of a controller: over MAVLink "
+        "(link.mode mavlink, its URL in $RIG_MAVLINK_URL) or Zenoh (rig/external.py; "
+        "docs/bring_your_own.md); empty: the rig's own companion"))] = []
+    ready_timeout_s: Annotated[Seconds, Meta(ge=0.5, le=600, description=(
+        "command: the program must send its first MAVLink message (or Zenoh setpoint) within "
+        "this long after the start, s"))] = 20.0
     ts_s: Annotated[Seconds, Meta(ge=0.005, le=1, description="controller sample time, s (whole ms)")] = 0.02
     mpc: MpcCfg = field(default_factory=MpcCfg)
     emulation: EmulationCfg = field(default_factory=EmulationCfg)
@@ -380,7 +392,10 @@ def _check_cross_fields(p: Profile) -> None:
     if abs(ts_ns - round(ts_ns / 1e6) * 1e6) > 1.0:
         raise ProfileError(f"nodes.companion.ts_s: {p.nodes.companion.ts_s:g} s is not a whole "
                            "number of milliseconds")
-    if sim.time_scale != 1.0 and p.nodes.companion.controller != "pid":
+    if p.nodes.companion.command and p.nodes.companion.controller != "pid":
+        raise ProfileError("nodes.companion.command: a program is the whole companion; leave "
+                           "nodes.companion.controller unset")
+    if sim.time_scale != 1.0 and (p.nodes.companion.controller != "pid" or p.nodes.companion.command):
         raise ProfileError("nodes.sim.time_scale: only the pid pass-through may run faster than "
                            "real time (the MPC's compute is measured in real time)")
     if p.scenario.hold_min_s > p.scenario.hold_max_s:

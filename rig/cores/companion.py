@@ -27,6 +27,7 @@ from pathlib import Path
 from rig.control.companion import VelocityPassThrough
 from rig.control.compute import ComputeModel
 from rig.control.mpc_companion import MpcCompanion
+from rig.control.plugin import PluginCompanion, is_plugin
 from rig.messages import CompanionStats, Event, TrajectorySetpoint, VehicleOdometry
 from rig.profile import Profile
 from rig.scenario import make_reference
@@ -44,9 +45,13 @@ class CompanionTick:
 
 
 def make_controller(profile: Profile, model_file: Path | None, compute: ComputeModel,
-                    emulation_name: str = "hitl-rig") -> VelocityPassThrough | MpcCompanion:
-    if profile.nodes.companion.controller == "pid":
+                    emulation_name: str = "hitl-rig") -> VelocityPassThrough | MpcCompanion | PluginCompanion:
+    """The profile's controller (each one a `CompanionController`: rig/control/protocol.py)."""
+    controller = profile.nodes.companion.controller
+    if controller == "pid":
         return VelocityPassThrough(profile)
+    if is_plugin(controller):
+        return PluginCompanion(profile, model_file, compute, emulation_name)
     if model_file is None:
         raise ValueError("the MPC needs its model file (rig/models.py stages it)")
     return MpcCompanion(profile, model_file, compute, emulation_name)
