@@ -29,6 +29,7 @@ from rig.clock import Ticker
 from rig.badinput import BadInputReporter, bad_input_report
 from rig.messages import Heartbeat, HostStats, ProcessStats, decoder_for
 from rig.node import NodeContext, run_node
+from rig.proctree import ProcessTree
 from rig.sysinfo import process_cpu_ns
 
 KNOWN_NODES = ("sim", "fc", "companion", "monitor", "recorder", "foxglove")
@@ -41,14 +42,19 @@ value meaningful. The run's mean %CPU is the same either way."""
 
 
 class _Tracked:
-    def __init__(self, name: str, pid: int) -> None:
+    def __init__(self, name: str, pid: int, tree: bool = False) -> None:
         self.name = name
         self.proc = psutil.Process(pid)
         self.history: deque[tuple[int, int]] = deque()  # (wall ns, cpu ns)
+        # the companion as a program (nodes.companion.command): the program's process tree
+        # below the companion node, not the node (rig/proctree.py)
+        self.tree = ProcessTree(pid) if tree else None
 
 
 def sample(t: _Tracked, total_mem: int) -> ProcessStats | None:
     """One sample of a process; None once it has gone."""
+    if t.tree is not None:
+        return _sample_tree(t, total_mem)
     try:
         with t.proc.oneshot():
             mem = t.proc.memory_info()
@@ -69,6 +75,21 @@ def sample(t: _Tracked, total_mem: int) -> ProcessStats | None:
     return ProcessStats(node=t.name, pid=t.proc.pid, cpu_percent=cpu_pct,
                         ram_percent=100.0 * mem.rss / total_mem, rss_bytes=mem.rss,
                         threads=threads, ctx_voluntary=ctx.voluntary, ctx_involuntary=ctx.involuntary)
+
+
+def _sample_tree(t: _Tracked, total_mem: int) -> ProcessStats | None:
+    try:
+        cpu_ns, rss, threads, vol, invol, lead = t.tree.sample()  # type: ignore[union-attr]
+    except psutil.NoSuchProcess:
+        return None
+    now = time.monotonic_ns()
+    t.history.append((now, cpu_ns))
+    while len(t.history) > 2 and now - t.history[1][0] >= CPU_WINDOW_S * 1e9:
+        t.history.popleft()
+    w0, c0 = t.history[0]
+    cpu_pct = 100.0 * (cpu_ns - c0) / (now - w0) if now > w0 else 0.0
+    return ProcessStats(node=t.name, pid=lead, cpu_percent=cpu_pct, ram_percent=100.0 * rss / total_mem,
+                        rss_bytes=rss, threads=threads, ctx_voluntary=vol, ctx_involuntary=invol)
 
 
 def _netns(pid: int | str) -> str | None:
@@ -154,7 +175,8 @@ def run(ctx: NodeContext) -> None:
                 r[why] = r.get(why, 0) + 1
                 continue
             try:
-                tracked[hb.node] = _Tracked(hb.node, hb.pid)
+                tracked[hb.node] = _Tracked(hb.node, hb.pid, tree=hb.node == "companion"
+                                            and bool(ctx.profile.nodes.companion.command))
             except psutil.NoSuchProcess:
                 pass
         # Sample every process first, then publish back to back: a put into an idle

@@ -190,3 +190,29 @@ def run_external(ctx) -> None:  # noqa: ANN001 - NodeContext (rig/node.py import
             time.sleep(0.05)
     finally:
         prog.stop()
+
+
+def program_summary(profile: Profile, summary: dict) -> None:  # type: ignore[type-arg]
+    """The summary of a run whose companion is a program: what applies, what does not."""
+    cmd = profile.nodes.companion.command
+    if not cmd:
+        return
+    summary["controller"] = f"program {os.path.basename(cmd[0])}"
+    summary["companion_program"] = {
+        "command": list(cmd), "cause": NOT_AVAILABLE, "margin": NOT_AVAILABLE,
+        "reference": ("the scenario's reference is the rig's, not the program's: the step metrics "
+                      "and the tracking checks compare the flight with a reference it never saw")}
+    summary.setdefault("verdict_reasons", []).append(
+        "companion is a program: cause and margin not available (no compute model); the tracking "
+        "checks use the rig's scenario reference, which the program does not follow")
+
+
+def format_program(summary: dict) -> list[str]:  # type: ignore[type-arg]
+    """The summary's line for a program companion (empty otherwise)."""
+    p = summary.get("companion_program")
+    if not p:
+        return []
+    r = (summary.get("resources") or {}).get("companion") or {}
+    cpu = r.get("cpu_mean")
+    return [f"companion   program {' '.join(p['command'])[:80]}  %CPU mean "
+            f"{'-' if cpu is None else f'{cpu:.1f}'} (its process tree)  cause/margin {p['cause']}"]

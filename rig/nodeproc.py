@@ -40,6 +40,15 @@ class NodeProc:
             return "(no log)"
         return "\n".join("    " + line for line in text[-lines:]) or "    (empty log)"
 
+    def last_error(self) -> str:
+        """The node's own one-line reason, if it logged one (`error: ...`, rig/node.py)."""
+        try:
+            text = self.log_path.read_text(errors="replace").splitlines()[-40:]
+        except OSError:
+            return ""
+        errs = [ln.split("error: ", 1)[1] for ln in text if " error: " in ln]
+        return errs[-1] if errs else ""
+
 
 RUN_CPUS: set[int] = set()
 """The launcher's CPUs before `isolate` pins it (and the other nodes) to the rest."""

@@ -19,6 +19,7 @@ import numpy as np
 from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator_latency_s, trace_from_recording
 from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.verdict import verdict, verdict_matches
+from rig.external import format_program, program_summary
 from rig.mavlink.summary import link_summary
 from rig.profile import Profile
 from rig.record import Recording, load_recording
@@ -83,6 +84,7 @@ def summarize(rec: Recording, profile: Profile | None = None) -> dict[str, Any]:
         "link": link_summary(rec),
         "metadata": {k: v for k, v in rec.metadata.items() if k != "profile"},
     }
+    program_summary(prof, summary)  # a program as the companion (rig/external.py)
     return clean_json(summary)
 
 
@@ -129,6 +131,7 @@ def format_summary(s: dict[str, Any]) -> str:
                      f"{_f(c['solve_p99_ms'], '.3f', ' ms')}  max {_f(c['solve_max_ms'], '.3f', ' ms')}  "
                      f"deadline misses {c['deadline_misses']}  fallbacks {s['fallbacks']}  "
                      f"period p99 {_f(c['period_p99_ms'], '.2f', ' ms')}")
+    lines += format_program(s)
     lines.append(f"sim         {s['sim_time_s']:.2f} s  real-time factor {_f(s['realtime_factor'], '.4f')}  "
                  f"state->actuator p50 {_f(s['state_to_actuator_ms']['p50'], '.3f', ' ms')} p99 "
                  f"{_f(s['state_to_actuator_ms']['p99'], '.3f', ' ms')}")

@@ -55,8 +55,9 @@ def wait_ready(router: Bus, procs: dict[str, NodeProc], timeout_s: float,
             return
         for name, p in procs.items():
             if p.proc.poll() is not None:
-                _fail(result, name, f"node {name} exited with code {p.proc.returncode} during start-up",
-                      p, None)
+                why = p.last_error()
+                _fail(result, name, f"node {name} exited with code {p.proc.returncode} during start-up"
+                      + (f": {why}" if why else ""), p, None)
                 return
         present = router.alive(timeout=0.5) & want
         if present == want:
@@ -131,7 +132,8 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
             p.failed_seen = True
             code = p.proc.returncode
             how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
-            line = f"node {name} {how} at sim t={sim_t:.2f} s"
+            why = p.last_error()  # the node's own reason, e.g. a plug-in's exception
+            line = f"node {name} {how} at sim t={sim_t:.2f} s" + (f": {why}" if why else "")
             result.failures.append(line)
             journal_line(journal, "failed " + line)
             if events is not None:

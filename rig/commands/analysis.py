@@ -125,13 +125,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                        "calibrate from a real-time run")
     stats = [m for m in rec.get("companion/stats") if m.status != "pass-through"]
     if len(stats) < 10:
-        raise RigError(f"{args.run}: {len(stats)} MPC ticks in companion/stats; need at least 10")
+        raise RigError(f"{args.run}: {len(stats)} controller ticks (MPC or plug-in) in companion/stats; "
+                       "need at least 10")
     slow = prof.nodes.companion.emulation.slowdown
     fit = fit_work_model(np.array([m.iterations for m in stats]), np.array([m.solve_wall_s for m in stats]),
                          slowdown=slow)
     it = np.array([m.iterations for m in stats])
-    print(f"# rig calibrate {args.run}: {len(stats)} ticks, {prof.nodes.companion.mpc.formulation} "
-          f"q={prof.nodes.companion.mpc.q}, solver iterations {it.min()}..{it.max()} (median "
+    c = prof.nodes.companion
+    what = (f"{c.mpc.formulation} q={c.mpc.q}" if c.controller == "mpc" else c.controller)
+    print(f"# rig calibrate {args.run}: {len(stats)} ticks, {what}, solver iterations {it.min()}..{it.max()} (median "
           f"{int(np.median(it))}), measured at slowdown {slow:g} (the fit is per unit slowdown)")
     print(yaml.safe_dump({"nodes": {"companion": {"compute": fit}}}, sort_keys=False,
                          default_flow_style=None), end="")

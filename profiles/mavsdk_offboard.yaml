@@ -1,0 +1,14 @@
+# A companion that is a program: examples/mavsdk_offboard.py (MAVSDK, offboard velocity legs),
+# started by the rig as the companion and connected over MAVLink to the fc's companion
+# endpoint ($RIG_MAVSDK_URL). Real time only: a program has no compute model for lockstep.
+name: mavsdk_offboard
+duration_s: 25
+seed: 1
+payload: {kind: single, mass_kg: 0.2, length_m: 0.5}
+scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
+link: {mode: mavlink}
+nodes:
+  companion:
+    command: [python, examples/mavsdk_offboard.py]
+    ready_timeout_s: 20
+expect: {verdict: any}
