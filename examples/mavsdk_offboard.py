@@ -51,6 +51,9 @@ async def run(url: str, skip_health: bool, leg_s: float) -> None:
 
         print("-- Setting initial setpoint", flush=True)
         await offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+        # MAVSDK repeats it at 20 Hz; this fc (unlike PX4) wants two setpoints in 0.5 s before
+        # it grants offboard, so let the stream start
+        await asyncio.sleep(0.2)
 
         print("-- Starting offboard", flush=True)
         try:
