@@ -200,3 +200,30 @@ def test_lqr_plugin_in_real_time_then_calibrated(tmp_path: Path, cli) -> None:
     assert c.returncode == 0, c.stderr
     frag = yaml.safe_load(c.stdout)["nodes"]["companion"]["compute"]
     assert frag["model"] == "work" and frag["base_s"] > 0 and frag["per_iter_s"] == 0.0
+
+
+@pytest.mark.realtime
+def test_zenoh_program_flies_with_the_companions_credentials(tmp_path: Path, cli) -> None:
+    """examples/zenoh_companion.py on the run's authenticated bus: its fc/setpoint reaches the
+    fc (offboard), is recorded, and its process is measured."""
+    r = cli(["up", REPO / "profiles" / "step_pid.yaml", "--quiet", "--set", "duration_s=6",
+             "--set", "nodes.companion.command=[python, examples/zenoh_companion.py, --at, '1']",
+             "--out", tmp_path], timeout=120)
+    assert r.returncode == 0, r.stderr
+    run = next(tmp_path.iterdir())
+    s = json.loads((run / "summary.json").read_text())
+    assert "offboard_velocity" in s["fc"]["modes"]
+    assert s["topics"]["fc/setpoint"]["count"] > 50
+    assert s["resources"]["companion"]["cpu_mean"] > 0.1
+    sps = load_recording(run, topics=["fc/setpoint"]).get("fc/setpoint")
+    assert any(m.velocity[0] == 0.5 for m in sps)  # the program's own setpoints, recorded
+
+
+@pytest.mark.realtime
+def test_program_dying_in_flight_is_exit_3_named(tmp_path: Path, cli) -> None:
+    r = cli(["up", REPO / "profiles" / "step_pid.yaml", "--quiet", "--set", "duration_s=20",
+             "--set", "nodes.companion.command=[sh, -c, 'sleep 3; exit 7']", "--out", tmp_path], timeout=120)
+    assert r.returncode == 3, r.stderr
+    first = r.stderr.strip().splitlines()[0]
+    assert "node companion exited with code 3" in first, first
+    assert "companion program sh" in first and "exited with code 7 while flying" in first, first
