@@ -7,7 +7,7 @@
 
 The rig starts it with the run's router (`RIG_ZENOH_ENDPOINT`), namespace (`RIG_NS`) and the
 path of the companion's credential file (`RIG_ZENOH_CREDENTIALS`, which `rig.bus.Bus` reads):
-the run's access control lets it put `fc/setpoint` and `companion/**`, nothing else. It
+the run's access control lets it put `fc/setpoint` and the companion's own keys, nothing else. It
 holds the altitude and flies North at `--velocity` m/s from `--at` s of sim time, sending
 PX4-style trajectory setpoints every `RIG_TS_S`.
 """

@@ -23,7 +23,7 @@ a MAVLink signing key):
   The fc records what it receives (`mavlink/setpoint`, `mavlink/fc`).
 - Zenoh: `RIG_ZENOH_ENDPOINT` (the run's router), `RIG_NS` (the key prefix is `rig/<ns>/`),
   `RIG_ZENOH_CREDENTIALS` (the path of the companion's credential file: the run's ACL lets
-  it put `fc/setpoint` and `companion/**`); `rig.bus.Bus(ns, "companion",
+  it put `fc/setpoint` and the companion's own keys); `rig.bus.Bus(ns, "companion",
   connect=[endpoint])` opens such a session.
 Both: `RIG_RUN_DIR` (the run folder), `RIG_TS_S`, `RIG_DURATION_S`, `RIG_PROFILE` (its
 resolved profile.yaml).
@@ -42,14 +42,15 @@ import time
 from pathlib import Path
 
 from rig.access import CREDENTIALS_ENV
+from rig.analysis.program import NOT_AVAILABLE  # noqa: F401 - the summary's words, here too
 from rig.control.plugin import check_plugin, is_plugin
 from rig.errors import RigError
+from rig.messages import LinkStats, TrajectorySetpoint
+from rig.node import NodeContext, log, parse_args
 from rig.profile import Profile
 
 STARTUP_S = 0.5
 """The program must stay up this long before the companion node reports ready."""
-NOT_AVAILABLE = "not available: external program (no compute model; lockstep cannot fly it)"
-"""What the summary says for cause and margin of a run whose companion is a program."""
 WHERE = "nodes.companion.command"
 
 
@@ -94,8 +95,6 @@ def companion_env(profile: Profile, run_dir: Path, connect: list[str]) -> dict[s
 
 def run_dir_ns() -> str:
     """The run's namespace, from the node's own arguments."""
-    from rig.node import parse_args  # noqa: PLC0415 - the node's argv
-
     return str(parse_args().ns)
 
 
@@ -148,11 +147,8 @@ class Program:
         self.log.close()
 
 
-def run_external(ctx) -> None:  # noqa: ANN001 - NodeContext (rig/node.py imports this module)
+def run_external(ctx: NodeContext) -> None:
     """The companion node's body when the companion is a program: see the module docstring."""
-    from rig.messages import LinkStats, TrajectorySetpoint  # noqa: PLC0415
-    from rig.node import log, parse_args  # noqa: PLC0415
-
     prof = ctx.profile
     cfg = prof.nodes.companion
     env = companion_env(prof, ctx.run_dir, parse_args().connect)
@@ -191,28 +187,3 @@ def run_external(ctx) -> None:  # noqa: ANN001 - NodeContext (rig/node.py import
     finally:
         prog.stop()
 
-
-def program_summary(profile: Profile, summary: dict) -> None:  # type: ignore[type-arg]
-    """The summary of a run whose companion is a program: what applies, what does not."""
-    cmd = profile.nodes.companion.command
-    if not cmd:
-        return
-    summary["controller"] = f"program {os.path.basename(cmd[0])}"
-    summary["companion_program"] = {
-        "command": list(cmd), "cause": NOT_AVAILABLE, "margin": NOT_AVAILABLE,
-        "reference": ("the scenario's reference is the rig's, not the program's: the step metrics "
-                      "and the tracking checks compare the flight with a reference it never saw")}
-    summary.setdefault("verdict_reasons", []).append(
-        "companion is a program: cause and margin not available (no compute model); the tracking "
-        "checks use the rig's scenario reference, which the program does not follow")
-
-
-def format_program(summary: dict) -> list[str]:  # type: ignore[type-arg]
-    """The summary's line for a program companion (empty otherwise)."""
-    p = summary.get("companion_program")
-    if not p:
-        return []
-    r = (summary.get("resources") or {}).get("companion") or {}
-    cpu = r.get("cpu_mean")
-    return [f"companion   program {' '.join(p['command'])[:80]}  %CPU mean "
-            f"{'-' if cpu is None else f'{cpu:.1f}'} (its process tree)  cause/margin {p['cause']}"]

@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from rig.analysis.extract import clean_json, recorded_profile, state_to_actuator_latency_s, trace_from_recording
+from rig.analysis.program import format_program, program_summary
 from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.verdict import verdict, verdict_matches
-from rig.external import format_program, program_summary
 from rig.mavlink.summary import link_summary
 from rig.profile import Profile
 from rig.record import Recording, load_recording

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import run_cli_in_process
 
 from rig.control.companion import VelocityPassThrough
 from rig.control.compute import ComputeModel
@@ -25,7 +26,7 @@ from rig.control.protocol import CompanionController
 from rig.fly import fly
 from rig.models import ensure_model
 from rig.profile import load_profile
-from rig.record import load_recording
+from rig.record import load_recording, payload_hash
 
 REPO = Path(__file__).resolve().parent.parent
 LQR = REPO / "profiles" / "step_lqr.yaml"
@@ -73,13 +74,22 @@ def test_lqr_plugin_in_lockstep_verdict_step_and_compute_model(tmp_path: Path) -
     assert (t > 0).all() and len(set(t.tolist())) > 1
 
 
-def test_lqr_plugin_rerun_is_bit_identical(tmp_path: Path, cli) -> None:
-    args = ["up", LQR, "--lockstep", "--quiet", "--set", "duration_s=4", "--out"]
-    a, b = cli(args + [tmp_path / "a"]), cli(args + [tmp_path / "b"])
-    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
-    ha = cli(["hash", next((tmp_path / "a").iterdir())]).stdout.split()[0]
-    hb = cli(["hash", next((tmp_path / "b").iterdir())]).stdout.split()[0]
-    assert ha == hb
+def test_lqr_plugin_rerun_is_bit_identical(tmp_path: Path) -> None:
+    prof = load_profile(LQR, ["duration_s=3"])
+    for name in ("a", "b"):
+        fly(prof, tmp_path / name, "lockstep", say=lambda m: None, analyze=False)
+    assert payload_hash(tmp_path / "a" / "run.mcap") == payload_hash(tmp_path / "b" / "run.mcap")
+
+
+@pytest.fixture
+def bad_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """byo_bad.py in a start directory of its own, on the plug-in path for this test only."""
+    (tmp_path / "byo_bad.py").write_text(BAD_MODULE)
+    monkeypatch.setenv("RIG_PLUGIN_PATH", str(tmp_path))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "byo_bad", raising=False)
+    yield tmp_path
+    sys.modules.pop("byo_bad", None)
 
 
 BAD_MODULE = '''
@@ -113,21 +123,20 @@ not_a_class = 3
     ("byo_bad:NotAController", "has no update(odometry, r_mps, t_s) method"),
     ("byo_bad:Raises", "raised at construction: ValueError: gain matrix is singular"),
 ])
-def test_bad_plugin_is_one_line_exit_2_nothing_started(tmp_path: Path, cli, controller: str, says: str) -> None:
-    (tmp_path / "byo_bad.py").write_text(BAD_MODULE)
-    out = tmp_path / "runs"
-    r = cli(["up", LQR, "--lockstep", "--set", f"nodes.companion.controller={controller}", "--out", out],
-            cwd=tmp_path)
+def test_bad_plugin_is_one_line_exit_2_nothing_started(bad_module: Path, controller: str, says: str) -> None:
+    out = bad_module / "runs"
+    r = run_cli_in_process(["up", LQR, "--lockstep", "--set", f"nodes.companion.controller={controller}",
+                            "--out", out])
     assert r.returncode == 2, r.stderr
     line = _one_line(r.stderr)
     assert "nodes.companion.controller" in line and says in line, line
     assert not out.exists() or not any(out.iterdir())
 
 
-def test_plugin_raising_in_flight_is_exit_3_naming_it(tmp_path: Path, cli) -> None:
-    (tmp_path / "byo_bad.py").write_text(BAD_MODULE)
-    r = cli(["up", LQR, "--lockstep", "--set", "nodes.companion.controller=byo_bad:FailsInFlight",
-             "--set", "duration_s=3", "--out", tmp_path / "runs"], cwd=tmp_path)
+def test_plugin_raising_in_flight_is_exit_3_naming_it(bad_module: Path) -> None:
+    r = run_cli_in_process(["up", LQR, "--lockstep", "--quiet", "--set",
+                            "nodes.companion.controller=byo_bad:FailsInFlight", "--set", "duration_s=3",
+                            "--out", bad_module / "runs"])
     assert r.returncode == 3, r.stderr
     line = _one_line(r.stderr)
     assert line.startswith("error: companion: controller byo_bad:FailsInFlight raised at t=1.0"), line
@@ -142,11 +151,11 @@ def test_plugin_raising_in_flight_is_exit_3_naming_it(tmp_path: Path, cli) -> No
     (["nodes.companion.command=[/bin/true]", "nodes.companion.controller=mpc"],
      "a program is the whole companion", 2),
 ])
-def test_bad_program_is_one_line_exit_2(tmp_path: Path, cli, sets: list[str], says: str, code: int) -> None:
+def test_bad_program_is_one_line_exit_2(tmp_path: Path, sets: list[str], says: str, code: int) -> None:
     args = ["up", REPO / "profiles" / "step_pid.yaml", "--out", tmp_path / "runs"]
     for s in sets:
         args += [s] if s.startswith("--") else ["--set", s]
-    r = cli(args)
+    r = run_cli_in_process(args)
     assert r.returncode == code, r.stderr
     assert says in _one_line(r.stderr)
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
