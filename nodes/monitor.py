@@ -7,6 +7,9 @@ namespace* -- so with the companion on a second host (or network namespace), eac
 monitor samples its own processes and never the other's. Untrusted heartbeats are dropped
 and counted (`monitor/event` "bad_input").
 
+A companion that is a program (`nodes.companion.command`) is sampled as the program's process
+tree below the companion node (rig/proctree.py: the program and its children), pid the program's.
+
 Multi-host: a second monitor on the same rig names itself `monitor_<tag>` (environment
 `RIG_HOST_TAG`, or automatically `monitor_<netns inode>` when /proc/1/ns/net is readable
 and differs from ours; in a container it is not, so set RIG_HOST_TAG) for its heartbeat (`monitor_<tag>/heartbeat`), its own stats
