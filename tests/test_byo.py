@@ -175,8 +175,7 @@ def test_program_exiting_at_once_is_exit_3_named(tmp_path: Path, cli) -> None:
 def test_mavsdk_program_flies_the_rig_measured(tmp_path: Path, cli) -> None:
     """examples/mavsdk_offboard.py as the companion: found over $RIG_MAVSDK_URL, arms, offboard
     velocity legs; the rig records its setpoints and measures its process tree's %CPU."""
-    # --skip-health-wait: this fc does not report GPS / home health yet (see the report)
-    cmd = json.dumps([sys.executable, "examples/mavsdk_offboard.py", "--skip-health-wait", "--leg-s", "2"])
+    cmd = json.dumps([sys.executable, "examples/mavsdk_offboard.py", "--leg-s", "2"])  # MAVSDK's health wait
     r = cli(["up", REPO / "profiles" / "mavsdk_offboard.yaml", "--quiet", "--set", "duration_s=16",
              "--set", f"nodes.companion.command={cmd}", "--out", tmp_path], timeout=150)
     # 0, or 1: the flight's verdict (a crash, seen on a heavily loaded host), which is not what
@@ -193,6 +192,7 @@ def test_mavsdk_program_flies_the_rig_measured(tmp_path: Path, cli) -> None:
     sps = rec.get("mavlink/setpoint")
     assert any(m.accepted and m.velocity[0] is not None and m.velocity[0] > 0.9 for m in sps)
     log = (run / "logs" / "companion_program.log").read_text()
+    assert "-- Global position estimate OK" in log  # the fc reports GPS and home as PX4 SITL does
     assert "-- Go North 1 m/s" in log and "-- Stopping offboard" in log
     assert "companion   program" in r.stdout and "cause/margin not available" in r.stdout
 
