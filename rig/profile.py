@@ -231,7 +231,7 @@ class ComputeCfg(_Cfg):
 class CompanionNodeCfg(_Cfg):
     """companion node"""
 
-    controller: Annotated[str, Meta(pattern=CONTROLLER_PATTERN, description=(
+    controller: Annotated[str, Meta(max_length=300, description=(
         "pid: velocity pass-through; mpc: acceleration; \"package.module:Class\": your own class "
         "(the protocol: rig/control/protocol.py; docs/bring_your_own.md)"))] = "pid"
     command: Annotated[list[Annotated[str, Meta(min_length=1, max_length=4096)]], Meta(max_length=256, description=(
@@ -401,9 +401,14 @@ def _check_cross_fields(p: Profile) -> None:
     if abs(ts_ns - round(ts_ns / 1e6) * 1e6) > 1.0:
         raise ProfileError(f"nodes.companion.ts_s: {p.nodes.companion.ts_s:g} s is not a whole "
                            "number of milliseconds")
-    if p.nodes.companion.command and p.nodes.companion.controller != "pid":
-        raise ProfileError("nodes.companion.command: a program is the whole companion; leave "
-                           "nodes.companion.controller unset")
+    controller = p.nodes.companion.controller
+    if not re.match(CONTROLLER_PATTERN, controller):
+        raise ProfileError(f"nodes.companion.controller: expected one of pid, mpc or a plug-in class "
+                           f"\"package.module:Class\", got {describe(controller)}")
+    if p.nodes.companion.command and controller != "pid":
+        raise ProfileError(f"nodes.companion.controller: expected one of pid (unset) with "
+                           f"nodes.companion.command, got {describe(controller)}: a program is the "
+                           "whole companion")
     if sim.time_scale != 1.0 and (p.nodes.companion.controller != "pid" or p.nodes.companion.command):
         raise ProfileError("nodes.sim.time_scale: only the pid pass-through may run faster than "
                            "real time (the MPC's compute is measured in real time)")
