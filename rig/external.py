@@ -38,11 +38,11 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 from rig.access import CREDENTIALS_ENV
-from rig.analysis.program import NOT_AVAILABLE  # noqa: F401 - the summary's words, here too
 from rig.control.plugin import check_plugin, is_plugin
 from rig.errors import RigError
 from rig.messages import LinkStats, TrajectorySetpoint
@@ -52,6 +52,9 @@ from rig.profile import Profile
 STARTUP_S = 0.5
 """The program must stay up this long before the companion node reports ready."""
 WHERE = "nodes.companion.command"
+PDEATHSIG_SHIM = ("import ctypes, os, signal, sys; ctypes.CDLL(None).prctl(1, signal.SIGTERM); "
+                  "os.execv(sys.argv[1], sys.argv[1:])")
+"""Run argv[1:] with PR_SET_PDEATHSIG (1) = SIGTERM: the program dies with the companion node."""
 
 
 def check_companion(profile: Profile, model_file: Path | None, mode: str, nodes: tuple[str, ...]) -> None:
@@ -76,33 +79,28 @@ def resolve_program(argv: list[str]) -> str:
     return os.path.abspath(found)
 
 
-def companion_env(profile: Profile, run_dir: Path, connect: list[str]) -> dict[str, str]:
+def companion_env(profile: Profile, run_dir: Path, ns: str, connect: list[str]) -> dict[str, str]:
     """The variables the program is handed (the only place; see the module docstring)."""
     env = {"RIG_RUN_DIR": str(run_dir), "RIG_TS_S": repr(profile.nodes.companion.ts_s),
            "RIG_DURATION_S": repr(profile.duration_s), "RIG_PROFILE": str(run_dir / "profile.yaml"),
-           "RIG_NS": run_dir_ns(), "RIG_ZENOH_ENDPOINT": connect[0] if connect else ""}
+           "RIG_NS": ns, "RIG_ZENOH_ENDPOINT": connect[0] if connect else ""}
     if profile.link.mode == "mavlink":
         from rig.mavlink.link import resolve  # noqa: PLC0415 - pymavlink only over MAVLink
 
-        url = resolve(profile, run_dir).companion
-        env["RIG_MAVLINK_URL"] = url
-        env["RIG_MAVSDK_URL"] = mavsdk_url(url)
+        urls = resolve(profile, run_dir)
+        env["RIG_MAVLINK_URL"] = urls.companion
+        env["RIG_MAVSDK_URL"] = mavsdk_url(urls.companion, urls.baud)
     creds = os.environ.get(CREDENTIALS_ENV)
     if creds:
         env[CREDENTIALS_ENV] = creds  # the path of the companion's file, never the secret
     return env
 
 
-def run_dir_ns() -> str:
-    """The run's namespace, from the node's own arguments."""
-    return str(parse_args().ns)
-
-
-def mavsdk_url(url: str) -> str:
-    """pymavlink's `udpin:H:P` as MAVSDK's `udpin://H:P` (and tcp, serial alike)."""
+def mavsdk_url(url: str, baud: int = 57600) -> str:
+    """pymavlink's `udpin:H:P` as MAVSDK's `udpin://H:P` (tcp alike; a device `serial://DEV:BAUD`)."""
     kind, _, rest = url.partition(":")
     scheme = {"udpin": "udpin", "udpout": "udpout", "tcp": "tcpout", "tcpin": "tcpin"}.get(kind)
-    return f"{scheme}://{rest}" if scheme else f"serial://{url}"
+    return f"{scheme}://{rest}" if scheme else f"serial://{url}:{baud}"
 
 
 class Program:
@@ -114,9 +112,12 @@ class Program:
         full = dict(os.environ)
         full.update(env)
         self.log = open(log_path, "ab")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen([resolve_program(argv), *argv[1:]], stdout=self.log,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=full,
-                                     start_new_session=True)
+        # its own process group (stop() signals the program and its children), and SIGTERM if
+        # this node dies first, even by SIGKILL: the shim sets PR_SET_PDEATHSIG and execs the
+        # program (same pid; a preexec_fn is unsafe beside the Zenoh session's threads)
+        self.proc = subprocess.Popen([sys.executable, "-c", PDEATHSIG_SHIM, resolve_program(argv), *argv[1:]],
+                                     stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=full, start_new_session=True)
 
     def died(self) -> str | None:
         """Why the program is gone (None while it runs)."""
@@ -151,7 +152,7 @@ def run_external(ctx: NodeContext) -> None:
     """The companion node's body when the companion is a program: see the module docstring."""
     prof = ctx.profile
     cfg = prof.nodes.companion
-    env = companion_env(prof, ctx.run_dir, parse_args().connect)
+    env = companion_env(prof, ctx.run_dir, ctx.ns, parse_args().connect)
     prog = Program(cfg.command, env, ctx.run_dir / "logs" / "companion_program.log")
     log(f"companion program: {' '.join(cfg.command)} (pid {prog.proc.pid}); "
         f"{'MAVLink on ' + env['RIG_MAVLINK_URL'] if 'RIG_MAVLINK_URL' in env else 'Zenoh'}")
