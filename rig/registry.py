@@ -98,7 +98,8 @@ NODES: tuple[Node, ...] = (
     Node("sim", "the MuJoCo plant", ("fc/actuators",), wake="tick", launched=True),
     Node("fc", "the PX4-like flight controller", ("sim/state", "sim/payload", "fc/setpoint"),
          wake="state", launched=True),
-    Node("companion", "the MPC or PID companion", ("fc/odometry",), wake="tick", launched=True),
+    Node("companion", "the companion: PID, MPC, a plug-in class, or a program it starts",
+         ("fc/odometry",), wake="tick", launched=True),
     Node("foxglove", "the live view (rig up --foxglove)", ("**",), off_control_path=True),
     # not node processes: the launcher, the user's own tools, a read-only observer
     Node("rig", "the launcher: start command, its events", heartbeats=False,
