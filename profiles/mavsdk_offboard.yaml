@@ -5,7 +5,9 @@ name: mavsdk_offboard
 duration_s: 25
 seed: 1
 payload: {kind: single, mass_kg: 0.2, length_m: 0.5}
-scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 1.0}
+# the rig's reference: hover (a step of 0); the program flies its own legs and stops, so the
+# verdict's end-of-flight checks (crash, swing, velocity back to 0) apply to it
+scenario: {kind: step, hover_alt_m: 2.0, step_time_s: 5.0, step_velocity_mps: 0.0}
 link: {mode: mavlink}
 nodes:
   companion:
