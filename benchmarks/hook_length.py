@@ -22,9 +22,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.sysid.workflow import estimate_length_from_recording  # noqa: E402
+from rig.fly import fly
+from rig.profile import load_profile
+from rig.sysid.workflow import estimate_length_from_recording
 
 
 def main() -> None:
@@ -33,7 +33,8 @@ def main() -> None:
     ap.add_argument("--length", type=float, default=0.5, help="cable length, m")
     args = ap.parse_args()
     print(f"length_probe.yaml, cable {args.length} m, 45 s lockstep flights; estimates against the true length\n")
-    print("| hook below the CoM | swing peak | fixed pivot g/w^2 | free-floating formula (thesis) | corrected for the hook |")
+    print("| hook below the CoM | swing peak | fixed pivot g/w^2 | free-floating formula (thesis) "
+          "| corrected for the hook |")
     print("|---|---|---|---|---|")
 
     def rel(x: float | None) -> str:

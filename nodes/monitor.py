@@ -12,25 +12,25 @@ tree below the companion node (rig/proctree.py: the program and its children), p
 
 Multi-host: a second monitor on the same rig names itself `monitor_<tag>` (environment
 `RIG_HOST_TAG`, or automatically `monitor_<netns inode>` when /proc/1/ns/net is readable
-and differs from ours; in a container it is not, so set RIG_HOST_TAG) for its heartbeat (`monitor_<tag>/heartbeat`), its own stats
+and differs from ours; in a container it is not, so set RIG_HOST_TAG) for its heartbeat
+(`monitor_<tag>/heartbeat`), its own stats
 (`monitor/monitor_<tag>`) and its host stats (`monitor_<tag>/host`), so two monitors never
 publish on the same key. Its liveliness token stays `alive/monitor` (what `rig up` waits for).
 """
 
 from __future__ import annotations
 
-import json
 import os
-from collections import deque
 import socket
 import time
+from collections import deque
 
 import msgspec
 import psutil
 
 from rig import registry
-from rig.clock import Ticker
 from rig.badinput import BadInputReporter, bad_input_report
+from rig.clock import Ticker
 from rig.messages import Heartbeat, HostStats, ProcessStats, decoder_for
 from rig.node import NodeContext, run_node
 from rig.proctree import ProcessTree

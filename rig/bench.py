@@ -34,14 +34,14 @@ from rig.cores.sim import build_plant
 from rig.fly import fly
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.messages import SimState
+from rig.paths import PROFILES, REPO_ROOT
 from rig.profile import load_profile
 from rig.record import load_recording
 from rig.replay import replay_bus
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 PIPELINE = ("sim", "fc", "monitor", "recorder")
 CPU_BUDGET_PERCENT = 35.0
-"""sim + fc + monitor + recorder at default rates, 100 % = one core (issue 14)."""
+"""sim + fc + monitor + recorder at default rates, 100 % = one core (the pipeline's CPU budget)."""
 HOP_BUDGET_P50_MS = 0.15
 HOP_BUDGET_P99_MS = 0.5
 """state -> actuator latency over the bare hop's, same run: what the fc's tick may add."""
@@ -72,7 +72,7 @@ def bus_hop(duration_s: float = 10.0, rate_hz: float = 250.0) -> dict[str, float
     lat: list[float] = []
     with open_router(ns, [ep]), Bus(ns, "probe", connect=[ep]) as probe:
         sub = probe.subscribe("sim/state", SimState, maxsize=100000)
-        child = subprocess.Popen([sys.executable, "-c", _HOP_PUBLISHER, ns, ep, str(rate_hz),
+        child = subprocess.Popen([sys.executable, "-m", "rig.benchprocs.hop", ns, ep, str(rate_hz),
                                   str(duration_s)], cwd=REPO_ROOT)
         try:
             deadline = time.monotonic() + duration_s + 10.0
@@ -89,24 +89,6 @@ def bus_hop(duration_s: float = 10.0, rate_hz: float = 250.0) -> dict[str, float
     p = np.percentile(warm, [50, 99, 99.9])
     return {"hop_n": len(warm), "hop_p50_ms": float(p[0]), "hop_p99_ms": float(p[1]),
             "hop_p999_ms": float(p[2])}
-
-
-_HOP_PUBLISHER = """
-import sys, time
-from rig.bus import Bus
-from rig.messages import SimState
-ns, ep, rate, dur = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
-with Bus(ns, "hop", connect=[ep]) as bus:
-    pub = bus.publisher("sim/state", SimState, control=True)
-    time.sleep(1.0)  # let the subscription propagate through the router
-    period, t_next = 1.0 / rate, time.monotonic()
-    for k in range(int(dur * rate)):
-        t_next += period
-        time.sleep(max(0.0, t_next - time.monotonic()))
-        pub.put(SimState(stamp_ns=k * 4_000_000, position=[0.0, 0.0, -2.0], velocity=[1.0, 0.0, 0.0],
-                         acceleration=[0.0, 0.0, 0.0], q=[1.0, 0.0, 0.0, 0.0],
-                         angular_velocity=[0.0, 0.0, 0.0], motor_thrust=[1.6, 1.6, 1.6, 1.6]))
-"""
 
 
 def _floor_rows(floor: dict[str, float], hop: dict[str, float]) -> list[tuple[str, str]]:
@@ -130,8 +112,8 @@ def _fc_step_in_node(run_dir: Path) -> dict[str, float]:
 def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, Any]:
     """A real-time step_pid run with processes, then the bus's floor (a bare hop through a
     router to a subscription, as the fc receives a state) in the same invocation; the
-    budgets (issue 14) are over that floor."""
-    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
+    budgets are over that floor."""
+    prof = load_profile(PROFILES / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-"))
     res = fly(prof, run_dir, "realtime", ns=f"bench{int(time.time()) % 100000}")
     s = res.summary
@@ -182,44 +164,13 @@ def bench_rig(duration_s: float = 60.0, out: Path | None = None) -> dict[str, An
     return result
 
 
-_VIEWER = """
-import asyncio, json, sys, time
-import websockets
-url, delay = sys.argv[1], float(sys.argv[2])
-async def main():
-    n, subscribed = 0, set()
-    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None,
-                                  close_timeout=1) as ws:
-        try:
-            while True:
-                m = await ws.recv()
-                if isinstance(m, str):
-                    d = json.loads(m)
-                    if d["op"] == "advertise":
-                        new = [c["id"] for c in d["channels"] if c["id"] not in subscribed]
-                        subscribed.update(new)
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": i, "channelId": i} for i in new]}))
-                else:
-                    n += 1
-                    if n % 100 == 0:  # the last line is the count when it is stopped
-                        print(json.dumps({"received": n, "channels": len(subscribed)}), flush=True)
-                    if delay > 0:
-                        await asyncio.sleep(delay)  # a slow viewer: reads at most 1/delay a second
-        except websockets.ConnectionClosed:
-            pass
-    print(json.dumps({"received": n, "channels": len(subscribed)}), flush=True)
-asyncio.run(main())
-"""
-
-
 def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
     """One real-time step_pid run; viewer "none" (no foxglove node), "fast" (a WebSocket client
     reading as fast as it can) or "slow" (one reading 100 messages a second: the server drops
     the rest). The client is its own process, as a Foxglove app would be."""
     sets = [f"duration_s={duration_s}"] + (["foxglove.enabled=true", "foxglove.port=0"]
                                             if viewer != "none" else [])
-    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", sets)
+    prof = load_profile(PROFILES / "step_pid.yaml", sets)
     run_dir = Path(tempfile.mkdtemp(prefix=f"rig-bench-viewer-{viewer}-"))
     client: list[subprocess.Popen[str]] = []
 
@@ -227,7 +178,7 @@ def _viewer_run(duration_s: float, viewer: str) -> dict[str, Any]:
         if viewer != "none" and line.startswith("foxglove: open ws://") and not client:
             url = line.split()[2]
             client.append(subprocess.Popen(
-                [sys.executable, "-c", _VIEWER, url, "0.01" if viewer == "slow" else "0"],
+                [sys.executable, "-m", "rig.benchprocs.viewer", url, "0.01" if viewer == "slow" else "0"],
                 stdout=subprocess.PIPE, text=True, cwd=REPO_ROOT))
 
     nodes = ALL_NODES + ((VIEWER,) if viewer != "none" else ())
@@ -275,7 +226,7 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
                  jitter_n: int = 2000) -> dict[str, Any]:
     """Replay a real-time run's sim/state + fc/odometry; measure intervals at a subscriber.
     The floors after it: `jitter_n` bare 2.5 ms sleeps and a `hop_s` bare bus hop."""
-    prof = load_profile(REPO_ROOT / "profiles" / "step_pid.yaml", [f"duration_s={duration_s}"])
+    prof = load_profile(PROFILES / "step_pid.yaml", [f"duration_s={duration_s}"])
     run_dir = Path(tempfile.mkdtemp(prefix="rig-bench-replay-"))
     fly(prof, run_dir, "lockstep", analyze=False)
     rec = load_recording(run_dir, topics=["sim/state"])
@@ -313,7 +264,8 @@ def bench_replay(out: Path | None = None, duration_s: float = 20.0, hop_s: float
               "budget_p99_ms": 1.0, **floor, **hop}
     _print(result, [
         ("messages sent / received", f"{st.messages} / {len(got)}"),
-        ("interval error at the sender p50 / p99", f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
+        ("interval error at the sender p50 / p99",
+         f"{st.interval_error_p50_ms:.3f} / {st.interval_error_p99_ms:.3f} ms"),
         ("interval error at a subscriber p50 / p99",
          f"{result['subscriber_interval_error_p50_ms']:.3f} / {result['subscriber_interval_error_p99_ms']:.3f} ms "
          "(budget p99 < 1 ms)"),
@@ -333,7 +285,7 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
     """Lockstep speed: a 20 s step_mpc flight with recording, beside its limit measured in the
     same run (the plant alone: the same MuJoCo model stepped with no controller, no messages
     and no recording), and `rig up --lockstep` end to end (start-up and summary included)."""
-    prof = load_profile(REPO_ROOT / "profiles" / f"{profile}.yaml")
+    prof = load_profile(PROFILES / f"{profile}.yaml")
     tmp = Path(tempfile.mkdtemp(prefix="rig-bench-lockstep-"))
     fly(prof, tmp / "warm", "lockstep", analyze=False)  # builds the model once, warms caches
     plant_s, flight_s, up_s = [], [], []
@@ -351,7 +303,7 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
         flight_s.append(fly(prof, tmp / f"f{i}", "lockstep", analyze=False).wall_s)
         cpu["flight"].append(time.process_time() - c0)  # with its start-up (model load, MPC set-up)
         t0, c0 = time.perf_counter(), _children_cpu_s()
-        subprocess.run([sys.executable, "-m", "rig.cli", "up", str(REPO_ROOT / "profiles" / f"{profile}.yaml"),
+        subprocess.run([sys.executable, "-m", "rig.cli", "up", str(PROFILES / f"{profile}.yaml"),
                         "--lockstep", "--quiet", "--out", str(tmp / "up")], check=True,
                        capture_output=True, cwd=REPO_ROOT)
         up_s.append(time.perf_counter() - t0)
@@ -366,9 +318,10 @@ def bench_lockstep(out: Path | None = None, repeats: int = 5, profile: str = "st
               "cpu_s": cpu, "cpu_median_s": mcpu}
     _print(result, [
         (f"{profile}, {sim_s:g} s of sim time, median of {repeats}", ""),
-        ("plant alone (MuJoCo model, hover command)", f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time "
-         f"(CPU {mcpu['plant']:.3f} s)"),
-        ("lockstep flight (cores + compute model + MCAP)", f"{med['flight']:.3f} s = {result['flight_x_realtime']:.0f}x real time "
+        ("plant alone (MuJoCo model, hover command)",
+         f"{med['plant']:.3f} s = {result['plant_alone_x_realtime']:.0f}x real time (CPU {mcpu['plant']:.3f} s)"),
+        ("lockstep flight (cores + compute model + MCAP)",
+         f"{med['flight']:.3f} s = {result['flight_x_realtime']:.0f}x real time "
          f"({result['flight_over_plant']:.1f}x the plant alone; CPU {mcpu['flight']:.3f} s with its set-up)"),
         ("rig up --lockstep end to end (start, fly, summary)", f"{med['up']:.2f} s (CPU {mcpu['up']:.2f} s)"),
     ])

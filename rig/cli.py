@@ -29,8 +29,8 @@ import sys
 from pathlib import Path
 
 from rig.errors import RigError
+from rig.paths import RECORDINGS
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
 COMMANDS = {
     "up": "up", "sweep": "flight", "replay": "flight", "bench": "flight", "fuzz": "flight",
@@ -63,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("profile", type=Path)
     up.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a profile value, e.g. nodes.companion.ts_s=0.03")
-    up.add_argument("--out", type=Path, default=REPO_ROOT / "recordings", help="recordings folder")
+    up.add_argument("--out", type=Path, default=RECORDINGS, help="recordings folder")
     grp = up.add_mutually_exclusive_group()
     grp.add_argument("--only", action="append", default=[], metavar="NODE",
                      help="start only these nodes (multi-host)")
@@ -130,7 +130,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="lockstep points in parallel on this many local worker processes (default: every core; "
                          "1: one after another in this process)")
     sw.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
-                    help="run the points on this Dask cluster's workers instead (README, \"Sweeps on a cluster\")")
+                    help="run the points on this Dask cluster's workers instead (docs/sweeps.md)")
     sw.add_argument("--grid", action="append", default=[], metavar="KEY=[V,...]",
                     help="replace one grid axis's values (e.g. fly a subset of a study)")
     sw.add_argument("--quiet", action="store_true", help="no progress, only the outcome")
@@ -155,12 +155,12 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                     help="--foxglove: port (0: a free port)")
 
-    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid | viewer")
-    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid", "viewer"])
+    bn = sub.add_parser("bench", help="benchmarks: rig | lockstep | replay | mpc | sysid | viewer | mavlink")
+    bn.add_argument("what", choices=["rig", "lockstep", "replay", "mpc", "sysid", "viewer", "mavlink"])
     bn.add_argument("--duration", type=float, default=None,
                     help="rig / viewer: seconds of real time per run (default 60 / 30)")
     bn.add_argument("--quick", action="store_true", help="mpc: fewer q values and ticks")
-    bn.add_argument("--out", type=Path, default=REPO_ROOT / "recordings" / "bench")
+    bn.add_argument("--out", type=Path, default=RECORDINGS / "bench")
 
     fz = sub.add_parser("fuzz", help="publish bad messages into a running rig (robustness test)",
                         add_help=False)
@@ -203,7 +203,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _command(name: str):  # type: ignore[no-untyped-def]
+def _command(name: str):  # type: ignore[no-untyped-def]  # the command's signature is its module's, found by name
     module = importlib.import_module(f"rig.commands.{COMMANDS[name]}")
     return getattr(module, "cmd_" + name.replace("-", "_"))
 
@@ -224,6 +224,10 @@ def main(argv: list[str] | None = None) -> None:
     except RigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = exc.exit_code
+    except OSError as exc:  # a read-only, full or failing output place: one line, not a traceback
+        where = f" {exc.filename}:" if exc.filename else ""
+        print(f"error: rig {args.cmd}:{where} {exc.strerror or exc}", file=sys.stderr)
+        code = 2
     except KeyboardInterrupt:
         print("stopped by the user (SIGINT)", file=sys.stderr)
         code = 128 + signal.SIGINT

@@ -37,6 +37,7 @@ from pathlib import Path
 from rig import registry
 from rig.access import SECRETS_ENV, RunSecrets, router_security
 from rig.bus import Bus, config_has, free_port, open_router
+from rig.errors import RigError
 from rig.messages import CompanionStats, Event, Heartbeat, ProcessStats, RunControl, SimClock
 from rig.nodeproc import RUN_CPUS, NodeProc, isolate_companion, raise_priority, start_node, stop_nodes
 from rig.profile import Profile
@@ -98,7 +99,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         dial = endpoint if connect else [ep.replace("0.0.0.0", "127.0.0.1") for ep in endpoint]
         from rig.mavlink.link import start_link  # noqa: PLC0415 - pymavlink only when needed
 
-        link = start_link(profile, run_dir, opts.nodes)
+        link = start_link(profile, run_dir, opts.nodes, opts.allow_remote)
         if connect:  # another host's router: the credentials copied from its run, if given
             folder = Path(os.environ[SECRETS_ENV]) if os.environ.get(SECRETS_ENV) else None
             if folder is None:
@@ -114,7 +115,7 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
                                      allow_remote=opts.allow_remote)
         isolate_companion(profile, procs)
         result.pids = {n: p.proc.pid for n, p in procs.items()}
-        raise_priority()  # the router is on every message's path
+        journal_line(run_dir / "logs" / "rig.log", raise_priority() or "priority: the router at nice -10")
         if connect:
             creds = str(folder / "rig.json") if folder is not None else None
             router = Bus(ns, "rig", connect=connect, allow_remote=opts.allow_remote,
@@ -162,7 +163,8 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
 
         supervise(profile, procs, result, interrupted, clock, stats, mon, say, t_start,
                   events=events, restart=restart, journal=run_dir / "logs" / "rig.log",
-                  beats=beats, dog=dog)
+                  beats=beats, dog=dog, ns=ns)
+        result.name_router_stalls()
         return result
     finally:
         stop_nodes(procs, opts.grace_s)
@@ -181,12 +183,27 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         except (OSError, PermissionError):
             pass
         result.wall_s = time.monotonic() - t_start
-        part = run_dir / ("run.mcap" + PART_SUFFIX)
-        if part.exists() and not (run_dir / "run.mcap").exists():
-            rr = recover(part)
-            say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
-            journal_line(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
-            part.unlink(missing_ok=True)
+        _recover_part(run_dir, result, say)
+
+
+def _recover_part(run_dir: Path, result: LaunchResult, say: Callable[[str], None]) -> None:
+    """A recorder that did not finish left `run.mcap.part`: made valid here, or, when that
+    cannot be written (the disk that stopped the recorder is full), kept as it is, with how
+    to recover it elsewhere in the result's reason."""
+    part = run_dir / ("run.mcap" + PART_SUFFIX)
+    if not part.exists() or (run_dir / "run.mcap").exists():
+        return
+    try:
+        rr = recover(part)
+    except RigError as exc:
+        hint = (f"the recording stays in {part} (recover it onto a disk with room: "
+                f"rig recover {part} -o OTHER)")
+        say(f"recorder did not finish, and {exc}; {hint}")
+        result.reason = f"{result.reason}; {hint}"
+        return
+    say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
+    journal_line(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
+    part.unlink(missing_ok=True)
 
 
 def _viewer_url(run_dir: Path) -> str:

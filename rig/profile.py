@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
-import yaml
 from msgspec import Meta, field
 
 from rig.config import apply_overrides, convert, describe, read_yaml
@@ -301,7 +300,7 @@ class SuperviseCfg(_Cfg):
 
 
 class LinkCfg(_Cfg):
-    """How the companion talks to the fc (issue 6; rig/mavlink/). Default: Zenoh topics."""
+    """How the companion talks to the fc (rig/mavlink/). Default: Zenoh topics."""
 
     mode: Annotated[Literal["zenoh", "mavlink"], Meta(description=(
         "zenoh: fc/odometry + fc/setpoint topics; mavlink: PX4 MAVLink (ODOMETRY in, "
@@ -322,6 +321,20 @@ class LinkCfg(_Cfg):
         "ODOMETRY (and swing DEBUG_VECT) rate the companion requests with SET_MESSAGE_INTERVAL"))] = 100.0
     lockstep_latency_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
         "lockstep: the link's one-way latency, s (a loopback UDP hop; add a UART adapter's own)"))] = 0.0003
+    # trust (rig/mavlink/trust.py, docs/mavlink.md)
+    bind: Annotated[str, Meta(max_length=64, description=(
+        "address the MAVLink UDP sockets bind to; beyond loopback only with rig up --listen"))] = "127.0.0.1"
+    signing: Annotated[bool, Meta(description=(
+        "MAVLink 2 signing on the fc-companion link with a per-run key; unsigned frames dropped"))] = True
+    gcs_signing: Annotated[bool, Meta(description=(
+        "sign the ground-station link too (its client needs the run's secrets/mavlink.key)"))] = False
+    companion_sysid: Annotated[int, Meta(ge=1, le=255, description="system id the fc takes commands from on the companion link")] = 1
+    companion_compid: Annotated[int, Meta(ge=0, le=255, description=(
+        "component id of the companion (191 onboard computer; MAVSDK's is 195; 0: any)"))] = 191
+    gcs_sysid: Annotated[int, Meta(ge=1, le=255, description="system id of the ground station (QGC 255, MAVSDK 245)")] = 255
+    gcs_compid: Annotated[int, Meta(ge=0, le=255, description="component id of the ground station (0: any)")] = 0
+    odometry_stale_s: Annotated[Seconds, Meta(ge=0.01, le=10, description=(
+        "a setpoint computed on odometry older than this is refused (stale); the companion re-requests its streams"))] = 0.25
 
 
 class FoxgloveCfg(_Cfg):
@@ -341,7 +354,13 @@ class ExpectCfg(_Cfg):
 
     verdict: Annotated[VERDICTS, Meta(description=(
         "verdict this run is expected to reach (exit 1 if not); any: any verdict of a flight "
-        "that stayed in the air (a crash is never as expected)"))] = "any"
+        "that stayed in the air and under control (a crash, lost control, a fly-away or "
+        "non-finite state is never as expected)"))] = "any"
+    flyaway_m: Annotated[float, Meta(gt=0, le=10000, description=(
+        "fly-away bound, m: a vehicle farther than this from where its reference would have "
+        "put it (the start point plus the integrated velocity reference) is lost, never as "
+        "expected. Controlled flights of these profiles stay within a few m (tracking lag); "
+        "a fly-away at 5 m/s passes 50 m in 10 s"))] = 50.0
 
 
 class Profile(_Cfg):
@@ -378,6 +397,8 @@ def _usable_cpus() -> set[int]:
 
 
 def _check_cross_fields(p: Profile) -> None:
+    from rig.linkcheck import check_link_fields  # noqa: PLC0415 - one module for the link's rules
+
     """Rules between keys (the per-key bounds are in the schema)."""
     sim = p.nodes.sim
     if not (1e9 / sim.physics_hz).is_integer():
@@ -423,6 +444,7 @@ def _check_cross_fields(p: Profile) -> None:
     if mpc.solver == "daqp" and mpc.formulation != "condensed":
         raise ProfileError("nodes.companion.mpc.solver: daqp solves the condensed formulation only; "
                            "set solver: osqp for formulation: sparse")
+    check_link_fields(p)
     emu = p.nodes.companion.emulation
     if emu.isolate and not emu.cpu_affinity:
         raise ProfileError("nodes.companion.emulation.isolate: needs cpu_affinity (the CPUs to isolate)")

@@ -1,4 +1,4 @@
-"""The results file: every measured figure the README talks about, made by one command.
+"""The results file: every measured figure the docs talk about, made by one command.
 
     rig results                      # run every section, write docs/results.md
     rig results --only lockstep rig  # re-run some sections, keep the others as they were
@@ -6,7 +6,7 @@
 Each section is one command (a `rig bench`, a sweep, a benchmark script); its output goes in
 the file as printed, under a stamp of the commit, the date and the host it ran on, so a
 figure is always next to the command that made it and the machine it was made on. The
-README explains the figures and links here; it carries no per-machine numbers itself.
+docs explain the figures and link here; they carry no per-machine numbers themselves.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
+from rig.paths import REPO_ROOT
 from rig.sysinfo import cpu_model, git_commit
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 RESULTS = REPO_ROOT / "docs" / "results.md"
 RIG = [sys.executable, "-m", "rig.cli"]
 PY = [sys.executable]
@@ -70,12 +70,12 @@ SECTIONS = (
             (*RIG, "bench", "viewer", "--duration", "20"),
             "state -> actuator latency, real-time factor and %CPU with no viewer, a fast one "
             "and a slow one, back to back."),
-    Section("sysid", "System identification on the default plant (issue 3's bar)",
+    Section("sysid", "System identification on the default plant (the identification bar)",
             (*PY, "benchmarks/sysid_noise.py", "--cases", "default"),
             "DMDc q = 50 (and HAVOKc p = 60) on the training flights of seeds 7-10, each scored "
             "open loop on its held-out last 50 s: NMAE of velocity and swing, and the model's swing "
             "mode against the free-floating pendulum."),
-    Section("mpc_tuning", "MPC against PID over training and flight seeds (issue 4's bars, lockstep)",
+    Section("mpc_tuning", "MPC against PID over training and flight seeds (the tuning bars, lockstep)",
             (*PY, "benchmarks/mpc_tuning.py"),
             "Each MPC tuning against the PID on the same flight seed, over 4 training seeds x 2 "
             "flight seeds, instant compute: rise, swing RMS, swing settling, peak, verdicts, and "
@@ -94,7 +94,7 @@ SECTIONS = (
 
 
 def _stamp() -> str:
-    now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     return f"commit `{git_commit()}`, {now}, host: {cpu_model()}"
 
 
@@ -121,7 +121,7 @@ def _block(sec: Section) -> str:
 
 
 def write_results(only: list[str] | None = None, path: Path = RESULTS,
-                  say=print) -> Path:  # type: ignore[no-untyped-def]
+                  say=print) -> Path:  # type: ignore[no-untyped-def]  # say is print or any one-argument callable
     names = [s.name for s in SECTIONS]
     for n in only or []:
         if n not in names:
@@ -138,8 +138,8 @@ def write_results(only: list[str] | None = None, path: Path = RESULTS,
         say(f"running {sec.name}: {' '.join(sec.argv[1:])}")
         blocks[sec.name] = _block(sec)
     head = ["# Results", "", "Made by `rig results` (rig/results.py). Each section is the output of "
-            "the command above it, stamped with the commit, date and host it ran on. The README "
-            "explains what the figures mean.", ""]
+            "the command above it, stamped with the commit, date and host it ran on. The pages "
+            "of docs/ explain what the figures mean.", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".md.part")
     tmp.write_text("\n".join(head) + "\n" + "\n".join(blocks[s.name] for s in SECTIONS if s.name in blocks))

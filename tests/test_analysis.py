@@ -10,8 +10,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rig.analysis.metrics import growth_rate, step_metrics, swing_metrics
-from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.plots import plot_overlay, plot_run
+from rig.analysis.runtime_metrics import compute_metrics, resource_metrics, topic_metrics
 from rig.analysis.trace import Trace
 from rig.analysis.verdict import verdict
 from rig.errors import RigError
@@ -85,7 +85,7 @@ def test_step_rejects_equal_levels() -> None:
 def test_unknown_keyword_is_an_error() -> None:
     t = np.arange(0.0, 1.0, DT)
     with pytest.raises(TypeError):
-        step_metrics(t, t, 0.0, 0.0, 1.0, bandwidth=0.1)  # type: ignore[call-arg]
+        step_metrics(t, t, 0.0, 0.0, 1.0, bandwidth=0.1)  # type: ignore[call-arg]  # a wrong keyword on purpose
 
 
 # --------------------------------------------------------------------------- swing

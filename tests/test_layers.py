@@ -16,7 +16,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base: errors, messages, the registry, profiles", (
         "rig", "rig.errors", "rig.geometry", "rig.jit", "rig.sysinfo", "rig.clock", "rig.seqgate",
         "rig.mcap_lean", "rig.config", "rig.checks", "rig.messages", "rig.registry",
-        "rig.profile", "rig.scenario")),
+        "rig.profile", "rig.scenario", "rig.paths", "rig.schedstat", "rig.linkcheck")),
     ("pure cores: plant, controllers, identification, MAVLink codec, verdicts, scene", (
         "rig.physics", "rig.control", "rig.sysid.embedding", "rig.sysid.model", "rig.sysid.dmdc",
         "rig.sysid.havokc", "rig.sysid.metrics", "rig.sysid.pareto", "rig.sysid.length",
@@ -32,11 +32,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("processes and schedulers", (
         "rig.node", "rig.nodeproc", "rig.watchdog", "rig.supervise", "rig.launch",
         "rig.lockstep", "rig.external")),
-    ("flights", ("rig.models", "rig.fly", "rig.replay")),
+    ("flights", ("rig.models", "rig.fly", "rig.replay", "rig.warm")),
     ("studies and tools: sweeps, comparisons, benchmarks, fuzzing, results", (
         "rig.analysis.sweep", "rig.analysis.sweep_exec", "rig.analysis.sweep_progress",
         "rig.analysis.sweep_run", "rig.analysis.compare", "rig.bench_floor", "rig.bench",
-        "rig.fuzz", "rig.results", "rig.margin")),
+        "rig.fuzz", "rig.results", "rig.margin", "rig.benchprocs")),
     ("the command line", ("rig.commands", "rig.cli", "rig.__main__")),
     ("node processes", ("nodes",)),
 )
@@ -47,7 +47,8 @@ def layer_of(mod: str) -> int:
     best, depth = -1, -1
     for i, (_name, prefixes) in enumerate(LAYERS):
         for p in prefixes:
-            if (mod == p or mod.startswith(p + ".")) and p.count(".") > depth:
+            # "rig" is the package's own __init__ only, or every module would have a layer
+            if (mod == p or (p != "rig" and mod.startswith(p + "."))) and p.count(".") > depth:
                 best, depth = i, p.count(".")
     return best
 

@@ -54,7 +54,7 @@ def _write(path: Path, cert: x509.Certificate, key) -> tuple[Path, Path]:
 
 def _ca(cn: str):
     key = ec.generate_private_key(ec.SECP256R1())
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(_name(cn))
             .public_key(key.public_key()).serial_number(x509.random_serial_number())
             .not_valid_before(now - datetime.timedelta(minutes=5))
@@ -70,7 +70,7 @@ def _ca(cn: str):
 
 def _leaf(cn: str, ca_cert, ca_key):
     key = ec.generate_private_key(ec.SECP256R1())
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(ca_cert.subject)
             .public_key(key.public_key()).serial_number(x509.random_serial_number())
             .not_valid_before(now - datetime.timedelta(minutes=5))
@@ -309,10 +309,12 @@ def test_seq_gate_per_publisher() -> None:
     assert g.check("k", 2, t + 8 * ms, "a") == "stale_seq"     # a duplicate
     assert g.check("k", 3 + 1_000_001, t + 9 * ms, "a") == "seq_implausible"
     assert g.check("k", 0, t + 10 * ms, "a") == ""             # a restart: seq 0, newer sent_ns
-    # a replay under a new publisher id, and one after a fresh message under that id
+    # a replay under a new publisher id cannot start a stream; a known publisher's stream is
+    # judged by its seq alone (stamped 300 ms older is what a wall-clock step back looks like)
     assert g.check("k", 1, t + 4 * ms - 300 * ms, "c") == "stale_seq"
     assert g.check("k", 5, t + 11 * ms, "d") == ""
-    assert g.check("k", 6, t - 300 * ms, "d") == "stale_seq"
+    assert g.check("k", 6, t - 300 * ms, "d") == ""
+    assert g.check("k", 7, t - 299 * ms, "d") == ""
     # no source id (put_raw): the key's highest seq must move forward
     assert g.check("k", 2, t + 12 * ms, "") == "stale_seq"
     assert g.check("k", 999_002, t + 12 * ms, "") == ""

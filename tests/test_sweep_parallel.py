@@ -107,7 +107,7 @@ def test_cluster_on_loopback_reflies_the_point_of_a_killed_worker(proc_reaper, t
                        if topic.startswith("rig-sweep-") for _t, msg in evs)
 
         assert wait_until(w1_flying, 60, interval=0.02), (tmp_path / "sweep.log").read_text()
-        os.kill(procs["w1"].pid, signal.SIGKILL)  # type: ignore[attr-defined]
+        os.kill(procs["w1"].pid, signal.SIGKILL)  # type: ignore[attr-defined]  # the worker's process handle
         t0 = time.monotonic()
         try:
             run.wait(timeout=120)
@@ -131,7 +131,7 @@ def test_cluster_on_loopback_reflies_the_point_of_a_killed_worker(proc_reaper, t
 
 @pytest.mark.integration
 def test_realtime_points_run_only_on_the_worker_offering_realtime(cli, proc_reaper, tmp_path: Path) -> None:
-    """Where real-time points run, not how they fly: a background test (nice 19, not marked
+    """Where real-time points run, not how they fly: a test of the parallel stage (not marked
     `realtime`), since nothing here is a wall-clock fact. The flights are real (run.mcap and a
     verdict came back); which verdict is not asserted, as for any real-time flight."""
     address, _procs = _cluster(proc_reaper, tmp_path, {"rt": ["--resources", "realtime=1"], "plain": []})
@@ -187,8 +187,8 @@ def test_a_point_that_cannot_fly_fails_alone_and_is_named(cli, tmp_path: Path) -
 
 
 def test_study_map_figure(tmp_path: Path) -> None:
-    from rig.analysis.study_figures import make_figures  # noqa: PLC0415
-    from rig.analysis.sweep import load_sweep, points  # noqa: PLC0415
+    from rig.analysis.study_figures import make_figures
+    from rig.analysis.sweep import load_sweep, points
 
     cfg = load_sweep(REPO_ROOT / "profiles/study_stability_map.yaml",
                      ["nodes.companion.mpc.q=[20,50]", "nodes.companion.ts_s=[0.02,0.03,0.04]",

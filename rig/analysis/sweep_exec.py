@@ -38,9 +38,9 @@ from pathlib import Path
 from typing import Any
 
 from rig.errors import RigError
+from rig.paths import REPO_ROOT
 from rig.sysinfo import git_commit
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 LOCAL = "local"
 """The worker name recorded for points flown in this process (`--workers 1`)."""
 
@@ -164,7 +164,7 @@ class DaskExecutor:
     def __init__(self, fly: Callable[..., dict[str, Any]], prepare: Callable[..., None], *, workers: int,
                  scheduler: str | None, realtime: bool) -> None:
         import dask  # noqa: PLC0415 - heavy, only for Dask runs
-        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
+        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 - heavy, only for Dask runs
 
         self.fly, self.prepare = fly, prepare
         self.realtime = realtime

@@ -15,8 +15,8 @@ import numpy as np
 import yaml
 
 from rig.analysis.extract import recorded_profile
+from rig.checks import check_finite, check_writable
 from rig.control.compute import fit_work_model
-from rig.checks import check_finite
 from rig.errors import RigError
 from rig.record import load_recording, payload_hash, recover
 from rig.summary import analyze_path
@@ -27,7 +27,6 @@ from rig.sysid.workflow import (
     pareto,
     parse_range,
 )
-
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -41,9 +40,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
         qs = parse_range(args.q, "--q")
         ps = parse_range(args.p, "--p") if args.p else None
         out_dir = args.output or Path("models")
+        check_writable(out_dir, "--output")
 
-        def progress(i: int, n: int, point: object) -> None:
-            print(f"\r[{i}/{n}] {point}", end="", flush=True)
+        done = [0]
+
+        def progress(pt: object) -> None:  # pareto_search calls it with each fitted point
+            done[0] += 1
+            print(f"\r[{done[0]}] q={pt.q} p={pt.p} NMAE mean {pt.nmae_mean * 100:.2f} %",  # type: ignore[attr-defined]
+                  end="", flush=True)
 
         res = pareto(args.recordings, method=args.method, qs=qs, ps=ps, ts_s=args.ts,
                      out_dir=out_dir, test_s=args.test_s, progress=progress)
@@ -59,6 +63,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise RigError(f"--q: expected one whole number without --pareto, got {args.q!r}")
     p = int(args.p) if args.p else None
     out = args.output or Path("models") / f"{args.method}_q{q[0]}_ts{round(args.ts * 1e3)}.npz"
+    check_writable(out.parent, "--output")  # the model and its plot
     res = identify(args.recordings, method=args.method, q=q[0], p=p, ts_s=args.ts, out=out,
                    test_s=args.test_s, axes=args.axes, plot=not args.no_plot,
                    ulog={"payload": args.payload, "input_topic": args.ulog_input})
@@ -76,7 +81,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if g > 0:
             print(f"  note: the identified swing grows (x{math.exp(g * m.fit['test_s']):.1f} over the "
                   f"{m.fit['test_s']:.0f} s test window): an open-loop prediction of it diverges, "
-                  "and the plant may be self-excited (README: \"The payload's damping\")")
+                  "and the plant may be self-excited (docs/thesis.md, \"The payload\")")
     print(f"model: {res.out}" + (f"\nplot: {res.plot}" if res.plot else ""))
     return 0
 
@@ -113,8 +118,9 @@ def cmd_estimate_length(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     # here, not at the top: compare draws plots (matplotlib) and reads sweeps (rig.fly), ~0.45 s
     # of start-up that analyze, identify, recover and hash never need
-    from rig.analysis.compare import compare
+    from rig.analysis.compare import compare  # noqa: PLC0415 - start-up cost, see above
 
+    check_writable(args.output, "-o")
     res = compare(args.runs, args.output)
     print(res.table)
     print(f"report: {res.report}")
@@ -180,6 +186,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.span <= 0:
         raise RigError(f"--span: expected a number > 0, got {args.span:g}")
     run_dir = args.run if args.run.is_dir() else args.run.parent
-    out = render_run(args.run, args.out or run_dir / "plots" / "scene.png", t_s=args.t, span_m=args.span)
+    target = args.out or run_dir / "plots" / "scene.png"
+    check_writable(target.parent, "--out")
+    out = render_run(args.run, target, t_s=args.t, span_m=args.span)
     print(f"written: {out}")
     return 0

@@ -26,6 +26,8 @@ import numpy as np
 from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint
 from rig.control.px4.commander import COMMANDER_PARAMS, Commander
 from rig.control.px4.params_file import ParamsFile, apply_params_file, read_params_file
+from rig.cores.sim import start_pos_ned
+from rig.errors import ProfileError
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -37,9 +39,7 @@ from rig.messages import (
     VehicleOdometry,
 )
 from rig.physics import VEHICLES, Payload, PlantState, SensorNoise, hover_thrust
-from rig.errors import ProfileError
 from rig.profile import Profile, to_dict
-from rig.cores.sim import start_pos_ned
 
 NAN = math.nan
 MAX_STAMP_STEP_NS = 1_000_000_000
@@ -76,7 +76,7 @@ def params_file(p: Profile) -> ParamsFile | None:
 def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
     """Wire setpoint (null = unused) to the fc core's (NaN = unused)."""
     def vec(v: list[float | None]) -> tuple[float, float, float]:
-        return tuple(NAN if x is None else float(x) for x in v)  # type: ignore[return-value]
+        return tuple(NAN if x is None else float(x) for x in v)  # type: ignore[return-value]  # a 3-vector in, a 3-tuple out
     return Setpoint(velocity=vec(msg.velocity), acceleration=vec(msg.acceleration),
                     yaw=NAN if msg.yaw is None else float(msg.yaw), position=vec(msg.position))
 

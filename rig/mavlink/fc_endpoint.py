@@ -34,9 +34,11 @@ from rig.mavlink.commands import custom_mode, vehicle_command
 from rig.mavlink.params_protocol import ParamServer
 from rig.mavlink.px4 import mavlink
 from rig.mavlink.telemetry import Home, Telemetry, sys_status_bits
+from rig.mavlink.trust import stale_setpoint
 
 NAN = math.nan
 _OFFBOARD = (Mode.OFFBOARD_VELOCITY, Mode.OFFBOARD_ACCEL)
+_ODOMETRY_ID = px4.ID["ODOMETRY"]
 
 
 @dataclass
@@ -140,6 +142,8 @@ class FcEndpoint:
     sysid: int = px4.SYSID
     compid: int = px4.COMPID
     statustext_every_s: float = 1.0  # at most one refusal STATUSTEXT per reason per this
+    odometry_stale_ns: int = 0  # > 0: refuse setpoints on stale odometry (trust.stale_setpoint)
+    stamped_setpoints: bool = False  # time_boot_ms = the odometry stamp used (the rig's companion)
     # counters
     rx: dict[str, int] = field(default_factory=dict)
     ignored: dict[str, int] = field(default_factory=dict)
@@ -166,6 +170,7 @@ class FcEndpoint:
         self.telemetry = Telemetry(self.home)
         self.params = ParamServer(self.fc, self.commander)
         self._ping_seq = 0
+        self._odom_sent_ns: int | None = None
 
     # ------------------------------------------------------------------ helpers
     def custom_mode(self) -> int:
@@ -238,6 +243,11 @@ class FcEndpoint:
 
     def _setpoint(self, t_ns: int, msg: Any) -> None:
         dec = decode_setpoint(msg)
+        if dec.setpoint is not None and self.odometry_stale_ns > 0:
+            why = stale_setpoint(t_ns, int(msg.time_boot_ms), self._odom_sent_ns,
+                                 self.odometry_stale_ns, self.stamped_setpoints)
+            if why:
+                dec = DecodedSetpoint(None, why, dec.type_mask, dec.frame)
         if dec.setpoint is None:
             self.setpoints_refused[dec.reason] = self.setpoints_refused.get(dec.reason, 0) + 1
             self._text(t_ns, mavlink.MAV_SEVERITY_WARNING, f"Offboard setpoint refused: {dec.reason}",
@@ -364,6 +374,8 @@ class FcEndpoint:
             m = self._build(mid, t_ns)
             if m is not None:
                 out.append(m)
+                if mid == _ODOMETRY_ID:
+                    self._odom_sent_ns = t_ns
         return out
 
     def _build(self, mid: int, t_ns: int) -> Any | None:

@@ -20,7 +20,7 @@ Hook offset. Real vehicles hang the cable from a hook a distance h below the CoM
 tension then has a moment about the CoM, the frame tilts (by phi) against its attitude loop,
 the tilted thrust pushes the frame and the hook moves with the tilt, and the swing slows: on
 this rig's vehicle a 2 cm hook makes the free-floating formula read a 0.5 m cable 16 % long,
-a 5 cm hook 61 % (README, "System identification"). Linearised in one vertical plane (x the
+a 5 cm hook 61 % (docs/thesis.md, "System identification on the rig"). Linearised in one vertical plane (x the
 frame's horizontal position, phi its tilt, positive where the thrust pushes +x, theta the
 cable from the vertical; the hook is at x - h phi, the mass at x - h phi + l theta; thrust
 (M + m) g, its horizontal part (M + m) g phi; tau the attitude loop's torque), Lagrange gives
@@ -43,8 +43,9 @@ are left out (all far faster than the swing).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -243,7 +244,7 @@ def convergence(
         if w <= 0 or n > th.size:
             raise ValueError(f"windows_s: {w} s is outside (0, {duration:g}] s of data")
         est = estimate_length(
-            th[:n], fs_hz, vehicle_mass_kg, payload_mass_kg, **kwargs  # type: ignore[arg-type]
+            th[:n], fs_hz, vehicle_mass_kg, payload_mass_kg, **kwargs  # type: ignore[arg-type]  # kwargs are estimate_length's own keywords
         )
         out.append(ConvergencePoint(window_s=float(w), length_m=est.length_m, freq_hz=est.freq_hz))
     return out

@@ -35,8 +35,8 @@ Honeybee: torque_scale = (0.123, 0.176, 0.445).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -114,7 +114,7 @@ class FcParams:
         thrust_max_n: float,
         k_yaw_m: float = 0.016,
         **overrides: object,
-    ) -> "FcParams":
+    ) -> FcParams:
         """PX4 defaults with ``hover_thrust`` and ``torque_scale`` fitted to a quad-X vehicle.
 
         ``inertia``: the diagonal (3,) or a 3x3 matrix (kg m^2, FRD). ``torque_scale`` per
@@ -133,7 +133,7 @@ class FcParams:
         alpha = (tau_rp / inert[0], tau_rp / inert[1], tau_y / inert[2])
         scale = (ALPHA_REF_RP / alpha[0], ALPHA_REF_RP / alpha[1], ALPHA_REF_YAW / alpha[2])
         return cls(hover_thrust=float(hover_thrust), torque_scale=tuple(float(s) for s in scale),
-                   **overrides)  # type: ignore[arg-type]
+                   **overrides)  # type: ignore[arg-type]  # overrides are FcParams fields, checked by the dataclass
 
 
 __all__ = ["ALPHA_REF_RP", "ALPHA_REF_YAW", "FC_BEHAVIOUR", "G", "NAN", "FcParams"]
