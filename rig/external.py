@@ -20,7 +20,10 @@ How it connects (the variables `companion_env` sets; the one place to hand over 
 a MAVLink signing key):
 - MAVLink: `RIG_MAVLINK_URL` (pymavlink form, e.g. `udpin:127.0.0.1:14540`) and
   `RIG_MAVSDK_URL` (MAVSDK's form, `udpin://127.0.0.1:14540`): the fc's companion endpoint.
-  The fc records what it receives (`mavlink/setpoint`, `mavlink/fc`).
+  The fc records what it receives (`mavlink/setpoint`, `mavlink/fc`). With `link.signing`
+  (the default) `RIG_MAVLINK_KEY_FILE` is the path of the run's signing key (unsigned frames
+  are dropped; MAVSDK cannot sign: set `link.signing: false` and `link.companion_compid: 195`
+  for it), and `RIG_MAVLINK_SYSID` / `RIG_MAVLINK_COMPID` the ids the fc takes commands from.
 - Zenoh: `RIG_ZENOH_ENDPOINT` (the run's router), `RIG_NS` (the key prefix is `rig/<ns>/`),
   `RIG_ZENOH_CREDENTIALS` (the path of the companion's credential file: the run's ACL lets
   it put `fc/setpoint` and the companion's own keys); `rig.bus.Bus(ns, "companion",
@@ -42,7 +45,7 @@ import sys
 import time
 from pathlib import Path
 
-from rig.access import CREDENTIALS_ENV
+from rig.access import CREDENTIALS_ENV, MAVLINK_KEY_FILE
 from rig.control.plugin import check_plugin, is_plugin
 from rig.errors import RigError
 from rig.messages import LinkStats, TrajectorySetpoint
@@ -93,6 +96,12 @@ def companion_env(profile: Profile, run_dir: Path, ns: str, connect: list[str]) 
     creds = os.environ.get(CREDENTIALS_ENV)
     if creds:
         env[CREDENTIALS_ENV] = creds  # the path of the companion's file, never the secret
+        if profile.link.mode == "mavlink" and profile.link.signing:
+            # the run's MAVLink 2 signing key (32 bytes), by path: sign with it, link id any
+            env["RIG_MAVLINK_KEY_FILE"] = str(Path(creds).parent / MAVLINK_KEY_FILE)
+        if profile.link.mode == "mavlink":  # the ids the fc takes commands from on this link
+            env["RIG_MAVLINK_SYSID"] = str(profile.link.companion_sysid)
+            env["RIG_MAVLINK_COMPID"] = str(profile.link.companion_compid)
     return env
 
 

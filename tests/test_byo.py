@@ -238,3 +238,18 @@ def test_program_dying_in_flight_is_exit_3_named(tmp_path: Path, cli) -> None:
     first = r.stderr.strip().splitlines()[0]
     assert "node companion exited with code 3" in first, first
     assert "companion program sh" in first and "exited with code 7 while flying" in first, first
+
+
+def test_program_env_hands_over_urls_and_paths_never_secrets(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rig.external import companion_env
+
+    monkeypatch.setenv("RIG_ZENOH_CREDENTIALS", str(tmp_path / "secrets" / "companion.json"))
+    prof = load_profile(REPO / "profiles" / "step_pid.yaml", [
+        "link.mode=mavlink", "link.fc_url=udpout:127.0.0.1:14540", "nodes.companion.command=[prog]"])
+    env = companion_env(prof, tmp_path, "ns1", ["tcp/127.0.0.1:7447"])
+    assert env["RIG_MAVLINK_URL"] == "udpin:127.0.0.1:14540"
+    assert env["RIG_MAVSDK_URL"] == "udpin://127.0.0.1:14540"
+    assert env["RIG_MAVLINK_KEY_FILE"] == str(tmp_path / "secrets" / "mavlink.key")  # a path
+    assert (env["RIG_MAVLINK_SYSID"], env["RIG_MAVLINK_COMPID"]) == ("1", "191")
+    assert env["RIG_ZENOH_ENDPOINT"] == "tcp/127.0.0.1:7447" and env["RIG_NS"] == "ns1"
+    assert env["RIG_ZENOH_CREDENTIALS"].endswith("companion.json")
