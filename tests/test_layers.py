@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "rig.sysid.data", "rig.sysid.ulog", "rig.sysid.workflow", "rig.summary", "rig.viz")),
     ("processes and schedulers", (
         "rig.node", "rig.nodeproc", "rig.watchdog", "rig.supervise", "rig.launch",
-        "rig.lockstep", "rig.external")),
+        "rig.lockstep", "rig.external", "rig.proctree")),
     ("flights", ("rig.models", "rig.fly", "rig.replay", "rig.warm")),
     ("studies and tools: sweeps, comparisons, benchmarks, fuzzing, results", (
         "rig.analysis.sweep", "rig.analysis.sweep_exec", "rig.analysis.sweep_progress",
