@@ -13,7 +13,7 @@ grid:
   base: [step_mpc.yaml, companion_slow.yaml]
   nodes.companion.ts_s: [0.02, 0.03, 0.04]
 expect:
-  base=step_mpc,ts_s=0.02: unstable        # unstable even with instant compute: see README
+  base=step_mpc,ts_s=0.02: marginal        # swing damping ratio 0.003 at 1.32 Hz; unstable with the seed's 50 Hz velocity loop
   base=step_mpc,ts_s=0.03: stable
   base=step_mpc,ts_s=0.04: stable
   base=companion_slow,ts_s=0.02: unstable  # the ~22 ms update does not fit 20 ms

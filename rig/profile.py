@@ -128,7 +128,9 @@ class SimNodeCfg(_Cfg):
 class FcNodeCfg(_Cfg):
     """flight-controller node"""
 
-    velocity_hz: Annotated[Hz, Meta(ge=1, le=1000, description="velocity loop rate, Hz")] = 50.0
+    velocity_hz: Annotated[Hz, Meta(ge=1, le=1000, description=(
+        "position/velocity loop rate, Hz: PX4 runs it on every EKF2 update (EKF2_PREDICT_US 10 ms, "
+        "100 Hz; on 4 ms state samples every third one); 50 is the thesis seed's figure"))] = 100.0
     offboard_timeout_s: Annotated[Seconds, Meta(ge=0.05, le=60, description="COM_OF_LOSS_T: setpoint loss -> hold, s")] = 1.0
     status_hz: Annotated[Hz, Meta(ge=0.1, le=100, description="fc/status rate, Hz")] = 10.0
     odometry_hz: Annotated[Hz, Meta(ge=1, le=1000, description="fc/odometry rate to the companion, Hz (divides publish_hz)")] = 125.0

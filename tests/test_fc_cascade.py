@@ -399,8 +399,8 @@ def test_auto_offboard_engages_and_hold_request_suspends_it():
 
 GARBAGE = [  # PX4's validity rules (tests/test_fc_px4_rules.py); out-of-range values are valid
     (Setpoint(), "axis_uncontrolled"),
-    (Setpoint.vel(float("inf"), 0.0, z=-2.0), "non_finite"),
-    (Setpoint.accel(NAN, NAN, float("-inf")), "non_finite"),
+    (Setpoint.vel(float("inf"), 0.0), "xy_unpaired"),  # infinite = unset, as in PX4
+    (Setpoint.accel(NAN, NAN, float("-inf")), "axis_uncontrolled"),
     (Setpoint.accel(1.0), "xy_unpaired"),
     (Setpoint.vel(1.0, 0.0), "axis_uncontrolled"),
     (Setpoint(velocity=(1.0, 2.0)), "malformed"),
@@ -420,7 +420,7 @@ def test_rejected_setpoints_counted_and_never_change_motors():
         if k % 5 == 0:
             sp = ACC(0.5 * math.sin(k / 50), yaw=0.1)
             assert clean.submit_setpoint(t, sp) and dirty.submit_setpoint(t, sp)
-        if k % 5 == 2:
+        if k % 5 == 2 and k >= 10:  # both in offboard (an invalid setpoint counts for the stream)
             g, reason = GARBAGE[(k // 5) % len(GARBAGE)]
             assert not dirty.submit_setpoint(t + 1, g)
             expected[reason] = expected.get(reason, 0) + 1
@@ -429,14 +429,16 @@ def test_rejected_setpoints_counted_and_never_change_motors():
                        0.02 * rng.standard_normal(3))
         assert np.array_equal(clean.update(t, est), dirty.update(t, est))
     assert dirty.rejected == expected and clean.rejected == {}
-    # an invalid setpoint is flown as PX4's failsafe setpoint until the next valid one (20 ms
-    # later, before the next velocity-loop run): the mode follows it, the motors do not
+    # an invalid setpoint makes the velocity loop fly the last valid one (8 ms old) until the
+    # next valid one: the mode follows it, the motors do not. None of these leaves a finite
+    # velocity error for PX4's failed first pass to integrate (that one:
+    # test_fc_px4_rules.py::test_invalid_pass_integrates_as_px4_does)
     assert dirty.mode in (Mode.OFFBOARD_ACCEL, Mode.OFFBOARD_VELOCITY) and not dirty.failsafe
     rej = [e for e in dirty.pop_events() if e.kind == "setpoint_rejected"]
     assert 1 <= len(rej) <= 3  # rate limited: first one, then one report per second
 
 
-# an invalid setpoint flies PX4's failsafe setpoint: tests/test_fc_px4_rules.py
+# an invalid setpoint flies the last valid one, then PX4's failsafe setpoint: tests/test_fc_px4_rules.py
 
 
 def test_failsafe_then_new_stream_reengages():

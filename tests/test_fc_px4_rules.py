@@ -17,7 +17,8 @@ import pytest
 import scipy.signal
 
 from rig.control.px4 import (FAILSAFE_SETPOINT, MIX_PITCH, MIX_ROLL, MIX_YAW, G, Estimate, FcParams,
-                             FlightController, LowPassFilter2p, Mode, Setpoint, mix_quad_x_detail, validity)
+                             FlightController, LowPassFilter2p, Mode, PositionControl, Setpoint,
+                             mix_quad_x_detail, validity)
 from rig.cores.fc import fc_params
 from rig.cores.sim import build_plant
 from rig.profile import load_profile
@@ -50,19 +51,34 @@ N3 = (NAN, NAN, NAN)
     # every axis needs at least one of position / velocity / acceleration
     (N3, (1.0, 0.0, NAN), N3, "axis_uncontrolled"),
     (N3, N3, N3, "axis_uncontrolled"),
-    # out of range is not invalid; only non-finite is
+    # out of range is not invalid
     (N3, (30.0, -40.0, 99.0), N3, ""),
     ((NAN, NAN, -2.0), N3, (1e6, -1e6, NAN), ""),
-    (N3, (INF, 0.0, 0.0), N3, "non_finite"),
-    ((NAN, NAN, -INF), (1.0, 0.0, NAN), N3, "non_finite"),
+    # an infinite component is unset, as PX4_ISFINITE has it: it can unpair x and y, leave an
+    # axis uncontrolled, or change nothing where another field controls the axis
+    (N3, (INF, 0.0, 0.0), N3, "xy_unpaired"),
+    ((NAN, NAN, -INF), (1.0, 0.0, NAN), N3, "axis_uncontrolled"),
+    (N3, (1.0, 0.0, 0.0), (INF, -INF, NAN), ""),
+    ((NAN, NAN, -2.0), (INF, INF, NAN), (1.0, 0.0, NAN), ""),
 ])
 def test_validity_rules(pos, vel, acc, why) -> None:
     assert validity(pos, vel, acc) == why
 
 
-def test_invalid_yaw_is_non_finite_only_when_infinite() -> None:
-    assert validity((NAN, NAN, -2.0), N3, (1.0, 0.0, NAN), yaw=INF) == "non_finite"
+def test_yaw_never_makes_a_setpoint_invalid() -> None:
+    assert validity((NAN, NAN, -2.0), N3, (1.0, 0.0, NAN), yaw=INF) == ""
     assert validity((NAN, NAN, -2.0), N3, (1.0, 0.0, NAN), yaw=NAN) == ""
+
+
+def test_infinite_component_flies_as_unset() -> None:
+    """A setpoint with +-inf where the companion means "unused" flies exactly as the same
+    setpoint with NaN there (motor for motor), and is not counted as rejected."""
+    a, b = FlightController(hb_params()), FlightController(hb_params())
+    ma = _stream(a, lambda t: Setpoint(velocity=(0.5, 0.0, INF), acceleration=(INF, -INF, NAN),
+                                       position=(INF, NAN, -2.0), yaw=INF), 400)
+    mb = _stream(b, lambda t: Setpoint(velocity=(0.5, 0.0, NAN), position=(NAN, NAN, -2.0)), 400)
+    assert np.array_equal(np.array(ma), np.array(mb))
+    assert a.rejected == {} and a.mode == Mode.OFFBOARD_VELOCITY
 
 
 def _stream(fc: FlightController, sp_at, until_ms: int, est: Estimate | None = None) -> list[np.ndarray]:
@@ -78,22 +94,29 @@ def _stream(fc: FlightController, sp_at, until_ms: int, est: Estimate | None = N
     return out
 
 
-def test_invalid_setpoint_flies_the_failsafe_setpoint_and_stays_offboard() -> None:
-    """From 1 s on the companion sends "North acceleration only" (invalid on PX4). The fc
-    flies PX4's failsafe setpoint (velocity 0 on every axis, yaw held) at once - motor for
-    motor what an fc fed that failsafe setpoint explicitly does - stays in offboard, reports
-    it, counts the rejections; when the setpoints stop, offboard loss after COM_OF_LOSS_T."""
+def test_invalid_setpoint_flies_the_last_valid_one_for_200_ms_then_the_failsafe_setpoint() -> None:
+    """From 1 s on the companion sends "North acceleration only" (invalid on PX4). PX4
+    (MulticopterPositionControl, PR 25283) flies the last valid setpoint while the time is
+    less than 200 ms after it: it came at 0.98 s, and the velocity loop runs every 12 ms (100 Hz
+    on 4 ms samples), so the runs up to 1.176 s fly it - motor for motor what an fc that kept
+    receiving it does (the failed first pass on the invalid setpoint has no finite velocity
+    error, so it integrates nothing). From the run at 1.188 s on, PX4's failsafe setpoint
+    (velocity 0 on every axis): stopping. The fc stays in offboard, reports it, counts the
+    rejections; when the setpoints stop, offboard loss after COM_OF_LOSS_T."""
     good = Setpoint.accel(1.0, 0.0, z=-2.0)
     fc, ref = FlightController(hb_params()), FlightController(hb_params())
-    pos, vel, acc, yaw = FAILSAFE_SETPOINT
-    explicit = Setpoint(position=pos, velocity=vel, acceleration=acc, yaw=yaw)
-    m = _stream(fc, lambda t: good if t < 1000 else (Setpoint.accel(1.0) if t <= 2000 else None), 2000)
-    mr = _stream(ref, lambda t: good if t < 1000 else explicit, 2000)
-    k = 1000 // 4
-    assert np.array_equal(np.array(m[:k]), np.array(mr[:k]))
-    assert np.array_equal(np.array(m[k:]), np.array(mr[k:]))  # the failsafe setpoint, from 1.0 s
+    m = _stream(fc, lambda t: good if t < 1000 else (Setpoint.accel(1.0) if t <= 2000 else None), 1188)
+    mr = _stream(ref, lambda t: good, 1188)
+    assert np.array_equal(np.array(m), np.array(mr))  # up to 1.184 s: the last valid one
+    st = fc.status()
+    assert st.setpoint_invalid and st.setpoint_flown == "fallback"
+    assert st.acc_sp[0] == pytest.approx(1.0, abs=1e-12)
+    fc.update(1188 * MS, hover_est())
+    assert fc.status().setpoint_flown == "failsafe"
+    _stream(fc, lambda t: None if t < 1200 else (Setpoint.accel(1.0) if t <= 2000 else None), 2000)
     st = fc.status()
     assert fc.mode == Mode.OFFBOARD_ACCEL and not fc.failsafe and st.setpoint_invalid
+    assert st.setpoint_flown == "failsafe"
     assert st.vel_sp.tolist() == [0.0, 0.0, 0.0] and abs(st.acc_sp[0]) < 0.05  # stopping, not 1 m/s^2
     assert fc.rejected == {"xy_unpaired": 50}  # 1.0 .. 1.98 s
     kinds = [e.kind for e in fc.pop_events()]
@@ -107,6 +130,58 @@ def test_invalid_setpoint_flies_the_failsafe_setpoint_and_stays_offboard() -> No
             break
         t += 4
     assert 2980 < t <= 2984 and fc.failsafe
+
+
+def test_failsafe_setpoint_after_the_fallback_is_the_explicit_one_with_xy_reset() -> None:
+    """Past the 200 ms, each velocity-loop run is PX4's three passes: the invalid setpoint
+    (fails), the same again (fails), PX4's failsafe setpoint (flies). "North acceleration
+    only" sets no horizontal position or velocity, so the horizontal integrators are reset
+    before the passes (resetIntegralXY), and the invalid passes have no finite velocity error:
+    the fc flies what an fc fed the failsafe setpoint explicitly flies with its horizontal
+    integrators zeroed at every run."""
+    pos, vel, acc, yaw = FAILSAFE_SETPOINT
+    explicit = Setpoint(position=pos, velocity=vel, acceleration=acc, yaw=yaw)
+    fc, ref = FlightController(hb_params()), FlightController(hb_params())
+    rng = np.random.default_rng(3)
+    ref_update = ref.pos_ctl.update
+
+    def zeroed_then_update(*args, **kw) -> None:  # the reference: reset, then the explicit setpoint
+        if args[4] is not None:
+            ref.pos_ctl.vel_pid.reset_xy()
+        ref_update(*args, **kw)
+
+    ref.pos_ctl.update = zeroed_then_update  # type: ignore[method-assign]
+    for t_ms in range(0, 600, 4):
+        est = Estimate(np.array([0.0, 0.0, -2.0]) + 0.01 * rng.standard_normal(3),
+                       0.1 * rng.standard_normal(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
+        if t_ms % 20 == 0:
+            fc.submit_setpoint(t_ms * MS, Setpoint.accel(1.0))
+            ref.submit_setpoint(t_ms * MS, explicit)
+        assert np.array_equal(fc.update(t_ms * MS, est), ref.update(t_ms * MS, est)), t_ms
+    assert fc.status().setpoint_flown == "failsafe" and fc.pos_ctl.vel_pid.integ[2] != 0.0
+
+
+def test_invalid_pass_integrates_as_px4_does() -> None:
+    """PX4 runs PositionControl on the invalid setpoint first, and every pass integrates. A
+    velocity setpoint with East unset (vel_x 0.5, altitude 2 m by position): the horizontal
+    pair is NaN after constrainXY, the vertical error e_z = K_p,z (-2 - z) - v_z integrates in
+    the failed pass and again in the fallback pass, which flies the last valid setpoint
+    (vel (0.5, 0), altitude 2 m). Worked by hand from rest at z = -1.9 (10 cm low: e_z =
+    K_p,z (-0.1 m) = -0.1 m/s): I_z = 2 Ki_z e_z dt (two passes), I_x = Ki_xy 0.5 dt (the
+    fallback pass only; its thrust produces more than the requested horizontal acceleration
+    while climbing, so no anti-windup), I_y = 0."""
+    p = hb_params()
+    pc = PositionControl(p, (0.0, 0.0, -1.9))
+    good = ((NAN, NAN, -2.0), (0.5, 0.0, NAN), N3, NAN)
+    bad = ((NAN, NAN, -2.0), (0.5, NAN, NAN), N3, NAN)
+    dt = 0.01
+    pc.update(dt, (0.0, 0.0, -1.9), (0.0, 0.0, 0.0), 0.0, bad, fallback=good)
+    assert pc.outcome == "fallback"
+    e_z = p.z_p * (-2.0 - -1.9)
+    assert pc.vel_pid.integ[2] == pytest.approx(2 * p.z_vel_i * e_z * dt, rel=1e-12)
+    assert pc.vel_pid.integ[0] == pytest.approx(p.xy_vel_i * 0.5 * dt, rel=1e-12)
+    assert pc.vel_pid.integ[1] == 0.0
+    assert pc.vel_sp == pytest.approx((0.5, 0.0, e_z), rel=1e-12)  # the fallback's, flown
 
 
 def test_out_of_range_setpoints_are_flown_within_px4_limits() -> None:
@@ -123,6 +198,98 @@ def test_out_of_range_setpoints_are_flown_within_px4_limits() -> None:
     st = fc.status()
     assert fc.rejected == {} and fc.mode == Mode.OFFBOARD_VELOCITY
     assert st.vel_sp.tolist() == pytest.approx([12.0 * 0.6, 12.0 * 0.8, -3.0], abs=1e-12)
+
+
+# ------------------------------------------------------------------ PositionControl details
+
+def _vel_only(v: tuple[float, float, float]) -> tuple:
+    return (N3, v, N3, NAN)
+
+
+def test_anti_windup_does_not_wind_up_when_the_thrust_produces_more() -> None:
+    """PX4 PR 19962: hold velocity (0.5, 0, -1) from rest for 2 s (the vehicle does not move).
+    The climb raises the collective, so the tilted thrust produces more horizontal
+    acceleration than requested; tracking anti-windup must then do nothing and the North
+    integrator is Ki e t = 0.4 x 0.5 x 2 = 0.40 (the old unconditional form gave 1.19)."""
+    pc = PositionControl(hb_params(), (0.0, 0.0, 0.0))
+    for _ in range(200):
+        pc.update(0.01, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, _vel_only((0.5, 0.0, -1.0)))
+    assert pc.vel_pid.integ[0] == pytest.approx(0.40, abs=1e-12)
+    assert pc.vel_pid.integ[1] == 0.0
+    assert pc.vel_pid.integ[2] == pytest.approx(2.0 * -1.0 * 2.0, abs=1e-12)  # Ki_z e_z t
+
+
+def test_anti_windup_acts_when_the_tilt_limit_cuts_the_acceleration() -> None:
+    """One step from rest at velocity setpoint (12, 0) (MPC_XY_VEL_MAX), altitude held at
+    the current one: requested a_x = Kp e = 1.8 x 12 = 21.6 m/s^2, more than the 45 deg tilt
+    limit gives. Limited: body z at 45 deg, collective = hover / cos 45, so the thrust's
+    horizontal part is hover and it produces g. Tracking anti-windup: e' = 12 - (2 / 1.8)
+    (21.6 - g), I_x = Ki e' dt."""
+    p = hb_params()
+    pc = PositionControl(p, (0.0, 0.0, -2.0))
+    pc.update(0.01, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0), 0.0, ((NAN, NAN, -2.0), (12.0, 0.0, NAN), N3, NAN))
+    assert pc.sat.acc_produced_xy[0] == pytest.approx(G, rel=1e-12)
+    e_lim = 12.0 - 2.0 / 1.8 * (21.6 - G)
+    assert pc.vel_pid.integ[0] == pytest.approx(0.4 * e_lim * 0.01, rel=1e-12)
+    assert pc.vel_pid.integ[0] < 0.0  # unwinding: it would otherwise be +0.048
+
+
+def test_horizontal_integrators_reset_in_acceleration_offboard() -> None:
+    """PX4 PR 23733 (resetIntegralXY): 1 s of velocity control loads the horizontal
+    integrators; one run with acceleration only (no horizontal position or velocity) zeroes
+    them and keeps the vertical one (altitude by position); back on velocity, the integrator
+    starts from zero: after one run it is Ki e dt."""
+    pc = PositionControl(hb_params(), (0.0, 0.0, -2.0))
+    x = (0.0, 0.0, -1.9)
+    for _ in range(100):
+        pc.update(0.01, x, (0.0, 0.0, 0.0), 0.0, ((NAN, NAN, -2.0), (0.5, -0.3, NAN), N3, NAN))
+    i_z = pc.vel_pid.integ[2]
+    assert pc.vel_pid.integ[0] > 0.1 and pc.vel_pid.integ[1] < -0.05
+    pc.update(0.01, x, (0.0, 0.0, 0.0), 0.0, ((NAN, NAN, -2.0), N3, (1.0, 0.0, NAN), NAN))
+    assert pc.vel_pid.integ[:2] == [0.0, 0.0]
+    assert pc.vel_pid.integ[2] == pytest.approx(i_z + 2.0 * -0.1 * 0.01, rel=1e-9)  # still integrating
+    pc.update(0.01, x, (0.0, 0.0, 0.0), 0.0, ((NAN, NAN, -2.0), (0.5, -0.3, NAN), N3, NAN))
+    assert pc.vel_pid.integ[0] == pytest.approx(0.4 * 0.5 * 0.01, rel=1e-12)
+    assert pc.vel_pid.integ[1] == pytest.approx(0.4 * -0.3 * 0.01, rel=1e-12)
+
+
+def test_position_hold_and_velocity_keep_their_integrators() -> None:
+    """Position (hold) or velocity in the setpoint: no reset."""
+    pc = PositionControl(hb_params(), (0.0, 0.0, -2.0))
+    for _ in range(10):
+        pc.update(0.01, (0.1, 0.0, -2.0), (0.0, 0.0, 0.0), 0.0, None)
+    assert pc.vel_pid.integ[0] == pytest.approx(10 * 0.4 * (0.95 * -0.1) * 0.01, rel=1e-9)
+
+
+def test_velocity_loop_runs_at_100_hz_by_default_and_50_hz_as_the_variant() -> None:
+    """PX4 runs the position/velocity loop on every EKF2 update (EKF2_PREDICT_US 10 ms): on the
+    rig's 4 ms state samples every third one (12 ms), as PX4's IMU down-sampler takes
+    round(10 / 4) = 3 samples; nodes.fc.velocity_hz 50 (the thesis seed) every fifth."""
+    assert FcParams().velocity_dt_s == 0.01
+    prof = load_profile(PROFILES / "step_mpc.yaml", [])
+    assert prof.nodes.fc.velocity_hz == 100.0 and fc_params(prof).velocity_dt_s == 0.01
+    for hz, period_ms in ((100.0, 12), (50.0, 20)):
+        prof = load_profile(PROFILES / "step_mpc.yaml", [f"nodes.fc.velocity_hz={hz:g}"])
+        fc = FlightController(fc_params(prof))
+        ran = []
+        for t_ms in range(0, 100, 4):
+            fc.update(t_ms * MS, hover_est())
+            if fc.velocity_loop_ran:
+                ran.append(t_ms)
+        assert ran == list(range(0, 100, period_ms))
+
+
+def test_gravity_is_px4s_standard_gravity_in_the_fc_and_the_plant() -> None:
+    """CONSTANTS_ONE_G = 9.80665 in the fc's thrust model, and the same in MuJoCo's world, so
+    the hover thrust (m g / 4 T_max) holds the vehicle exactly: level and at hover thrust for
+    a zero acceleration setpoint, and the plant's vertical acceleration at that command is 0."""
+    from rig.physics import GRAVITY_MPS2, VEHICLES, Payload, hover_thrust
+
+    assert G == GRAVITY_MPS2 == 9.80665
+    prof = load_profile(PROFILES / "step_mpc.yaml", [])
+    plant = build_plant(prof)
+    assert plant.model.opt.gravity.tolist() == [0.0, 0.0, -9.80665]
+    assert hover_thrust(VEHICLES["honeybee"], Payload("single")) == 0.86 * 9.80665 / (4 * 6.85)
 
 
 # ------------------------------------------------------------------ mixer (allocator, airmode off)
@@ -253,7 +420,7 @@ def _tilt(q: np.ndarray) -> float:
 
 @pytest.mark.parametrize("start_ms, recover_s, alt_band_m", [
     (2100, 1.0, 0.1),   # 0.1 s into the velocity step: tipped to ~15 deg during the stall
-    (2004, 5.0, None),  # at the step itself: the held command keeps pitching, ~150 deg
+    (2008, 6.0, None),  # just after the step (the velocity loop saw it at 2.004 s): held, ~180 deg
 ])
 def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: float,
                                                     alt_band_m: float | None) -> None:
@@ -263,11 +430,12 @@ def test_fc_stall_then_resumption_recovers_attitude(start_ms: int, recover_s: fl
     the fc's own recovery, with ESCs that hold on; the sim node's ESCs model AM32, which holds
     a command for 0.5 s and then cuts, rig/physics/esc.py, so in a whole rig a frozen fc's
     0.5 s is the limit; README, "Faults and bad input"). After resumption the attitude recovers (tilt < 5 deg for good
-    within recover_s) and no motor is pinned at 1.0. Measured (the default cable payload, seed 1):
-    at 2.1 s the tilt peaks at ~15 deg and is back below 5 deg in 0.19 s, altitude within 2 cm;
-    a stall at the step itself tips the vehicle to ~150 deg and it is level again 4.5 s after
-    resuming but ~17 m lower (it would have hit the ground from 2 m; on the joint-damped payload
-    it was ~116 deg and 3.5 s). The earlier mixer (thrust
+    within recover_s) and no motor is pinned at 1.0. Measured (the default cable payload, seed 1,
+    velocity loop every 12 ms): at 2.1 s the tilt peaks at ~17 deg and is back below 5 deg in
+    0.20 s, altitude within 2 cm; a stall two rate ticks after the velocity loop first flew the
+    step (2.008 s) holds that pitching command: the vehicle tips to ~180 deg and is level again
+    5.25 s after resuming but ~30 m lower (it would have hit the ground from 2 m; with the 50 Hz
+    loop and the stall at 2.004 s, one tick after the step: ~150 deg, 4.5 s, 17 m). The earlier mixer (thrust
     kept, roll/pitch scaled to the headroom) held all motors at 1.0 for 6.5 s and flipped."""
     prof = load_profile(PROFILES / "step_pid.yaml", [])
     plant = build_plant(prof)

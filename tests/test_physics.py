@@ -73,9 +73,9 @@ def test_vehicle_and_payload_parameters() -> None:
     assert HONEYBEE.mass_kg == 0.66 and HONEYBEE.thrust_max_n == 6.85
     assert HONEYBEE.inertia_kgm2 == (9.305e-4, 1.326e-3, 1.95e-3)
     # conventions.md: (M + m) g / (4 T_max)
-    assert hover_thrust(HONEYBEE, Payload("single")) == pytest.approx(0.86 * 9.81 / (4 * 6.85), rel=1e-12)
-    assert hover_thrust(HONEYBEE, Payload("none")) == pytest.approx(0.66 * 9.81 / (4 * 6.85), rel=1e-12)
-    assert hover_thrust(HONEYBEE, Payload("double")) == pytest.approx(0.96 * 9.81 / (4 * 6.85), rel=1e-12)
+    assert hover_thrust(HONEYBEE, Payload("single")) == pytest.approx(0.86 * 9.80665 / (4 * 6.85), rel=1e-12)
+    assert hover_thrust(HONEYBEE, Payload("none")) == pytest.approx(0.66 * 9.80665 / (4 * 6.85), rel=1e-12)
+    assert hover_thrust(HONEYBEE, Payload("double")) == pytest.approx(0.96 * 9.80665 / (4 * 6.85), rel=1e-12)
     assert 0.4 < hover_thrust(VEHICLES["heavy_x"], Payload("single")) < 0.5
     with pytest.raises(ValueError):
         Payload("triple")  # type: ignore[arg-type]

@@ -30,7 +30,7 @@ Model contents
   the mass towards the frame's front for a positive angle, "cableK_r" (axis -x FLU) towards
   its right. Link 2 hangs from mass 1 the same way.
 - no collisions: every geom has contype=0 conaffinity=0, contacts are disabled.
-- gravity 9.81 m/s^2, RK4 integrator (explicit, 4th order: keeps the pendulum frequency errors
+- gravity 9.80665 m/s^2 (standard gravity, the fc's CONSTANTS_ONE_G), RK4 integrator (explicit, 4th order: keeps the pendulum frequency errors
   far below 0.01 % at 1 kHz; the stiffest term, cable damping on a point mass, is well inside
   its stability region because the hinge inertia is m l^2, not the tiny point inertia).
 """

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-GRAVITY_MPS2 = 9.81  # m/s^2, the value the rig uses everywhere (MJCF and formulas)
+GRAVITY_MPS2 = 9.80665  # m/s^2, standard gravity (PX4 CONSTANTS_ONE_G), everywhere: MJCF, formulas, the fc
 
 PayloadKind = Literal["none", "single", "double"]
 

@@ -49,13 +49,15 @@ from typing import Literal, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rig.physics.vehicles import GRAVITY_MPS2
+
 __all__ = [
     "AttitudeLoop", "ConvergencePoint", "G", "LengthEstimate", "convergence",
     "double_pendulum_modes", "estimate_length", "free_floating_omega", "hooked_swing_mode",
     "length_from_frequency", "length_from_frequency_hooked",
 ]  # fmt: skip
 
-G = 9.81  # m/s^2, the value the thesis uses
+G = GRAVITY_MPS2  # m/s^2, the plant's (the thesis used 9.81: 0.035 % in a length)
 
 
 def free_floating_omega(

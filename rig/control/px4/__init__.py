@@ -33,7 +33,7 @@ from rig.control.px4.mixer import MIX_PITCH, MIX_ROLL, MIX_YAW, MixResult, mix_q
 from rig.control.px4.offboard import FAILSAFE_SETPOINT, FcEvent, Mode, Offboard, Setpoint, validity
 from rig.control.px4.params import ALPHA_REF_RP, ALPHA_REF_YAW, FC_BEHAVIOUR, G, NAN, FcParams
 from rig.control.px4.position_control import (PositionControl, ThrustAttitude, VelocityPid, VelSaturation,
-                                              accel_to_attitude, clamp_velocity_sp, position_p)
+                                              accel_to_attitude, clamp_velocity_sp, position_p, xy_controlled)
 from rig.control.px4.rate_control import RatePid
 from rig.geometry import yaw_from_quat
 
@@ -43,5 +43,5 @@ __all__ = [
     "FlightController", "G", "MIX_PITCH", "MIX_ROLL", "MIX_YAW", "MixResult", "Mode", "NAN", "Offboard",
     "PositionControl", "RatePid", "Setpoint", "ThrustAttitude", "VelSaturation", "VelocityPid",
     "accel_to_attitude", "clamp_velocity_sp", "mix_quad_x", "mix_quad_x_detail", "position_p",
-    "validity", "yaw_from_quat",
+    "validity", "xy_controlled", "yaw_from_quat",
 ]

@@ -57,7 +57,8 @@ class FcSnapshot:
     torque: np.ndarray  # (3,) normalized, PX4 units (before torque_scale)
     motors: np.ndarray  # (4,)
     offboard_stream_ok: bool
-    setpoint_invalid: bool = False  # offboard, flying PX4's failsafe setpoint (stop in place)
+    setpoint_invalid: bool = False  # offboard, the latest setpoint invalid
+    setpoint_flown: str = "ok"  # "ok", "fallback" (the last valid one, <= 200 ms), "failsafe" (stop)
 
 
 class FlightController:
@@ -65,7 +66,8 @@ class FlightController:
 
     * Starts armed, in HOLD at ``initial_pos_ned`` (yaw held at the first estimate's yaw).
     * ``submit_setpoint`` / ``request_mode``: offboard.py's rules (``Offboard``): PX4's
-      setpoint validity, an invalid setpoint flown as PX4's failsafe setpoint (stop).
+      setpoint validity; an invalid setpoint makes the position loop fly the last valid one
+      for up to 200 ms, then PX4's failsafe setpoint (stop).
     * ``update``: attitude, rate and mixer on every call; position/velocity loop when
       ``velocity_dt_s`` has elapsed since its last run (the attitude setpoint is held between);
       ``velocity_loop_ran`` says whether it ran in the last call.
@@ -148,7 +150,8 @@ class FlightController:
                           q_sp=np.array(pc.q_sp), rate_sp=np.array(self._rate_sp),
                           torque=np.array(self._torque), motors=np.array(self._motors),
                           offboard_stream_ok=t is not None and ob.stream_ok(t),
-                          setpoint_invalid=ob.mode in _OFFBOARD and not ob.active_valid)
+                          setpoint_invalid=ob.mode in _OFFBOARD and not ob.active_valid,
+                          setpoint_flown=pc.outcome)
 
     # ---------------------------------------------------------------- the loops
 
@@ -174,8 +177,10 @@ class FlightController:
         self.velocity_loop_ran = ran = lv is None or t_ns - lv >= vel_dt_ns - vel_dt_ns // 20
         if ran:
             dt = self.params.velocity_dt_s if lv is None else min(max((t_ns - lv) * 1e-9, 1e-4), 0.1)
+            sp = ob.active_setpoint()
             pc.update(dt, (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]), yaw_from_quat(quat),
-                      ob.active_setpoint(), hold_all=ob.take_hold_latch())
+                      sp, hold_all=ob.take_hold_latch(),
+                      fallback=None if sp is None or ob.active_valid else ob.fallback_setpoint(t_ns))
             self._last_vel_ns = t_ns
         lf = self._last_fast_ns
         dtf = 0.004 if lf is None else min(max((t_ns - lf) * 1e-9, 1e-5), 0.05)

@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.control.px4.params import NAN, FcParams
-
-Vec3 = tuple[float, float, float]
+from rig.control.px4.position_control import FAILSAFE_SETPOINT, ActiveSetpoint, Vec3
 
 
 class Mode(enum.Enum):
@@ -51,8 +50,8 @@ class Setpoint:
     alone, the PID bypassed). yaw NaN keeps the current yaw setpoint.
 
     Valid (``validity``) only as PX4 has it: x and y of each of position, velocity and
-    acceleration come as a pair (both finite or both NaN), every axis has at least one finite
-    field, and nothing is infinite. So a "North acceleration only" setpoint is invalid; the
+    acceleration come as a pair (both finite or both unset), and every axis has at least one
+    finite field; an infinite value is unset (NaN), as in PX4. So a "North acceleration only" setpoint is invalid; the
     thesis's companion sends North acceleration, East acceleration 0 and the altitude by
     position (``Setpoint.accel(a, 0.0, z=-2.0)``).
     """
@@ -75,20 +74,21 @@ class Setpoint:
         return cls(velocity=(north, east, down), yaw=yaw, position=(NAN, NAN, z))
 
 
-ActiveSetpoint = tuple[Vec3, Vec3, Vec3, float]  # position, velocity, acceleration, yaw
-# PX4's failsafe setpoint with a valid velocity estimate (MulticopterPositionControl::
-# generateFailsafeSetpoint): stop in place, vx = vy = vz = 0, nothing else controlled.
-FAILSAFE_SETPOINT: ActiveSetpoint = ((NAN, NAN, NAN), (0.0, 0.0, 0.0), (NAN, NAN, NAN), NAN)
+def _unset_inf(v: Vec3) -> Vec3:
+    """An infinite component is "unset", as PX4's PX4_ISFINITE tests have it: NaN."""
+    return (v[0] if not math.isinf(v[0]) else NAN, v[1] if not math.isinf(v[1]) else NAN,
+            v[2] if not math.isinf(v[2]) else NAN)
 
 
 def validity(pos: Vec3, vel: Vec3, acc: Vec3, yaw: float = NAN) -> str:
-    """"" if PX4 would fly the setpoint, else why not: "non_finite" (an infinite value),
-    "xy_unpaired" (x and y of position, velocity or acceleration not both finite or both NaN;
-    PositionControl::update), "axis_uncontrolled" (an axis with no finite position, velocity
-    or acceleration: PX4 finds no finite acceleration for it). Finite values of any size are
-    valid: the loops apply PX4's velocity, tilt and thrust limits."""
-    if any(math.isinf(v) for v in pos + vel + acc + (yaw,)):
-        return "non_finite"
+    """"" if PX4 would fly the setpoint, else why not: "xy_unpaired" (x and y of position,
+    velocity or acceleration not both finite or both unset; PositionControl::update),
+    "axis_uncontrolled" (an axis with no finite position, velocity or acceleration: PX4 finds
+    no finite acceleration for it). An infinite value is unset, as PX4's PX4_ISFINITE tests
+    treat it (so it can leave an axis uncontrolled or a pair unpaired); finite values of any
+    size are valid: the loops apply PX4's velocity, tilt and thrust limits. ``yaw`` never
+    makes a setpoint invalid (not finite: the yaw setpoint is kept)."""
+    pos, vel, acc = _unset_inf(pos), _unset_inf(vel), _unset_inf(acc)
     for g in (pos, vel, acc):
         if (g[0] == g[0]) != (g[1] == g[1]):
             return "xy_unpaired"
@@ -121,8 +121,10 @@ class Offboard:
       stream exists (also after a failsafe, once a new stream arrives); ``request_mode(HOLD)``
       suspends that until offboard is requested again.
     * Offboard loss: no setpoint for COM_OF_LOSS_T -> FAILSAFE_HOLD at the current
-      position. An invalid setpoint (``validity``) keeps offboard alive but is flown as PX4's
-      failsafe setpoint: stop in place (velocity 0 on every axis) until a valid one arrives.
+      position. An invalid setpoint (``validity``) keeps offboard alive; the position loop
+      flies the last valid one instead for up to ``fallback_timeout_s`` (200 ms) after it
+      arrived (``fallback_setpoint``), then PX4's failsafe setpoint: stop in place (velocity
+      0 on every axis) until a valid one arrives (MulticopterPositionControl, PX4 PR 25283).
     """
 
     def __init__(self, params: FcParams, auto_offboard: bool = True) -> None:
@@ -135,6 +137,8 @@ class Offboard:
         self._events: list[FcEvent] = []
         self._active_sp: ActiveSetpoint | None = None
         self.active_valid = False  # the active setpoint passes PX4's validity rules
+        self._last_valid_sp: ActiveSetpoint | None = None
+        self._last_valid_ns = 0
         self._sp_has_acc = False
         self._sp_ns: list[int] = []  # times of the most recent setpoints
         self._last_sp_ns: int | None = None
@@ -143,6 +147,7 @@ class Offboard:
         self._latch_hold_all = False
         self._rej_last_event_ns: int | None = None
         self._rej_suppressed = 0
+        self._fallback_ns = round(params.fallback_timeout_s * 1e9)
 
     # ---------------------------------------------------------------- events
 
@@ -157,11 +162,18 @@ class Offboard:
     # ---------------------------------------------------------------- what the loops fly
 
     def active_setpoint(self) -> ActiveSetpoint | None:
-        """(position, velocity, acceleration, yaw) to fly in offboard (the latest setpoint;
-        PX4's failsafe setpoint if that one is invalid), None when holding position."""
+        """(position, velocity, acceleration, yaw) to fly in offboard (the latest setpoint,
+        valid or not: the position loop falls back), None when holding position."""
         if self.mode not in _OFFBOARD or self._active_sp is None:
             return None
-        return self._active_sp if self.active_valid else FAILSAFE_SETPOINT
+        return self._active_sp
+
+    def fallback_setpoint(self, t_ns: int) -> ActiveSetpoint | None:
+        """The last valid setpoint if it arrived less than ``fallback_timeout_s`` before t_ns
+        (PX4: time_us < _last_valid_setpoint.timestamp + 200 ms), else None."""
+        if self._last_valid_sp is None or t_ns >= self._last_valid_ns + self._fallback_ns:
+            return None
+        return self._last_valid_sp
 
     def take_hold_latch(self) -> bool:
         """True once after a change that must re-latch the hold position on every axis."""
@@ -184,8 +196,9 @@ class Offboard:
         """Store an offboard setpoint; True if it is valid (``validity``).
 
         As on PX4 every decodable setpoint becomes the latest one and keeps the offboard
-        stream alive (PX4's offboard_control_mode comes with it); an invalid one is flown as
-        PX4's failsafe setpoint (stop in place) until a valid one arrives, and is counted in
+        stream alive (PX4's offboard_control_mode comes with it); infinite values are unset
+        (NaN). An invalid one is flown as the last valid one for up to 200 ms, then as PX4's
+        failsafe setpoint (stop in place) until a valid one arrives, and is counted in
         ``rejected`` by reason. "malformed" (not 3 numbers per field) is dropped outright.
         """
         t_ns = int(t_ns)
@@ -197,9 +210,13 @@ class Offboard:
             yaw = float(sp.yaw)
         except (ValueError, TypeError, AttributeError):
             return self._reject(t_ns, "malformed")
+        pos, vel, acc = _unset_inf(pos), _unset_inf(vel), _unset_inf(acc)
+        yaw = NAN if math.isinf(yaw) else yaw
         why = validity(pos, vel, acc, yaw)
         self._active_sp = (pos, vel, acc, yaw)
         self.active_valid = not why
+        if not why:
+            self._last_valid_sp, self._last_valid_ns = self._active_sp, t_ns
         self._sp_has_acc = any(a == a for a in acc)
         self._last_sp_ns = t_ns
         self._sp_ns.append(t_ns)

@@ -40,12 +40,12 @@ from typing import Sequence
 
 import numpy as np
 
-G = 9.81  # m/s^2, the rig's gravity (same value as rig.physics.vehicles.GRAVITY_MPS2)
+G = 9.80665  # m/s^2, PX4's CONSTANTS_ONE_G (the plant uses the same: rig.physics.vehicles.GRAVITY_MPS2)
 NAN = float("nan")
 
 # Changes whenever the fc's closed-loop behaviour changes: models identified from flights of an
 # older fc are not reused (rig/control/mpc_companion.py keys its model cache on it).
-FC_BEHAVIOUR = "px4-main-2026-validity-allocator-filters"
+FC_BEHAVIOUR = "px4-main-2026-vel100-arw19962-resetxy-fallback200-g0"
 
 # Reference angular acceleration per unit normalized torque (see module docstring).
 ALPHA_REF_RP = 200.0  # rad/s^2, roll and pitch (PX4 x500 ~194)
@@ -103,7 +103,12 @@ class FcParams:
     stream_min_count: int = 2
     reject_report_s: float = 1.0  # at most one "setpoint_rejected" event per this period
     # loop timing
-    velocity_dt_s: float = 0.02  # position/velocity loop period (50 Hz, as in the thesis seed)
+    # position/velocity loop period: PX4 runs it on every vehicle_local_position, i.e. every EKF2
+    # prediction (EKF2_PREDICT_US 10 ms). It runs when at least 95 % of the period has passed
+    # since its last run, so on 4 ms state samples it takes every third one (12 ms, 83 Hz), as
+    # PX4's IMU down-sampler does (round(10 ms / 4 ms) = 3 samples). 0.02: the thesis seed's 50 Hz
+    velocity_dt_s: float = 0.01
+    fallback_timeout_s: float = 0.2  # an invalid setpoint: the last valid one flown this long (PX4 PR 25283)
 
     @classmethod
     def for_vehicle(

@@ -1,12 +1,14 @@
 """PX4's position and velocity control (mc_pos_control PositionControl), acceleration and thrust map.
 
     pc = PositionControl(params, initial_pos_ned=(0, 0, -2))
-    pc.update(dt, pos, vel, yaw_now, setpoint, hold_all=False)   # at the velocity-loop rate
-    pc.q_sp, pc.thrust                                             # -> attitude control
+    pc.update(dt, pos, vel, yaw_now, setpoint, hold_all=False, fallback=None)   # velocity-loop rate
+    pc.q_sp, pc.thrust, pc.outcome                       # -> attitude control; which setpoint flew
 
-Per axis (PX4: NaN = not controlled at this level): a finite velocity runs the velocity PID
-(with a finite acceleration as its feed-forward); an acceleration alone is flown directly;
-an axis with neither is held in position at the point latched when it became uncontrolled.
+Per axis (PX4: NaN = not controlled at this level): a finite position runs the position P, a
+finite velocity is its feed-forward (or the velocity setpoint alone) and runs the velocity PID,
+a finite acceleration is the PID's feed-forward (or flown alone). A setpoint that leaves an
+axis with no finite acceleration, or x and y unpaired, fails; the last valid setpoint (for up
+to 200 ms) or PX4's failsafe setpoint flies instead.
 """
 
 from __future__ import annotations
@@ -19,6 +21,13 @@ import numpy as np
 
 from rig.control.px4.filters import lp_alpha
 from rig.control.px4.params import G, NAN, FcParams
+
+Vec3 = tuple[float, float, float]
+ActiveSetpoint = tuple[Vec3, Vec3, Vec3, float]  # position, velocity, acceleration, yaw (NED)
+_N3: Vec3 = (NAN, NAN, NAN)
+# PX4's failsafe setpoint with a valid velocity estimate (MulticopterPositionControl::
+# generateFailsafeSetpoint): stop in place, vx = vy = vz = 0, nothing else controlled.
+FAILSAFE_SETPOINT: ActiveSetpoint = (_N3, (0.0, 0.0, 0.0), _N3, NAN)
 from rig.geometry import q_from_dcm
 
 
@@ -72,8 +81,15 @@ class VelocityPid:
       of the same step, ``sat``):
         - vertical: frozen while the thrust is at MPC_THR_MIN and e_z >= 0 (wants less
           thrust) or at MPC_THR_MAX and e_z <= 0; clamped to +-g.
-        - horizontal, tracking anti-windup: e_xy -= (2/Kp_xy) (a_sp_xy - a_produced_xy).
+        - horizontal, tracking anti-windup only when the limits cut the acceleration (PX4 PR
+          19962): if |a_sp_xy| > |a_produced_xy|, e_xy -= (2/Kp_xy) (a_sp_xy - a_produced_xy).
+          The vertical thrust is computed on its own, so a climb makes the tilted thrust
+          vector produce more horizontal acceleration than requested; correcting for that
+          would wind the integrator up instead of down.
+        - ``sat`` None: no anti-windup at all (PX4's pass on a setpoint with an axis left
+          uncontrolled, whose thrust is NaN, so neither test holds).
         - NaN errors count as 0; I += Ki e dt.
+    * ``reset_xy``: the horizontal integrators to zero (PX4 resetIntegralXY).
     * ``update``: the three in one call (velocity setpoint limited by ``clamp_velocity_sp``;
       ``mask``: axes controlled this call, the others output NaN and do not integrate).
     """
@@ -90,6 +106,11 @@ class VelocityPid:
         self.integ = [0.0, 0.0, 0.0]
         self.vel_dot = [0.0, 0.0, 0.0]
         self._vel_prev: tuple[float, float, float] | None = None
+
+    def reset_xy(self) -> None:
+        """Horizontal integrators to zero (PX4 PositionControl::resetIntegralXY)."""
+        self.integ[0] = 0.0
+        self.integ[1] = 0.0
 
     def update_derivative(self, dt: float, v: tuple[float, float, float]) -> None:
         """The measured velocity's derivative, low-passed at MPC_VELD_LP."""
@@ -110,9 +131,12 @@ class VelocityPid:
         if sat is not None:
             if (sat.thrust_at_min and e[2] >= 0.0) or (sat.thrust_at_max and e[2] <= 0.0):
                 e[2] = 0.0
-            arw = 2.0 / self.kp[0]
-            e[0] -= arw * (sat.acc_sp_xy[0] - sat.acc_produced_xy[0])
-            e[1] -= arw * (sat.acc_sp_xy[1] - sat.acc_produced_xy[1])
+            ax, ay = sat.acc_sp_xy
+            px, py = sat.acc_produced_xy
+            if ax * ax + ay * ay > px * px + py * py:
+                arw = 2.0 / self.kp[0]
+                e[0] -= arw * (ax - px)
+                e[1] -= arw * (ay - py)
         for i in range(3):
             if e[i] == e[i]:
                 self.integ[i] += self.ki[i] * e[i] * dt
@@ -268,13 +292,31 @@ def accel_to_attitude(acc_sp_ned: Sequence[float], yaw_sp: float, params: FcPara
                           acc_produced=acc_prod)
 
 
+def xy_controlled(setpoint: ActiveSetpoint) -> bool:
+    """True if the setpoint sets the horizontal position or velocity (both x and y): else PX4
+    resets the horizontal velocity integrators (MulticopterPositionControl, resetIntegralXY)."""
+    pos, vel = setpoint[0], setpoint[1]
+    return (vel[0] == vel[0] and vel[1] == vel[1]) or (pos[0] == pos[0] and pos[1] == pos[1])
+
+
 class PositionControl:
-    """PX4 PositionControl, run at the velocity-loop rate.
+    """PX4 PositionControl with MulticopterPositionControl's setpoint handling, run at the
+    velocity-loop rate.
 
     ``update`` takes the setpoint ``(position, velocity, acceleration, yaw)`` (NaN = not
-    controlled; the offboard setpoint, already replaced by PX4's failsafe setpoint if it was
-    invalid) or None (hold: position hold at ``hold_pos``), and ``hold_all`` to latch the hold
-    position at the current position (mode change, failsafe). Per axis, as PX4:
+    controlled) or None (hold: position hold at ``hold_pos``), ``hold_all`` to latch the hold
+    position at the current position (mode change, failsafe), and ``fallback``: the last valid
+    setpoint if it is recent enough (Offboard.fallback_setpoint), else None. As
+    MulticopterPositionControl:
+
+    * no horizontal position or velocity in the setpoint (acceleration offboard): the
+      horizontal velocity integrators are reset first (PX4 PR 23733);
+    * a pass of PositionControl on the setpoint; if it fails (x/y unpaired, or an axis with no
+      finite acceleration), a second pass on ``fallback`` (PX4 PR 25283), or without one a
+      second pass on what the first pass left in PX4's setpoint members; if that fails too,
+      a pass on PX4's failsafe setpoint (stop: velocity 0). Every pass integrates, as in PX4.
+
+    One pass, per axis, as PX4:
 
         vel_sp = vel_ff + MPC_XY_P/MPC_Z_P (pos_sp - pos)      (either part may be NaN)
         vel_sp_xy limited to MPC_XY_VEL_MAX (position part first, ControlMath::constrainXY),
@@ -284,7 +326,8 @@ class PositionControl:
         integrator with this step's saturation.
 
     Results are attributes: ``q_sp``, ``thrust``, ``tilt``, ``acc_sp`` (the applied
-    acceleration, see FlightController.applied_acc_sp), ``vel_sp`` and ``yaw_sp``.
+    acceleration, see FlightController.applied_acc_sp), ``vel_sp``, ``yaw_sp`` and
+    ``outcome`` ("ok", "fallback" or "failsafe": which setpoint the last update flew).
     """
 
     def __init__(self, params: FcParams, initial_pos_ned: Sequence[float]) -> None:
@@ -298,25 +341,40 @@ class PositionControl:
         self.tilt = 0.0
         self.acc_sp = (0.0, 0.0, 0.0)  # float tuples: the fc reads them on every velocity step
         self.vel_sp = (NAN, NAN, NAN)
+        self.outcome = "ok"
 
     def update(self, dt: float, pos: tuple[float, float, float], vel: tuple[float, float, float],
-               yaw_now: float,
-               setpoint: tuple[tuple[float, float, float], tuple[float, float, float],
-                               tuple[float, float, float], float] | None,
-               hold_all: bool = False) -> None:
+               yaw_now: float, setpoint: ActiveSetpoint | None, hold_all: bool = False,
+               fallback: ActiveSetpoint | None = None) -> None:
         """One velocity-loop step (dt s) on the estimate (NED) and the setpoint."""
-        p = self.p
         if hold_all:
             self.hold_pos = list(pos)
         if self.yaw_sp is None:
             self.yaw_sp = yaw_now
         if setpoint is None:
-            sp_pos, sp_vel, sp_acc = self.hold_pos, (NAN, NAN, NAN), (NAN, NAN, NAN)
-        else:
-            sp_pos, sp_vel, sp_acc, yaw = setpoint
-            if yaw == yaw:
-                self.yaw_sp = yaw
+            setpoint = ((self.hold_pos[0], self.hold_pos[1], self.hold_pos[2]), _N3, _N3, NAN)
         self.vel_pid.update_derivative(dt, vel)
+        if not xy_controlled(setpoint):
+            self.vel_pid.reset_xy()
+        ok, left = self._pass(dt, pos, vel, setpoint)
+        self.outcome = "ok"
+        if not ok:
+            self.outcome = "fallback"
+            ok, _ = self._pass(dt, pos, vel, fallback if fallback is not None else left)
+            if not ok:
+                self.outcome = "failsafe"
+                self._pass(dt, pos, vel, FAILSAFE_SETPOINT)
+
+    def _pass(self, dt: float, pos: tuple[float, float, float], vel: tuple[float, float, float],
+              setpoint: ActiveSetpoint) -> tuple[bool, ActiveSetpoint]:
+        """PX4 PositionControl::update on one setpoint: True if it flies (x/y paired, a finite
+        acceleration on every axis), and the setpoint as the pass leaves PX4's members (the
+        velocity and acceleration setpoints with the controller's parts added)."""
+        p = self.p
+        sp_pos, sp_vel, sp_acc, yaw = setpoint
+        if yaw == yaw:
+            self.yaw_sp = yaw
+        paired = all((g[0] == g[0]) == (g[1] == g[1]) for g in (sp_pos, sp_vel, sp_acc))
         # position P, velocity feed-forward, limits (PositionControl::_positionControl)
         kp = (p.xy_p, p.xy_p, p.z_p)
         vpp = [kp[i] * (sp_pos[i] - pos[i]) for i in range(3)]
@@ -330,6 +388,10 @@ class PositionControl:
         e = [vx - vel[0], vy - vel[1], vz - vel[2]]
         acc_pid = self.vel_pid.output(e)
         acc = [_add_if_not_nan(sp_acc[i], acc_pid[i]) for i in range(3)]
+        left = (sp_pos, (vx, vy, vz), (acc[0], acc[1], acc[2]), yaw)
+        if not (acc[0] == acc[0] and acc[1] == acc[1] and acc[2] == acc[2]):
+            self.vel_pid.integrate(dt, e, None)  # PX4's thrust is NaN: no anti-windup applies
+            return False, left
         ta = accel_to_attitude(acc, self.yaw_sp, p)
         self.vel_pid.integrate(dt, e, ta.sat)
         self.sat = ta.sat
@@ -343,7 +405,8 @@ class PositionControl:
         self.q_sp = ta.q_sp
         self.thrust = ta.thrust
         self.tilt = ta.tilt_rad
+        return paired, left
 
 
-__all__ = ["PositionControl", "ThrustAttitude", "VelSaturation", "VelocityPid", "accel_to_attitude",
-           "clamp_velocity_sp", "constrain_xy", "position_p"]
+__all__ = ["FAILSAFE_SETPOINT", "ActiveSetpoint", "PositionControl", "ThrustAttitude", "VelSaturation", "VelocityPid", "accel_to_attitude",
+           "clamp_velocity_sp", "constrain_xy", "position_p", "xy_controlled"]
