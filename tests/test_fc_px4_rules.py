@@ -143,20 +143,14 @@ def test_failsafe_setpoint_after_the_fallback_is_the_explicit_one_with_xy_reset(
     explicit = Setpoint(position=pos, velocity=vel, acceleration=acc, yaw=yaw)
     fc, ref = FlightController(hb_params()), FlightController(hb_params())
     rng = np.random.default_rng(3)
-    ref_update = ref.pos_ctl.update
-
-    def zeroed_then_update(*args, **kw) -> None:  # the reference: reset, then the explicit setpoint
-        if args[4] is not None:
-            ref.pos_ctl.vel_pid.reset_xy()
-        ref_update(*args, **kw)
-
-    ref.pos_ctl.update = zeroed_then_update  # type: ignore[method-assign]
     for t_ms in range(0, 600, 4):
         est = Estimate(np.array([0.0, 0.0, -2.0]) + 0.01 * rng.standard_normal(3),
                        0.1 * rng.standard_normal(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
         if t_ms % 20 == 0:
             fc.submit_setpoint(t_ms * MS, Setpoint.accel(1.0))
             ref.submit_setpoint(t_ms * MS, explicit)
+        if t_ms % 12 == 0 and t_ms >= 24:  # a velocity-loop run in offboard (engaged at 20 ms)
+            ref.pos_ctl.vel_pid.reset_xy()
         assert np.array_equal(fc.update(t_ms * MS, est), ref.update(t_ms * MS, est)), t_ms
     assert fc.status().setpoint_flown == "failsafe" and fc.pos_ctl.vel_pid.integ[2] != 0.0
 

@@ -150,6 +150,7 @@ class FcCore:
         self._odom_every = round(p.nodes.sim.publish_hz / p.nodes.fc.odometry_hz)
         self._status_every_ns = round(1e9 / p.nodes.fc.status_hz)
         self._last_status_ns = -self._status_every_ns
+        self._E = np.zeros(13)
 
     def step(self, inputs: FcInputs) -> FcOutputs | None:
         """One `sim/state` sample; None if the sample is rejected (sim time not moving forward)."""
@@ -164,8 +165,12 @@ class FcCore:
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
         est = self._noise.apply(to_plant_state(state, inputs.payload))
-        motors = fc.update_f(t_ns, est.pos_ned.tolist(), est.vel_ned.tolist(), est.quat.tolist(),
-                             est.omega_frd.tolist())
+        E = self._E  # the fc kernel's estimate array, filled in place
+        E[0:3] = est.pos_ned
+        E[3:6] = est.vel_ned
+        E[6:10] = est.quat
+        E[10:13] = est.omega_frd
+        motors = fc.update_e(t_ns, E)
         velocity_ran = fc.velocity_loop_ran
         odom = odometry_msg(t_ns, est) if self._k % self._odom_every == 0 else None
         self._k += 1

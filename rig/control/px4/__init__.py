@@ -12,6 +12,8 @@ module per PX4 module:
     mixer.py             quad-X allocation and desaturation   (control_allocator)
     params.py            FcParams: PX4 names and defaults, the fit to a vehicle
     flight_controller.py FlightController: the composer
+    kernels.py           the whole cascade as numba kernels over preset float64 arrays (one call a
+                         tick, rig.jit); the modules above are its readable faces
 
 Everything is driven by caller-supplied time in integer nanoseconds (sim time). Frames and
 motor order follow ``docs/conventions.md``: world NED, body FRD, quaternions w-first and

@@ -1,4 +1,4 @@
-"""Low-pass filters of the fc's loops.
+"""Low-pass filters of the fc's loops (the kernels are rig/control/px4/kernels.py's).
 
 - ``lp_alpha``: the blend factor of a first-order low-pass (the velocity-derivative filter,
   MPC_VELD_LP).
@@ -6,20 +6,17 @@
   bilinear transform with the cutoff pre-warped, direct form II), per axis of a 3-vector.
   The gyro filter (IMU_GYRO_CUTOFF) and the D-term filter (IMU_DGYRO_CUTOFF) of
   sensors/vehicle_angular_velocity are two of these. Its coefficients equal
-  ``scipy.signal.butter(2, cutoff, fs=sample_rate)``'s (checked in tests/test_fc_cascade.py).
+  ``scipy.signal.butter(2, cutoff, fs=sample_rate)``'s (checked in tests/test_fc_px4_rules.py).
+- ``AngularVelocityFilter``: the two, as the rate loop uses them.
 """
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
+from rig.control.px4 import kernels as k
 
-def lp_alpha(dt: float, cutoff_hz: float) -> float:
-    """First-order low-pass blend factor for a step dt; 1.0 (no filtering) if cutoff <= 0."""
-    if cutoff_hz <= 0.0:
-        return 1.0
-    rc = 1.0 / (2.0 * math.pi * cutoff_hz)
-    return dt / (dt + rc)
+lp_alpha = k.lp_alpha  # (dt, cutoff_hz) -> blend factor; 1.0 (no filtering) if cutoff <= 0
 
 
 class LowPassFilter2p:
@@ -31,45 +28,19 @@ class LowPassFilter2p:
     """
 
     def __init__(self, sample_hz: float, cutoff_hz: float) -> None:
-        self.enabled = cutoff_hz > 0.0 and sample_hz > 0.0
-        self.b = (1.0, 0.0, 0.0)
-        self.a = (0.0, 0.0)
-        if self.enabled:
-            fc = min(cutoff_hz, 0.49 * sample_hz)
-            ohm = math.tan(math.pi * fc / sample_hz)
-            k = 2.0 * math.cos(math.pi / 4.0) * ohm  # sqrt(2) ohm
-            c = 1.0 + k + ohm * ohm
-            b0 = ohm * ohm / c
-            self.b = (b0, 2.0 * b0, b0)
-            self.a = (2.0 * (ohm * ohm - 1.0) / c, (1.0 - k + ohm * ohm) / c)
-        self._d1: tuple[float, float, float] | None = None  # delay elements per axis
-        self._d2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._c = np.array(k._lp_coefs(sample_hz, cutoff_hz))
+        self._d = np.zeros(7)  # d1 (3), d2 (3), started
+        self.enabled = bool(self._c[0])
+        self.b = (float(self._c[1]), float(self._c[2]), float(self._c[3]))
+        self.a = (float(self._c[4]), float(self._c[5]))
 
     def reset(self, x: tuple[float, float, float]) -> None:
         """Steady state at x (PX4 reset: delay elements x / (b0 + b1 + b2))."""
-        s = self.b[0] + self.b[1] + self.b[2]
-        self._d1 = (x[0] / s, x[1] / s, x[2] / s)
-        self._d2 = self._d1
+        k.lp2p_reset(self._c, 0, self._d, 0, float(x[0]), float(x[1]), float(x[2]))
 
     def apply(self, x: tuple[float, float, float]) -> tuple[float, float, float]:
-        """One sample in, one out (per axis). Direct form II, written out per axis (the
-        rate loop runs two of these on every fc tick; a loop over the axes costs more than
-        the arithmetic)."""
-        if not self.enabled:
-            return x
-        if self._d1 is None:
-            self.reset(x)
-        d1 = self._d1
-        (d1x, d1y, d1z), (d2x, d2y, d2z) = d1, self._d2  # type: ignore[misc]
-        b0, b1, b2 = self.b
-        a1, a2 = self.a
-        d0x = x[0] - d1x * a1 - d2x * a2
-        d0y = x[1] - d1y * a1 - d2y * a2
-        d0z = x[2] - d1z * a1 - d2z * a2
-        self._d2, self._d1 = d1, (d0x, d0y, d0z)  # type: ignore[assignment]
-        return (d0x * b0 + d1x * b1 + d2x * b2,
-                d0y * b0 + d1y * b1 + d2y * b2,
-                d0z * b0 + d1z * b1 + d2z * b2)
+        """One sample in, one out (per axis)."""
+        return k.lp2p_apply(self._c, 0, self._d, 0, float(x[0]), float(x[1]), float(x[2]))
 
 
 class AngularVelocityFilter:
@@ -79,26 +50,33 @@ class AngularVelocityFilter:
 
     ``apply(w, dt)`` -> (rates, angular acceleration). A gap longer than 5 nominal samples (a
     stalled fc) restarts both filters at the new sample, as PX4 resets its filters when the
-    sample interval changes.
+    sample interval changes. ``P``/``S``: the kernels' arrays to share (RatePid's); own ones
+    if None.
     """
 
-    def __init__(self, sample_hz: float, gyro_cutoff_hz: float, dgyro_cutoff_hz: float) -> None:
+    def __init__(self, sample_hz: float, gyro_cutoff_hz: float, dgyro_cutoff_hz: float,
+                 P: np.ndarray | None = None, S: np.ndarray | None = None) -> None:
         self.sample_hz = float(sample_hz)
-        self.rate_lp = LowPassFilter2p(sample_hz, gyro_cutoff_hz)
-        self.acc_lp = LowPassFilter2p(sample_hz, dgyro_cutoff_hz)
-        self._prev: tuple[float, float, float] | None = None
+        if P is None:
+            P = np.zeros(k.N_P)
+            P[k.SAMPLE_HZ] = sample_hz
+            P[k.GYRO_C:k.GYRO_C + 6] = k._lp_coefs(sample_hz, gyro_cutoff_hz)
+            P[k.DGYRO_C:k.DGYRO_C + 6] = k._lp_coefs(sample_hz, dgyro_cutoff_hz)
+        self._P = P
+        self._S = np.zeros(k.N_S) if S is None else S
+
+    def reset(self) -> None:
+        """Restart both filters at the next sample."""
+        S = self._S
+        S[k.GYRO_D:k.GYRO_D + 7] = 0.0
+        S[k.DGYRO_D:k.DGYRO_D + 7] = 0.0
+        S[k.W_PREV_OK] = 0.0
 
     def apply(self, w: tuple[float, float, float], dt: float) -> tuple[tuple[float, float, float],
                                                                     tuple[float, float, float]]:
-        prev = self._prev
-        if prev is None or dt > 5.0 / self.sample_hz:
-            self.rate_lp.reset(w)
-            self.acc_lp.reset((0.0, 0.0, 0.0))
-            prev = w
-        f = self.sample_hz
-        raw = ((w[0] - prev[0]) * f, (w[1] - prev[1]) * f, (w[2] - prev[2]) * f)
-        self._prev = w
-        return self.rate_lp.apply(w), self.acc_lp.apply(raw)
+        S = self._S
+        k.angular_velocity_filter(self._P, S, float(w[0]), float(w[1]), float(w[2]), float(dt))
+        return ((S[k.RATEF], S[k.RATEF + 1], S[k.RATEF + 2]), (S[k.ANGACC], S[k.ANGACC + 1], S[k.ANGACC + 2]))
 
 
 __all__ = ["AngularVelocityFilter", "LowPassFilter2p", "lp_alpha"]

@@ -4,7 +4,7 @@
     fc.submit_setpoint(t_ns, Setpoint.accel(1.0, 0.0, z=-2.0))   # North acc, East 0, altitude
     motors = fc.update(t_ns, Estimate(pos, vel, quat, omega))   # at every state sample
     fc.velocity_loop_ran                                          # True if this update ran it
-    motors = fc.update_f(t_ns, pos, vel, quat, omega)   # the same on floats (the fc core's tick)
+    motors = fc.update_e(t_ns, est13)   # the same on a (13,) float64 array: the hot path
 
 A composer only: each stage is its own module, as PX4's are (params, offboard,
 position_control, attitude_control, rate_control, mixer).
@@ -17,13 +17,12 @@ from typing import Sequence
 
 import numpy as np
 
+from rig.control.px4 import kernels as k
 from rig.control.px4.attitude_control import AttitudeP
-from rig.control.px4.mixer import mix_quad_x_f
 from rig.control.px4.offboard import _OFFBOARD, FcEvent, Mode, Offboard, Setpoint, _vec3
 from rig.control.px4.params import NAN, FcParams
 from rig.control.px4.position_control import PositionControl
 from rig.control.px4.rate_control import RatePid
-from rig.geometry import yaw_from_quat
 
 
 @dataclass
@@ -79,19 +78,19 @@ class FlightController:
         self.params = params if params is not None else FcParams()
         p = self.params
         self.armed = True
-        self.offboard = Offboard(p, auto_offboard=auto_offboard)
-        self.pos_ctl = PositionControl(p, _vec3(initial_pos_ned))
-        self.att_p = AttitudeP(p)
-        self.rate_pid = RatePid(p)
+        init = _vec3(initial_pos_ned)
+        # the kernels' arrays (kernels.py): every stage below works in these, in place
+        self._P = k.pack_params(p)
+        self._S = k.new_state(p, init)
+        self._T = k.new_timing(p)
+        self._SP = k.new_setpoints()
+        self._E = np.zeros(13)  # the estimate: pos (3), vel (3), quat (4), omega (3)
+        self._motors = self._S[k.MOTORS:k.MOTORS + 4]
+        self.offboard = Offboard(p, auto_offboard=auto_offboard, SP=self._SP, T=self._T)
+        self.pos_ctl = PositionControl(p, init, self._P, self._S, self._SP)
+        self.att_p = AttitudeP(p, self._P, self._S)
+        self.rate_pid = RatePid(p, self._P, self._S)
         self.velocity_loop_ran = False
-        self._vel_dt_ns = int(round(p.velocity_dt_s * 1e9))
-        self._last_vel_ns: int | None = None
-        self._last_fast_ns: int | None = None
-        self._rate_sp = (0.0, 0.0, 0.0)
-        self._torque = (0.0, 0.0, 0.0)
-        self._motors = (p.hover_thrust,) * 4
-        self._ts = tuple(float(s) for s in p.torque_scale)
-        self._yaw_w = min(max(p.yaw_weight, 0.0), 1.0)
 
     # ---------------------------------------------------------------- modes (offboard.py)
 
@@ -140,15 +139,15 @@ class FlightController:
 
     def status(self) -> FcSnapshot:
         """A snapshot of mode, limits and setpoints (copies)."""
-        t = self._last_fast_ns
+        t = int(self._T[k.LF]) if self._T[k.LF_OK] else None
         ob, pc = self.offboard, self.pos_ctl
         return FcSnapshot(mode=ob.mode, armed=self.armed, failsafe=ob.failsafe,
                           failsafe_reason=ob.failsafe_reason, rejected=dict(ob.rejected),
                           acc_sp=np.array(pc.acc_sp), thrust=pc.thrust, tilt_rad=pc.tilt,
                           vel_sp=np.array(pc.vel_sp),
                           yaw_sp=NAN if pc.yaw_sp is None else pc.yaw_sp,
-                          q_sp=np.array(pc.q_sp), rate_sp=np.array(self._rate_sp),
-                          torque=np.array(self._torque), motors=np.array(self._motors),
+                          q_sp=np.array(pc.q_sp), rate_sp=self._S[k.RATE_SP:k.RATE_SP + 3].copy(),
+                          torque=self._S[k.TORQUE:k.TORQUE + 3].copy(), motors=self._motors.copy(),
                           offboard_stream_ok=t is not None and ob.stream_ok(t),
                           setpoint_invalid=ob.mode in _OFFBOARD and not ob.active_valid,
                           setpoint_flown=pc.outcome)
@@ -157,44 +156,33 @@ class FlightController:
 
     def update(self, t_ns: int, est: Estimate) -> np.ndarray:
         """One fc step at time t_ns (ns) with the current estimate; returns motors (4,) [0, 1]."""
-        p, v, q, w = est.pos_ned, est.vel_ned, est.quat, est.omega_frd
-        return np.array(self.update_f(
-            t_ns, (float(p[0]), float(p[1]), float(p[2])), (float(v[0]), float(v[1]), float(v[2])),
-            (float(q[0]), float(q[1]), float(q[2]), float(q[3])), (float(w[0]), float(w[1]), float(w[2]))))
+        E = self._E
+        E[0:3] = est.pos_ned
+        E[3:6] = est.vel_ned
+        E[6:10] = est.quat
+        E[10:13] = est.omega_frd
+        return np.array(self.update_e(t_ns, E))
 
     def update_f(self, t_ns: int, pos: Sequence[float], vel: Sequence[float], quat: Sequence[float],
-                 omega: Sequence[float]) -> tuple[float, float, float, float]:
-        """Float version of ``update`` (the fc core's hot path, 250 times a second): the
-        estimate as Python floats (NED position, velocity, w-first quat, FRD body rates),
-        the motors as a tuple. Nothing here allocates an array: numpy costs about a
-        microsecond per operation on 3 or 4 values."""
-        t_ns = int(t_ns)
+                 omega: Sequence[float]) -> list[float]:
+        """``update`` on floats (NED position, velocity, w-first quat, FRD body rates); the
+        motors as a list."""
+        self._E[:] = (*pos, *vel, *quat, *omega)
+        return self.update_e(t_ns, self._E)
+
+    def update_e(self, t_ns: int, E: np.ndarray) -> list[float]:
+        """The fc core's hot path, 250 times a second: the estimate as a (13,) float64 array
+        (position, velocity, quat, rates), the motors as a list. Python does the mode logic
+        (``Offboard.check``); one kernel call (``kernels.fc_tick``) does the cascade."""
         ob = self.offboard
         ob.check(t_ns)
-        pc = self.pos_ctl
-        lv = self._last_vel_ns
-        vel_dt_ns = self._vel_dt_ns
-        self.velocity_loop_ran = ran = lv is None or t_ns - lv >= vel_dt_ns - vel_dt_ns // 20
-        if ran:
-            dt = self.params.velocity_dt_s if lv is None else min(max((t_ns - lv) * 1e-9, 1e-4), 0.1)
-            sp = ob.active_setpoint()
-            pc.update(dt, (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]), yaw_from_quat(quat),
-                      sp, hold_all=ob.take_hold_latch(),
-                      fallback=None if sp is None or ob.active_valid else ob.fallback_setpoint(t_ns))
-            self._last_vel_ns = t_ns
-        lf = self._last_fast_ns
-        dtf = 0.004 if lf is None else min(max((t_ns - lf) * 1e-9, 1e-5), 0.05)
-        self._last_fast_ns = t_ns
-        rate_sp = self.att_p.update_f((quat[0], quat[1], quat[2], quat[3]), pc.q_sp, self._yaw_w)
-        torque = self.rate_pid.update_f(dtf, rate_sp, (omega[0], omega[1], omega[2]))
-        ts = self._ts
-        motors, sat_pos, sat_neg = mix_quad_x_f(pc.thrust, torque[0] * ts[0], torque[1] * ts[1],
-                                                torque[2] * ts[2])
-        self.rate_pid.set_saturation(sat_pos, sat_neg)
-        self._rate_sp = rate_sp
-        self._torque = torque
-        self._motors = motors
-        return motors
+        sp_mode = 1 if ob.mode in _OFFBOARD and ob._active_sp is not None else 0
+        latch = ob._latch_hold_all
+        ran = k.fc_tick(self._P, self._S, self._T, E, self._SP, t_ns, sp_mode, ob.active_valid, latch)
+        if ran and latch:
+            ob._latch_hold_all = False  # consumed by the velocity loop (take_hold_latch)
+        self.velocity_loop_ran = ran
+        return self._motors.tolist()
 
 
 __all__ = ["Estimate", "FcSnapshot", "FlightController"]

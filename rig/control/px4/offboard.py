@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rig.control.px4.kernels import LAST_VALID_NS, SP_ACTIVE, SP_VALID, sp_validity
 from rig.control.px4.params import NAN, FcParams
 from rig.control.px4.position_control import FAILSAFE_SETPOINT, ActiveSetpoint, Vec3
 
@@ -80,6 +81,10 @@ def _unset_inf(v: Vec3) -> Vec3:
             v[2] if not math.isinf(v[2]) else NAN)
 
 
+_WHY = ("", "xy_unpaired", "axis_uncontrolled")
+_ROW = np.full((1, 10), NAN)  # validity's scratch row
+
+
 def validity(pos: Vec3, vel: Vec3, acc: Vec3, yaw: float = NAN) -> str:
     """"" if PX4 would fly the setpoint, else why not: "xy_unpaired" (x and y of position,
     velocity or acceleration not both finite or both unset; PositionControl::update),
@@ -87,15 +92,10 @@ def validity(pos: Vec3, vel: Vec3, acc: Vec3, yaw: float = NAN) -> str:
     no finite acceleration for it). An infinite value is unset, as PX4's PX4_ISFINITE tests
     treat it (so it can leave an axis uncontrolled or a pair unpaired); finite values of any
     size are valid: the loops apply PX4's velocity, tilt and thrust limits. ``yaw`` never
-    makes a setpoint invalid (not finite: the yaw setpoint is kept)."""
-    pos, vel, acc = _unset_inf(pos), _unset_inf(vel), _unset_inf(acc)
-    for g in (pos, vel, acc):
-        if (g[0] == g[0]) != (g[1] == g[1]):
-            return "xy_unpaired"
-    for i in range(3):
-        if pos[i] != pos[i] and vel[i] != vel[i] and acc[i] != acc[i]:
-            return "axis_uncontrolled"
-    return ""
+    makes a setpoint invalid (not finite: the yaw setpoint is kept). The kernel's
+    ``sp_validity``."""
+    _ROW[0, :9] = (*_unset_inf(pos), *_unset_inf(vel), *_unset_inf(acc))
+    return _WHY[sp_validity(_ROW, 0)]
 
 
 @dataclass
@@ -127,8 +127,10 @@ class Offboard:
       0 on every axis) until a valid one arrives (MulticopterPositionControl, PX4 PR 25283).
     """
 
-    def __init__(self, params: FcParams, auto_offboard: bool = True) -> None:
+    def __init__(self, params: FcParams, auto_offboard: bool = True, SP: np.ndarray | None = None,
+                 T: np.ndarray | None = None) -> None:
         self.params = params
+        self._SP, self._T = SP, T  # the kernels' setpoint rows and times, if a FlightController's
         self.auto_offboard = auto_offboard
         self.mode = Mode.HOLD
         self.failsafe = False
@@ -217,6 +219,12 @@ class Offboard:
         self.active_valid = not why
         if not why:
             self._last_valid_sp, self._last_valid_ns = self._active_sp, t_ns
+        if self._SP is not None:  # the kernels fly these rows
+            row = (*pos, *vel, *acc, yaw)
+            self._SP[SP_ACTIVE] = row
+            if not why:
+                self._SP[SP_VALID] = row
+                self._T[LAST_VALID_NS] = t_ns  # type: ignore[index]
         self._sp_has_acc = any(a == a for a in acc)
         self._last_sp_ns = t_ns
         self._sp_ns.append(t_ns)

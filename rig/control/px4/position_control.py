@@ -19,8 +19,8 @@ from typing import Sequence
 
 import numpy as np
 
-from rig.control.px4.filters import lp_alpha
-from rig.control.px4.params import G, NAN, FcParams
+from rig.control.px4 import kernels as k
+from rig.control.px4.params import NAN, FcParams
 
 Vec3 = tuple[float, float, float]
 ActiveSetpoint = tuple[Vec3, Vec3, Vec3, float]  # position, velocity, acceleration, yaw (NED)
@@ -28,7 +28,6 @@ _N3: Vec3 = (NAN, NAN, NAN)
 # PX4's failsafe setpoint with a valid velocity estimate (MulticopterPositionControl::
 # generateFailsafeSetpoint): stop in place, vx = vy = vz = 0, nothing else controlled.
 FAILSAFE_SETPOINT: ActiveSetpoint = (_N3, (0.0, 0.0, 0.0), _N3, NAN)
-from rig.geometry import q_from_dcm
 
 
 @dataclass
@@ -94,53 +93,47 @@ class VelocityPid:
       ``mask``: axes controlled this call, the others output NaN and do not integrate).
     """
 
-    def __init__(self, params: FcParams) -> None:
+    def __init__(self, params: FcParams, P: np.ndarray | None = None, S: np.ndarray | None = None) -> None:
         self.p = params
         self.kp = (params.xy_vel_p, params.xy_vel_p, params.z_vel_p)
         self.ki = (params.xy_vel_i, params.xy_vel_i, params.z_vel_i)
         self.kd = (params.xy_vel_d, params.xy_vel_d, params.z_vel_d)
+        self._P = k.pack_params(params) if P is None else P
+        self._S = k.new_state(params) if S is None else S
         self.reset()
+
+    @property
+    def integ(self) -> list[float]:
+        return self._S[k.VINT:k.VINT + 3].tolist()
+
+    @property
+    def vel_dot(self) -> list[float]:
+        return self._S[k.VDOT:k.VDOT + 3].tolist()
 
     def reset(self) -> None:
         """Integrator and derivative filter to zero."""
-        self.integ = [0.0, 0.0, 0.0]
-        self.vel_dot = [0.0, 0.0, 0.0]
-        self._vel_prev: tuple[float, float, float] | None = None
+        self._S[k.VINT:k.VINT + 3] = 0.0
+        self._S[k.VDOT:k.VDOT + 3] = 0.0
+        self._S[k.VPREV_OK] = 0.0
 
     def reset_xy(self) -> None:
         """Horizontal integrators to zero (PX4 PositionControl::resetIntegralXY)."""
-        self.integ[0] = 0.0
-        self.integ[1] = 0.0
+        k.vel_reset_xy(self._S)
 
     def update_derivative(self, dt: float, v: tuple[float, float, float]) -> None:
         """The measured velocity's derivative, low-passed at MPC_VELD_LP."""
-        if self._vel_prev is not None and dt > 0.0:
-            a = lp_alpha(dt, self.p.veld_lp_hz)
-            for i in range(3):
-                raw = (v[i] - self._vel_prev[i]) / dt
-                self.vel_dot[i] += a * (raw - self.vel_dot[i])
-        self._vel_prev = v
+        k.vel_derivative(self._P, self._S, float(dt), float(v[0]), float(v[1]), float(v[2]))
 
     def output(self, e: Sequence[float]) -> list[float]:
         """Kp e + I - Kd dv/dt per axis (NaN where e is NaN)."""
-        return [self.kp[i] * e[i] + self.integ[i] - self.kd[i] * self.vel_dot[i] for i in range(3)]
+        return [k.vel_output(self._P, self._S, i, float(e[i])) for i in range(3)]
 
     def integrate(self, dt: float, e: Sequence[float], sat: VelSaturation | None) -> None:
         """The integrator step with PX4's anti-windup (see the class docstring)."""
-        e = list(e)
-        if sat is not None:
-            if (sat.thrust_at_min and e[2] >= 0.0) or (sat.thrust_at_max and e[2] <= 0.0):
-                e[2] = 0.0
-            ax, ay = sat.acc_sp_xy
-            px, py = sat.acc_produced_xy
-            if ax * ax + ay * ay > px * px + py * py:
-                arw = 2.0 / self.kp[0]
-                e[0] -= arw * (ax - px)
-                e[1] -= arw * (ay - py)
-        for i in range(3):
-            if e[i] == e[i]:
-                self.integ[i] += self.ki[i] * e[i] * dt
-        self.integ[2] = max(-G, min(G, self.integ[2]))
+        s = sat if sat is not None else VelSaturation()
+        k.vel_integrate(self._P, self._S, float(dt), float(e[0]), float(e[1]), float(e[2]), sat is not None,
+                        bool(s.thrust_at_min), bool(s.thrust_at_max), float(s.acc_sp_xy[0]),
+                        float(s.acc_sp_xy[1]), float(s.acc_produced_xy[0]), float(s.acc_produced_xy[1]))
 
     def update(self, dt: float, vel_sp_ned: Sequence[float], vel_ned: Sequence[float],
                acc_ff: Sequence[float] | None = None, *, sat: VelSaturation | None = None,
@@ -163,29 +156,7 @@ class VelocityPid:
 def constrain_xy(v0: tuple[float, float], v1: tuple[float, float], vmax: float) -> tuple[float, float]:
     """PX4 ControlMath::constrainXY: v0 + v1 limited to |.| <= vmax, giving v0 priority
     (v1 scaled so that the sum just fits). NaN in v1 gives NaN."""
-    sx, sy = v0[0] + v1[0], v0[1] + v1[1]
-    if math.hypot(sx, sy) <= vmax:
-        return (sx, sy)
-    if sx != sx or sy != sy:
-        return (NAN, NAN)
-    n0 = math.hypot(v0[0], v0[1])
-    if n0 >= vmax:
-        return (v0[0] / n0 * vmax, v0[1] / n0 * vmax)
-    n1 = math.hypot(v1[0], v1[1])
-    if n1 < 0.001:
-        return (v0[0] / n0 * vmax, v0[1] / n0 * vmax)
-    ux, uy = v1[0] / n1, v1[1] / n1
-    m = ux * v0[0] + uy * v0[1]
-    c = v0[0] * v0[0] + v0[1] * v0[1] - vmax * vmax
-    k = -m + math.sqrt(m * m - c)
-    return (v0[0] + ux * k, v0[1] + uy * k)
-
-
-def _add_if_not_nan(sp: float, add: float) -> float:
-    """PX4 _addIfNotNan: sp + add if both are finite, add if sp is NaN, else sp."""
-    if sp == sp:
-        return sp + add if add == add else sp
-    return add
+    return k.constrain_xy(float(v0[0]), float(v0[1]), float(v1[0]), float(v1[1]), float(vmax))
 
 
 @dataclass
@@ -219,82 +190,26 @@ def accel_to_attitude(acc_sp_ned: Sequence[float], yaw_sp: float, params: FcPara
     and the horizontal part cut to what is left (vertical priority with a horizontal margin). So at acc = 0 the thrust is hover, level; for az = -g/2
     it is 1.5 hover. NaN components count as 0.
     """
-    ax, ay, az = (float(acc_sp_ned[0]), float(acc_sp_ned[1]), float(acc_sp_ned[2]))
-    ax = ax if ax == ax else 0.0
-    ay = ay if ay == ay else 0.0
-    az = az if az == az else 0.0
-    hover = params.hover_thrust
-    # body z (down) direction, tilt limited about world down (0, 0, 1)
-    n = math.sqrt(ax * ax + ay * ay + G * G)
-    bx, by, bz = -ax / n, -ay / n, G / n
-    angle = math.acos(max(-1.0, min(1.0, bz)))
-    tilt_limited = angle > params.tilt_max_rad
-    if tilt_limited:
-        angle = params.tilt_max_rad
-        rn = math.hypot(bx, by)
-        if rn < 1e-12:
-            rx, ry = 1.0, 0.0
-        else:
-            rx, ry = bx / rn, by / rn
-        s = math.sin(angle)
-        bx, by, bz = s * rx, s * ry, math.cos(angle)
-    thr_ned_z = az * hover / G - hover
-    collective = min(thr_ned_z / bz, -params.thr_min) if bz > 1e-6 else -params.thr_min
-    tx, ty, tz = bx * collective, by * collective, bz * collective
-    at_min = tz >= -params.thr_min  # PX4's vertical anti-windup tests the unsaturated thrust
-    at_max = tz <= -params.thr_max
-    # vertical priority, keeping MPC_THR_XY_MARG of horizontal thrust (PX4 _velocityControl)
-    tmax2 = params.thr_max * params.thr_max
-    xy_n = math.hypot(tx, ty)
-    alloc = min(xy_n, params.thr_xy_marg)
-    tz_max = math.sqrt(max(tmax2 - alloc * alloc, 0.0))
-    xy_limited = tz < -tz_max
-    if xy_limited:
-        tz = -tz_max
-    xy_max_sq = tmax2 - tz * tz
-    xy_max = math.sqrt(xy_max_sq) if xy_max_sq > 0.0 else 0.0
-    if xy_n > xy_max:
-        tx, ty = tx / xy_n * xy_max, ty / xy_n * xy_max
-        xy_limited = True
-    thrust = math.sqrt(tx * tx + ty * ty + tz * tz)
-    # attitude from body z (= -thrust direction) and yaw (PX4 ControlMath::bodyzToAttitude)
-    if thrust > 1e-9:
-        zx, zy, zz = -tx / thrust, -ty / thrust, -tz / thrust
-    else:
-        zx, zy, zz = 0.0, 0.0, 1.0
-    tilt = math.acos(max(-1.0, min(1.0, zz)))
-    yaw = float(yaw_sp)
-    if yaw != yaw:
-        yaw = 0.0
-    ycx, ycy = -math.sin(yaw), math.cos(yaw)  # desired yaw direction rotated by +90 deg
-    # body_x = y_C x body_z
-    xx = ycy * zz
-    xy = -ycx * zz
-    xz = ycx * zy - ycy * zx
-    if zz < 0.0:
-        xx, xy, xz = -xx, -xy, -xz
-    if abs(zz) < 1e-6:
-        xx, xy, xz = 0.0, 0.0, 1.0
-    xn = math.sqrt(xx * xx + xy * xy + xz * xz)
-    xx, xy, xz = xx / xn, xy / xn, xz / xn
-    # body_y = body_z x body_x
-    yx = zy * xz - zz * xy
-    yy = zz * xx - zx * xz
-    yz = zx * xy - zy * xx
-    q = q_from_dcm(xx, yx, zx, xy, yy, zy, xz, yz, zz)
-    g_over_h = G / hover
-    acc_prod = (tx * g_over_h, ty * g_over_h, (tz + hover) * g_over_h)
-    sat = VelSaturation(thrust_at_min=at_min, thrust_at_max=at_max, acc_sp_xy=(ax, ay),
-                        acc_produced_xy=(acc_prod[0], acc_prod[1]))
-    return ThrustAttitude(q_sp=q, thrust=thrust, tilt_rad=tilt,
-                          saturated=bool(at_min or at_max or tilt_limited or xy_limited),
-                          tilt_limited=tilt_limited, xy_limited=xy_limited, sat=sat,
-                          acc_produced=acc_prod)
+    o = np.empty(16)
+    k.accel_to_attitude(k.pack_params(params), float(acc_sp_ned[0]), float(acc_sp_ned[1]),
+                        float(acc_sp_ned[2]), float(yaw_sp), o, 0)
+    return _thrust_attitude(o)
+
+
+def _thrust_attitude(o: np.ndarray) -> ThrustAttitude:
+    """The kernel's 16 values as a ThrustAttitude."""
+    v = o.tolist()
+    sat = VelSaturation(thrust_at_min=bool(v[9]), thrust_at_max=bool(v[10]), acc_sp_xy=(v[11], v[12]),
+                        acc_produced_xy=(v[13], v[14]))
+    return ThrustAttitude(q_sp=(v[0], v[1], v[2], v[3]), thrust=v[4], tilt_rad=v[5], saturated=bool(v[6]),
+                          tilt_limited=bool(v[7]), xy_limited=bool(v[8]), sat=sat,
+                          acc_produced=(v[13], v[14], v[15]))
 
 
 def xy_controlled(setpoint: ActiveSetpoint) -> bool:
     """True if the setpoint sets the horizontal position or velocity (both x and y): else PX4
-    resets the horizontal velocity integrators (MulticopterPositionControl, resetIntegralXY)."""
+    resets the horizontal velocity integrators (MulticopterPositionControl, resetIntegralXY;
+    the kernel's ``xy_controlled``)."""
     pos, vel = setpoint[0], setpoint[1]
     return (vel[0] == vel[0] and vel[1] == vel[1]) or (pos[0] == pos[0] and pos[1] == pos[1])
 
@@ -330,82 +245,48 @@ class PositionControl:
     ``outcome`` ("ok", "fallback" or "failsafe": which setpoint the last update flew).
     """
 
-    def __init__(self, params: FcParams, initial_pos_ned: Sequence[float]) -> None:
+    def __init__(self, params: FcParams, initial_pos_ned: Sequence[float], P: np.ndarray | None = None,
+                 S: np.ndarray | None = None, SP: np.ndarray | None = None) -> None:
         self.p = params
-        self.vel_pid = VelocityPid(params)
-        self.hold_pos = [float(x) for x in initial_pos_ned]
-        self.yaw_sp: float | None = None
-        self.sat = VelSaturation()
-        self.q_sp = (1.0, 0.0, 0.0, 0.0)
-        self.thrust = params.hover_thrust
-        self.tilt = 0.0
-        self.acc_sp = (0.0, 0.0, 0.0)  # float tuples: the fc reads them on every velocity step
-        self.vel_sp = (NAN, NAN, NAN)
-        self.outcome = "ok"
+        init = (float(initial_pos_ned[0]), float(initial_pos_ned[1]), float(initial_pos_ned[2]))
+        self._P = k.pack_params(params) if P is None else P
+        self._S = k.new_state(params, init) if S is None else S
+        self._SP = k.new_setpoints() if SP is None else SP
+        self._E = np.zeros(13)
+        self.vel_pid = VelocityPid(params, self._P, self._S)
+
+    # the results, read from the kernels' state
+    q_sp = property(lambda self: tuple(self._S[k.QSP:k.QSP + 4].tolist()))
+    thrust = property(lambda self: float(self._S[k.THRUST]))
+    tilt = property(lambda self: float(self._S[k.TILT]))
+    acc_sp = property(lambda self: tuple(self._S[k.ACC:k.ACC + 3].tolist()))
+    vel_sp = property(lambda self: tuple(self._S[k.VSP:k.VSP + 3].tolist()))
+    hold_pos = property(lambda self: self._S[k.HOLD:k.HOLD + 3].tolist())
+    outcome = property(lambda self: ("ok", "fallback", "failsafe")[int(self._S[k.OUTCOME])])
+
+    @property
+    def yaw_sp(self) -> float | None:
+        return float(self._S[k.YAW_SP]) if self._S[k.YAW_OK] else None
+
+    @property
+    def sat(self) -> VelSaturation:
+        v = self._S[k.SAT:k.SAT + 6].tolist()
+        return VelSaturation(thrust_at_min=bool(v[0]), thrust_at_max=bool(v[1]), acc_sp_xy=(v[2], v[3]),
+                             acc_produced_xy=(v[4], v[5]))
 
     def update(self, dt: float, pos: tuple[float, float, float], vel: tuple[float, float, float],
                yaw_now: float, setpoint: ActiveSetpoint | None, hold_all: bool = False,
                fallback: ActiveSetpoint | None = None) -> None:
         """One velocity-loop step (dt s) on the estimate (NED) and the setpoint."""
-        if hold_all:
-            self.hold_pos = list(pos)
-        if self.yaw_sp is None:
-            self.yaw_sp = yaw_now
-        if setpoint is None:
-            setpoint = ((self.hold_pos[0], self.hold_pos[1], self.hold_pos[2]), _N3, _N3, NAN)
-        self.vel_pid.update_derivative(dt, vel)
-        if not xy_controlled(setpoint):
-            self.vel_pid.reset_xy()
-        ok, left = self._pass(dt, pos, vel, setpoint)
-        self.outcome = "ok"
-        if not ok:
-            self.outcome = "fallback"
-            ok, _ = self._pass(dt, pos, vel, fallback if fallback is not None else left)
-            if not ok:
-                self.outcome = "failsafe"
-                self._pass(dt, pos, vel, FAILSAFE_SETPOINT)
-
-    def _pass(self, dt: float, pos: tuple[float, float, float], vel: tuple[float, float, float],
-              setpoint: ActiveSetpoint) -> tuple[bool, ActiveSetpoint]:
-        """PX4 PositionControl::update on one setpoint: True if it flies (x/y paired, a finite
-        acceleration on every axis), and the setpoint as the pass leaves PX4's members (the
-        velocity and acceleration setpoints with the controller's parts added)."""
-        p = self.p
-        sp_pos, sp_vel, sp_acc, yaw = setpoint
-        if yaw == yaw:
-            self.yaw_sp = yaw
-        paired = all((g[0] == g[0]) == (g[1] == g[1]) for g in (sp_pos, sp_vel, sp_acc))
-        # position P, velocity feed-forward, limits (PositionControl::_positionControl)
-        kp = (p.xy_p, p.xy_p, p.z_p)
-        vpp = [kp[i] * (sp_pos[i] - pos[i]) for i in range(3)]
-        vsp = [_add_if_not_nan(sp_vel[i], vpp[i]) for i in range(3)]
-        v0 = [x if x == x else 0.0 for x in vpp]
-        vx, vy = constrain_xy((v0[0], v0[1]), (vsp[0] - v0[0], vsp[1] - v0[1]), p.xy_vel_max)
-        vz = vsp[2]
-        if vz == vz:
-            vz = min(max(vz, -p.z_vel_max_up), p.z_vel_max_dn)
-        # velocity PID and acceleration feed-forward (_velocityControl)
-        e = [vx - vel[0], vy - vel[1], vz - vel[2]]
-        acc_pid = self.vel_pid.output(e)
-        acc = [_add_if_not_nan(sp_acc[i], acc_pid[i]) for i in range(3)]
-        left = (sp_pos, (vx, vy, vz), (acc[0], acc[1], acc[2]), yaw)
-        if not (acc[0] == acc[0] and acc[1] == acc[1] and acc[2] == acc[2]):
-            self.vel_pid.integrate(dt, e, None)  # PX4's thrust is NaN: no anti-windup applies
-            return False, left
-        ta = accel_to_attitude(acc, self.yaw_sp, p)
-        self.vel_pid.integrate(dt, e, ta.sat)
-        self.sat = ta.sat
-        ax, ay = ta.sat.acc_sp_xy
-        if ta.tilt_limited or ta.xy_limited:
-            px, py = ta.sat.acc_produced_xy
-            if ax * ax + ay * ay > px * px + py * py:
-                ax, ay = px, py  # a limit acted: report what the thrust vector produces
-        self.acc_sp = (ax, ay, acc[2])
-        self.vel_sp = (vx, vy, vz)
-        self.q_sp = ta.q_sp
-        self.thrust = ta.thrust
-        self.tilt = ta.tilt_rad
-        return paired, left
+        E, SP = self._E, self._SP
+        E[0:3] = pos
+        E[3:6] = vel
+        if setpoint is not None:
+            SP[k.SP_ACTIVE] = (*setpoint[0], *setpoint[1], *setpoint[2], setpoint[3])
+        if fallback is not None:
+            SP[k.SP_VALID] = (*fallback[0], *fallback[1], *fallback[2], fallback[3])
+        k.position_control(self._P, self._S, float(dt), E, float(yaw_now), SP, 0 if setpoint is None else 1,
+                           fallback is not None, bool(hold_all))
 
 
 __all__ = ["FAILSAFE_SETPOINT", "ActiveSetpoint", "PositionControl", "ThrustAttitude", "VelSaturation", "VelocityPid", "accel_to_attitude",

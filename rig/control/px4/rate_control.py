@@ -1,12 +1,15 @@
-"""PX4's rate controller (mc_rate_control with lib/rate_control): body rates -> normalized torque."""
+"""PX4's rate controller (mc_rate_control with lib/rate_control): body rates -> normalized torque.
+
+The arithmetic is the ``rate_pid`` kernel (kernels.py); this class is its readable face.
+"""
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
 
+from rig.control.px4 import kernels as k
 from rig.control.px4.filters import AngularVelocityFilter
 from rig.control.px4.params import FcParams
 
@@ -19,31 +22,53 @@ class RatePid:
     IMU_DGYRO_CUTOFF 20 Hz), at the rate loop's sample rate ``rate_loop_hz``. Integrator: I += f Ki e dt with PX4's i_factor
     f = max(0, 1 - (e/400 deg/s)^2), limited to +-MC_*_INT_LIM (0.3), and not pushed further
     into a saturation the mixer reported (``set_saturation``).
+
+    ``P``/``S``: the kernels' parameter and state arrays to work in (the FlightController's);
+    own ones if None.
     """
 
-    def __init__(self, params: FcParams) -> None:
+    def __init__(self, params: FcParams, P: np.ndarray | None = None, S: np.ndarray | None = None) -> None:
         self.p = params
+        self._P = k.pack_params(params) if P is None else P
+        self._S = k.new_state(params) if S is None else S
         self.kp = tuple(params.rate_p)
         self.ki = tuple(params.rate_i)
         self.kd = tuple(params.rate_d)
         self.lim = tuple(params.rate_int_lim)
-        self.sat_pos = (False, False, False)
-        self.sat_neg = (False, False, False)
-        self._i400 = 1.0 / math.radians(400.0)
-        self.reset()
+        self.gyro = AngularVelocityFilter(params.rate_loop_hz, params.gyro_lp_hz, params.dgyro_lp_hz,
+                                          self._P, self._S)
 
     def reset(self) -> None:
         """Integrator to zero, filters restarted at the next sample."""
-        self.integ = [0.0, 0.0, 0.0]
-        self.ang_acc = (0.0, 0.0, 0.0)
-        self.rate_f = (0.0, 0.0, 0.0)
-        p = self.p
-        self.gyro = AngularVelocityFilter(p.rate_loop_hz, p.gyro_lp_hz, p.dgyro_lp_hz)
+        self._S[k.RINT:k.RINT + 3] = 0.0
+        self._S[k.RATEF:k.RATEF + 3] = 0.0
+        self._S[k.ANGACC:k.ANGACC + 3] = 0.0
+        self.gyro.reset()
+
+    @property
+    def integ(self) -> list[float]:
+        return self._S[k.RINT:k.RINT + 3].tolist()
+
+    @property
+    def rate_f(self) -> tuple[float, float, float]:
+        return tuple(self._S[k.RATEF:k.RATEF + 3].tolist())  # type: ignore[return-value]
+
+    @property
+    def ang_acc(self) -> tuple[float, float, float]:
+        return tuple(self._S[k.ANGACC:k.ANGACC + 3].tolist())  # type: ignore[return-value]
+
+    @property
+    def sat_pos(self) -> tuple[bool, bool, bool]:
+        return tuple(bool(v) for v in self._S[k.RSATP:k.RSATP + 3])  # type: ignore[return-value]
+
+    @property
+    def sat_neg(self) -> tuple[bool, bool, bool]:
+        return tuple(bool(v) for v in self._S[k.RSATN:k.RSATN + 3])  # type: ignore[return-value]
 
     def set_saturation(self, sat_pos: Sequence[bool], sat_neg: Sequence[bool]) -> None:
         """Mixer saturation per axis (positive / negative direction) for the next integration."""
-        self.sat_pos = (bool(sat_pos[0]), bool(sat_pos[1]), bool(sat_pos[2]))
-        self.sat_neg = (bool(sat_neg[0]), bool(sat_neg[1]), bool(sat_neg[2]))
+        self._S[k.RSATP:k.RSATP + 3] = [float(bool(v)) for v in sat_pos]
+        self._S[k.RSATN:k.RSATN + 3] = [float(bool(v)) for v in sat_neg]
 
     def update(self, dt: float, rate_sp: Sequence[float], rate_meas: Sequence[float]) -> np.ndarray:
         """Normalized torque (3,) for body rates (FRD, rad/s)."""
@@ -53,26 +78,10 @@ class RatePid:
 
     def update_f(self, dt: float, sp: tuple[float, float, float],
                  w: tuple[float, float, float]) -> tuple[float, float, float]:
-        """Float-tuple version of ``update`` (the hot path, on every fc tick)."""
-        w, acc = self.gyro.apply(w, dt)
-        self.rate_f, self.ang_acc = w, acc
-        integ = self.integ
-        kp, ki, kd, lim = self.kp, self.ki, self.kd, self.lim
-        sat_pos, sat_neg = self.sat_pos, self.sat_neg
-        i400 = self._i400
-        out = [0.0, 0.0, 0.0]
-        for i in range(3):
-            e = sp[i] - w[i]
-            out[i] = kp[i] * e + integ[i] - kd[i] * acc[i]
-            if sat_pos[i] and e > 0.0:
-                e = 0.0
-            if sat_neg[i] and e < 0.0:
-                e = 0.0
-            f = e * i400
-            f = max(0.0, 1.0 - f * f)
-            v = integ[i] + f * ki[i] * e * dt
-            integ[i] = min(max(v, -lim[i]), lim[i])
-        return (out[0], out[1], out[2])
+        """Float-tuple version of ``update``."""
+        S = self._S
+        k.rate_pid(self._P, S, dt, sp[0], sp[1], sp[2], w[0], w[1], w[2])
+        return (S[k.TORQUE], S[k.TORQUE + 1], S[k.TORQUE + 2])
 
 
 __all__ = ["RatePid"]
