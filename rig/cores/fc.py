@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint
+from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint, kernels
 from rig.messages import (
     AccSetpoint,
     ActuatorMotors,
@@ -151,6 +151,7 @@ class FcCore:
         self._status_every_ns = round(1e9 / p.nodes.fc.status_hz)
         self._last_status_ns = -self._status_every_ns
         self._E = np.zeros(13)
+        kernels.load()  # numba's first call here, before the node announces itself
 
     def step(self, inputs: FcInputs) -> FcOutputs | None:
         """One `sim/state` sample; None if the sample is rejected (sim time not moving forward)."""

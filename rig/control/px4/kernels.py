@@ -720,14 +720,25 @@ def new_setpoints() -> np.ndarray:
     return sp
 
 
-@warmer
-def _warm() -> None:
-    """Compile (or load) the fc kernels: one tick and the stage kernels the classes call."""
+def load() -> None:
+    """Load (or compile) the kernels an fc process calls on every tick, on scratch arrays.
+    numba's first call in a process costs 0.1-0.2 s on a quiet machine even with the cache
+    warm (seconds on a loaded one): the fc core pays it when it is built, before its node
+    announces itself, never inside its real-time loop."""
     p = FcParams()
     P, S, T, SP = pack_params(p), new_state(p), new_timing(p), new_setpoints()
     E = np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     fc_tick(P, S, T, E, SP, 0, 0, True, False)
     sp_validity(SP, 0)
+
+
+@warmer
+def _warm() -> None:
+    """Compile (or load) the fc kernels: one tick and the stage kernels the classes call."""
+    load()
+    p = FcParams()
+    P, S, SP = pack_params(p), new_state(p), new_setpoints()
+    E = np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     vel_integrate(P, S, 0.01, 0.0, 0.0, 0.0, True, False, False, 0.0, 0.0, 0.0, 0.0)
     vel_output(P, S, 0, 0.0)
     vel_derivative(P, S, 0.01, 0.0, 0.0, 0.0)
