@@ -9,7 +9,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rig.control.px4 import kernels as k
+import rig.control.px4.kernels as k
 from rig.control.px4.params import FcParams
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rig.control.px4 import kernels as k
+import rig.control.px4.kernels as k
 
 lp_alpha = k.lp_alpha  # (dt, cutoff_hz) -> blend factor; 1.0 (no filtering) if cutoff <= 0
 

@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rig.control.px4 import kernels as k
+import rig.control.px4.kernels as k
 from rig.control.px4.attitude_control import AttitudeP
 from rig.control.px4.offboard import _OFFBOARD, FcEvent, Mode, Offboard, Setpoint, _vec3
 from rig.control.px4.params import NAN, FcParams

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from rig.control.px4.params import G, FcParams
+from rig.control.px4.params import FcParams, G
 from rig.jit import njit, warmer
 
 NAN = math.nan

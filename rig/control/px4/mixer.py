@@ -13,8 +13,12 @@ from typing import Sequence
 
 import numpy as np
 
-from rig.control.px4 import kernels as k
-from rig.control.px4.kernels import MIX_PITCH, MIX_ROLL, MIX_YAW  # PX4 order 1 FR, 2 RL, 3 FL, 4 RR
+import rig.control.px4.kernels as k
+from rig.control.px4.kernels import (  # PX4 order 1 FR, 2 RL, 3 FL, 4 RR
+    MIX_PITCH,
+    MIX_ROLL,
+    MIX_YAW,
+)
 
 
 @dataclass(slots=True)

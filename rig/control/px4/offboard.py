@@ -150,6 +150,7 @@ class Offboard:
         self._rej_last_event_ns: int | None = None
         self._rej_suppressed = 0
         self._fallback_ns = round(params.fallback_timeout_s * 1e9)
+        self._loss_ns = int(params.of_loss_t_s * 1e9)  # COM_OF_LOSS_T, checked on every tick
 
     # ---------------------------------------------------------------- events
 
@@ -298,7 +299,7 @@ class Offboard:
         """Once per fc step: detect offboard loss (-> failsafe) or engage offboard."""
         p = self.params
         if self.mode in _OFFBOARD:
-            if self._last_sp_ns is None or t_ns - self._last_sp_ns > int(p.of_loss_t_s * 1e9):
+            if self._last_sp_ns is None or t_ns - self._last_sp_ns > self._loss_ns:
                 self._enter_failsafe(t_ns, "offboard_lost", f"no setpoint for {p.of_loss_t_s:g} s")
         elif self.auto_offboard and not self._auto_suspended and self.stream_ok(t_ns):
             self._engage_offboard(t_ns)
