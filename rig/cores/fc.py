@@ -150,7 +150,6 @@ class FcCore:
         self._odom_every = round(p.nodes.sim.publish_hz / p.nodes.fc.odometry_hz)
         self._status_every_ns = round(1e9 / p.nodes.fc.status_hz)
         self._last_status_ns = -self._status_every_ns
-        self._E = np.zeros(13)
         kernels.load()  # numba's first call here, before the node announces itself
 
     def step(self, inputs: FcInputs) -> FcOutputs | None:
@@ -166,12 +165,12 @@ class FcCore:
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
         est = self._noise.apply(to_plant_state(state, inputs.payload))
-        E = self._E  # the fc kernel's estimate array, filled in place
+        E = fc.E  # the fc kernel's estimate, filled in place
         E[0:3] = est.pos_ned
         E[3:6] = est.vel_ned
         E[6:10] = est.quat
         E[10:13] = est.omega_frd
-        motors = fc.update_e(t_ns, E)
+        motors = fc.update_e(t_ns)
         velocity_ran = fc.velocity_loop_ran
         odom = odometry_msg(t_ns, est) if self._k % self._odom_every == 0 else None
         self._k += 1

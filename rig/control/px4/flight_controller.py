@@ -4,7 +4,7 @@
     fc.submit_setpoint(t_ns, Setpoint.accel(1.0, 0.0, z=-2.0))   # North acc, East 0, altitude
     motors = fc.update(t_ns, Estimate(pos, vel, quat, omega))   # at every state sample
     fc.velocity_loop_ran                                          # True if this update ran it
-    motors = fc.update_e(t_ns, est13)   # the same on a (13,) float64 array: the hot path
+    fc.E[:] = est13; motors = fc.update_e(t_ns)   # the same on the (13,) float64 view: the hot path
 
 A composer only: each stage is its own module, as PX4's are (params, offboard,
 position_control, attitude_control, rate_control, mixer).
@@ -83,11 +83,11 @@ class FlightController:
         self._P = k.pack_params(p)
         self._S = k.new_state(p, init)
         self._T = k.new_timing(p)
-        self._SP = k.new_setpoints()
-        self._E = np.zeros(13)  # the estimate: pos (3), vel (3), quat (4), omega (3)
+        self._SP = k.setpoint_rows(self._S)
+        self.E = self._S[k.EST:k.EST + 13]  # the estimate the next update_e flies on (a view)
         self._motors = self._S[k.MOTORS:k.MOTORS + 4]
         self.offboard = Offboard(p, auto_offboard=auto_offboard, SP=self._SP, T=self._T)
-        self.pos_ctl = PositionControl(p, init, self._P, self._S, self._SP)
+        self.pos_ctl = PositionControl(p, init, self._P, self._S)
         self.att_p = AttitudeP(p, self._P, self._S)
         self.rate_pid = RatePid(p, self._P, self._S)
         self.velocity_loop_ran = False
@@ -156,29 +156,31 @@ class FlightController:
 
     def update(self, t_ns: int, est: Estimate) -> np.ndarray:
         """One fc step at time t_ns (ns) with the current estimate; returns motors (4,) [0, 1]."""
-        E = self._E
+        E = self.E
         E[0:3] = est.pos_ned
         E[3:6] = est.vel_ned
         E[6:10] = est.quat
         E[10:13] = est.omega_frd
-        return np.array(self.update_e(t_ns, E))
+        return np.array(self.update_e(t_ns))
 
     def update_f(self, t_ns: int, pos: Sequence[float], vel: Sequence[float], quat: Sequence[float],
                  omega: Sequence[float]) -> list[float]:
         """``update`` on floats (NED position, velocity, w-first quat, FRD body rates); the
         motors as a list."""
-        self._E[:] = (*pos, *vel, *quat, *omega)
-        return self.update_e(t_ns, self._E)
+        self.E[:] = (*pos, *vel, *quat, *omega)
+        return self.update_e(t_ns)
 
-    def update_e(self, t_ns: int, E: np.ndarray) -> list[float]:
-        """The fc core's hot path, 250 times a second: the estimate as a (13,) float64 array
-        (position, velocity, quat, rates), the motors as a list. Python does the mode logic
-        (``Offboard.check``); one kernel call (``kernels.fc_tick``) does the cascade."""
+    def update_e(self, t_ns: int) -> list[float]:
+        """The fc core's hot path, 250 times a second, on the estimate the caller wrote into
+        ``E`` (a (13,) float64 view: position, velocity, quat, rates); the motors as a list.
+        Python does the mode logic (``Offboard.check``); one kernel call (``kernels.fc_tick``)
+        does the cascade."""
         ob = self.offboard
         ob.check(t_ns)
-        sp_mode = 1 if ob.mode in _OFFBOARD and ob._active_sp is not None else 0
         latch = ob._latch_hold_all
-        ran = k.fc_tick(self._P, self._S, self._T, E, self._SP, t_ns, sp_mode, ob.active_valid, latch)
+        flags = ((k.F_OFFBOARD if ob.mode in _OFFBOARD and ob._active_sp is not None else 0)
+                 | (k.F_VALID if ob.active_valid else 0) | (k.F_HOLD_ALL if latch else 0))
+        ran = k.fc_tick(self._P, self._S, self._T, t_ns, flags)
         if ran and latch:
             ob._latch_hold_all = False  # consumed by the velocity loop (take_hold_latch)
         self.velocity_loop_ran = ran

@@ -1,10 +1,10 @@
 """The fc cascade as compiled kernels (numba, through rig.jit): one call per fc tick.
 
-    P = pack_params(params)                       # (N_P,) float64, PX4 parameters by index
-    S = new_state(params)                         # (N_S,) float64, every loop's state
-    T = new_timing(params)                        # (N_T,) int64, loop times (ns)
-    SP = new_setpoints()                          # (4, 10) float64: active, last valid, scratch, failsafe
-    ran = fc_tick(P, S, T, est, SP, t_ns, sp_mode, use_fallback, hold_all)   # est: (13,) float64
+    P = pack_params(params)                # (N_P,) float64, PX4 parameters by index
+    S = new_state(params)                  # (N_S,) float64: every loop's state, the estimate, setpoints
+    T = new_timing(params)                 # (N_T,) int64, loop times (ns)
+    S[EST:EST + 13] = estimate             # pos, vel, quat, rates
+    ran = fc_tick(P, S, T, t_ns, F_OFFBOARD | F_VALID)   # motors: S[MOTORS:MOTORS + 4]
 
 ``fc_tick`` is the whole cascade on one state sample: the position/velocity loop when its
 period has passed (PX4 PositionControl with MulticopterPositionControl's integrator reset,
@@ -52,14 +52,18 @@ W_PREV, W_PREV_OK = 63, 66  # the last rate sample (angular acceleration)
 RATE_SP, TORQUE, MOTORS = 67, 70, 73
 A2A = 77  # accel_to_attitude's result (16), see ``accel_to_attitude``
 MIXOUT = 93  # mixer's result (10): motors (4), sat_pos (3), sat_neg (3)
-N_S = 103
+EST = 103  # the estimate (13): position (3), velocity (3), quat (4), body rates (3)
+SPB = 116  # setpoint rows (4 x 10): active, last valid, scratch, failsafe (see SP_*)
+N_S = 156
 
 # ---------------------------------------------------------------- T: times (int64 ns)
 LV_OK, LV, LF_OK, LF, VEL_DT_NS, LAST_VALID_NS, FALLBACK_NS = range(7)
 N_T = 7
 
-# setpoint rows: position (3), velocity (3), acceleration (3), yaw
+# setpoint rows at S[SPB + 10 r]: position (3), velocity (3), acceleration (3), yaw
 SP_ACTIVE, SP_VALID, SP_SCRATCH, SP_FAILSAFE = 0, 1, 2, 3
+# fc_tick's flags
+F_OFFBOARD, F_VALID, F_HOLD_ALL = 1, 2, 4
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 MIX_ROLL = (-1.0, 1.0, 1.0, -1.0)
@@ -521,26 +525,29 @@ def accel_to_attitude(P: np.ndarray, ax: float, ay: float, az: float, yaw: float
 
 
 @njit
-def xy_controlled(SP: np.ndarray, r: int) -> bool:
-    """The setpoint row sets the horizontal position or velocity (else PX4 resets the
+def xy_controlled(S: np.ndarray, r: int) -> bool:
+    """Setpoint row r sets the horizontal position or velocity (else PX4 resets the
     horizontal velocity integrators)."""
-    return (SP[r, 3] == SP[r, 3] and SP[r, 4] == SP[r, 4]) or (SP[r, 0] == SP[r, 0] and SP[r, 1] == SP[r, 1])
+    o = SPB + 10 * r
+    return (S[o + 3] == S[o + 3] and S[o + 4] == S[o + 4]) or (S[o] == S[o] and S[o + 1] == S[o + 1])
 
 
 @njit
-def _pass(P: np.ndarray, S: np.ndarray, dt: float, E: np.ndarray, SP: np.ndarray, r: int) -> bool:
+def _pass(P: np.ndarray, S: np.ndarray, dt: float, r: int) -> bool:
     """PX4 PositionControl::update on setpoint row r; what the pass leaves in PX4's setpoint
     members goes to row SP_SCRATCH. True if it flies (x/y paired, every axis accelerated)."""
-    p0, p1, p2 = SP[r, 0], SP[r, 1], SP[r, 2]
-    sv0, sv1, sv2 = SP[r, 3], SP[r, 4], SP[r, 5]
-    sa0, sa1, sa2 = SP[r, 6], SP[r, 7], SP[r, 8]
-    yaw = SP[r, 9]
+    o = SPB + 10 * r
+    p0, p1, p2 = S[o], S[o + 1], S[o + 2]
+    sv0, sv1, sv2 = S[o + 3], S[o + 4], S[o + 5]
+    sa0, sa1, sa2 = S[o + 6], S[o + 7], S[o + 8]
+    yaw = S[o + 9]
+    E = EST
     if yaw == yaw:
         S[YAW_SP] = yaw
     paired = ((p0 == p0) == (p1 == p1)) and ((sv0 == sv0) == (sv1 == sv1)) and ((sa0 == sa0) == (sa1 == sa1))
-    vpp0 = P[XY_P] * (p0 - E[0])
-    vpp1 = P[XY_P] * (p1 - E[1])
-    vpp2 = P[Z_P] * (p2 - E[2])
+    vpp0 = P[XY_P] * (p0 - S[E])
+    vpp1 = P[XY_P] * (p1 - S[E + 1])
+    vpp2 = P[Z_P] * (p2 - S[E + 2])
     vs0, vs1, vs2 = _add_if_not_nan(sv0, vpp0), _add_if_not_nan(sv1, vpp1), _add_if_not_nan(sv2, vpp2)
     z0 = vpp0 if vpp0 == vpp0 else 0.0
     z1 = vpp1 if vpp1 == vpp1 else 0.0
@@ -548,14 +555,15 @@ def _pass(P: np.ndarray, S: np.ndarray, dt: float, E: np.ndarray, SP: np.ndarray
     vz = vs2
     if vz == vz:
         vz = _min(_max(vz, -P[Z_VEL_UP]), P[Z_VEL_DN])
-    e0, e1, e2 = vx - E[3], vy - E[4], vz - E[5]
+    e0, e1, e2 = vx - S[E + 3], vy - S[E + 4], vz - S[E + 5]
     acc0 = _add_if_not_nan(sa0, vel_output(P, S, 0, e0))
     acc1 = _add_if_not_nan(sa1, vel_output(P, S, 1, e1))
     acc2 = _add_if_not_nan(sa2, vel_output(P, S, 2, e2))
-    SP[SP_SCRATCH, 0], SP[SP_SCRATCH, 1], SP[SP_SCRATCH, 2] = p0, p1, p2
-    SP[SP_SCRATCH, 3], SP[SP_SCRATCH, 4], SP[SP_SCRATCH, 5] = vx, vy, vz
-    SP[SP_SCRATCH, 6], SP[SP_SCRATCH, 7], SP[SP_SCRATCH, 8] = acc0, acc1, acc2
-    SP[SP_SCRATCH, 9] = yaw
+    w = SPB + 10 * SP_SCRATCH
+    S[w], S[w + 1], S[w + 2] = p0, p1, p2
+    S[w + 3], S[w + 4], S[w + 5] = vx, vy, vz
+    S[w + 6], S[w + 7], S[w + 8] = acc0, acc1, acc2
+    S[w + 9] = yaw
     if not (acc0 == acc0 and acc1 == acc1 and acc2 == acc2):
         vel_integrate(P, S, dt, e0, e1, e2, False, False, False, 0.0, 0.0, 0.0, 0.0)
         return False
@@ -577,56 +585,64 @@ def _pass(P: np.ndarray, S: np.ndarray, dt: float, E: np.ndarray, SP: np.ndarray
 
 
 @njit
-def position_control(P: np.ndarray, S: np.ndarray, dt: float, E: np.ndarray, yaw_now: float, SP: np.ndarray,
-                     sp_mode: int, use_fallback: bool, hold_all: bool) -> None:
-    """One velocity-loop step (PositionControl.update): sp_mode 0 holds position at S[HOLD],
-    1 flies row SP_ACTIVE, falling back to row SP_VALID if ``use_fallback``."""
+def position_control(P: np.ndarray, S: np.ndarray, dt: float, yaw_now: float, sp_mode: int,
+                     use_fallback: bool, hold_all: bool) -> None:
+    """One velocity-loop step on the estimate S[EST] (PositionControl.update): sp_mode 0
+    holds position at S[HOLD], 1 flies row SP_ACTIVE, falling back to row SP_VALID if
+    ``use_fallback``."""
     if hold_all:
-        S[HOLD], S[HOLD + 1], S[HOLD + 2] = E[0], E[1], E[2]
+        S[HOLD], S[HOLD + 1], S[HOLD + 2] = S[EST], S[EST + 1], S[EST + 2]
     if S[YAW_OK] == 0.0:
         S[YAW_SP] = yaw_now
         S[YAW_OK] = 1.0
     r = SP_ACTIVE
     if sp_mode == 0:
         r = SP_SCRATCH
-        SP[r, 0], SP[r, 1], SP[r, 2] = S[HOLD], S[HOLD + 1], S[HOLD + 2]
+        o = SPB + 10 * r
+        S[o], S[o + 1], S[o + 2] = S[HOLD], S[HOLD + 1], S[HOLD + 2]
         for k in range(3, 10):
-            SP[r, k] = NAN
-    vel_derivative(P, S, dt, E[3], E[4], E[5])
-    if not xy_controlled(SP, r):
+            S[o + k] = NAN
+    vel_derivative(P, S, dt, S[EST + 3], S[EST + 4], S[EST + 5])
+    if not xy_controlled(S, r):
         vel_reset_xy(S)
     S[OUTCOME] = 0.0
-    if not _pass(P, S, dt, E, SP, r):
+    if not _pass(P, S, dt, r):
         S[OUTCOME] = 1.0
-        if not _pass(P, S, dt, E, SP, SP_VALID if use_fallback else SP_SCRATCH):
+        if not _pass(P, S, dt, SP_VALID if use_fallback else SP_SCRATCH):
             S[OUTCOME] = 2.0
-            _pass(P, S, dt, E, SP, SP_FAILSAFE)
+            _pass(P, S, dt, SP_FAILSAFE)
 
 
 # ---------------------------------------------------------------- the tick
 
 @njit
-def fc_tick(P: np.ndarray, S: np.ndarray, T: np.ndarray, E: np.ndarray, SP: np.ndarray, t_ns: int,
-            sp_mode: int, sp_valid: bool, hold_all: bool) -> bool:
-    """One fc step at t_ns on the estimate E (pos (3), vel (3), quat (4), omega (3)): the
-    position/velocity loop if 95 % of its period has passed (True if it ran), then attitude,
-    filters, rate PID and mixer (motors -> S[MOTORS:MOTORS + 4])."""
+def fc_tick(P: np.ndarray, S: np.ndarray, T: np.ndarray, t_ns: int, flags: int) -> bool:
+    """One fc step at t_ns on the estimate S[EST:EST + 13] (pos (3), vel (3), quat (4), omega
+    (3)): the position/velocity loop if 95 % of its period has passed (True if it ran), then
+    attitude, filters, rate PID and mixer (motors -> S[MOTORS:MOTORS + 4]). ``flags``:
+    F_OFFBOARD (fly setpoint row SP_ACTIVE, else hold), F_VALID (that row is valid),
+    F_HOLD_ALL (latch the hold position here). Few arguments: numba's dispatch costs about
+    0.1 us per argument."""
+    sp_mode = 1 if flags & F_OFFBOARD else 0
+    sp_valid = (flags & F_VALID) != 0
+    hold_all = (flags & F_HOLD_ALL) != 0
+    E = EST
     vdt = T[VEL_DT_NS]
     ran = T[LV_OK] == 0 or t_ns - T[LV] >= vdt - vdt // 20
     if ran:
         dt = P[VEL_DT] if T[LV_OK] == 0 else _min(_max((t_ns - T[LV]) * 1e-9, 1e-4), 0.1)
-        w, x, y, z = E[6], E[7], E[8], E[9]
+        w, x, y, z = S[E + 6], S[E + 7], S[E + 8], S[E + 9]
         yaw_now = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         use_fb = (sp_mode != 0 and not sp_valid and T[LAST_VALID_NS] >= 0
                   and t_ns < T[LAST_VALID_NS] + T[FALLBACK_NS])
-        position_control(P, S, dt, E, yaw_now, SP, sp_mode, use_fb, hold_all)
+        position_control(P, S, dt, yaw_now, sp_mode, use_fb, hold_all)
         T[LV_OK] = 1
         T[LV] = t_ns
     dtf = 0.004 if T[LF_OK] == 0 else _min(_max((t_ns - T[LF]) * 1e-9, 1e-5), 0.05)
     T[LF_OK] = 1
     T[LF] = t_ns
-    attitude_p(P, S, E[6], E[7], E[8], E[9], P[YAW_W])
-    rate_pid(P, S, dtf, S[RATE_SP], S[RATE_SP + 1], S[RATE_SP + 2], E[10], E[11], E[12])
+    attitude_p(P, S, S[E + 6], S[E + 7], S[E + 8], S[E + 9], P[YAW_W])
+    rate_pid(P, S, dtf, S[RATE_SP], S[RATE_SP + 1], S[RATE_SP + 2], S[E + 10], S[E + 11], S[E + 12])
     ts = TSCALE
     mix_quad_x(S[THRUST], S[TORQUE] * P[ts], S[TORQUE + 1] * P[ts + 1], S[TORQUE + 2] * P[ts + 2], S, MIXOUT)
     for i in range(4):
@@ -640,15 +656,16 @@ def fc_tick(P: np.ndarray, S: np.ndarray, T: np.ndarray, E: np.ndarray, SP: np.n
 # ---------------------------------------------------------------- offboard validity
 
 @njit
-def sp_validity(SP: np.ndarray, r: int) -> int:
-    """PX4's validity of setpoint row r (infinities already unset): 0 valid, 1 x/y unpaired,
-    2 an axis with no finite position, velocity or acceleration."""
+def sp_validity(a: np.ndarray, o: int) -> int:
+    """PX4's validity of the setpoint at a[o:o + 9] (position, velocity, acceleration;
+    infinities already unset): 0 valid, 1 x/y unpaired, 2 an axis with no finite position,
+    velocity or acceleration."""
     for g in range(3):
-        a, b = SP[r, 3 * g], SP[r, 3 * g + 1]
-        if (a == a) != (b == b):
+        x, y = a[o + 3 * g], a[o + 3 * g + 1]
+        if (x == x) != (y == y):
             return 1
     for i in range(3):
-        if SP[r, i] != SP[r, i] and SP[r, 3 + i] != SP[r, 3 + i] and SP[r, 6 + i] != SP[r, 6 + i]:
+        if a[o + i] != a[o + i] and a[o + 3 + i] != a[o + 3 + i] and a[o + 6 + i] != a[o + 6 + i]:
             return 2
     return 0
 
@@ -701,7 +718,15 @@ def new_state(p: object, initial_pos_ned: tuple[float, float, float] = (0.0, 0.0
     s[THRUST] = p.hover_thrust  # type: ignore[attr-defined]
     s[VSP:VSP + 3] = NAN
     s[MOTORS:MOTORS + 4] = p.hover_thrust  # type: ignore[attr-defined]
+    s[EST + 6] = 1.0
+    s[SPB:SPB + 40] = NAN
+    s[SPB + 10 * SP_FAILSAFE + 3:SPB + 10 * SP_FAILSAFE + 6] = 0.0  # PX4's failsafe setpoint: stop
     return s
+
+
+def setpoint_rows(S: np.ndarray) -> np.ndarray:
+    """The (4, 10) view of S's setpoint rows (active, last valid, scratch, failsafe)."""
+    return S[SPB:SPB + 40].reshape(4, 10)
 
 
 def new_timing(p: object) -> np.ndarray:
@@ -713,23 +738,15 @@ def new_timing(p: object) -> np.ndarray:
     return t
 
 
-def new_setpoints() -> np.ndarray:
-    """Setpoint rows (4, 10): active, last valid, scratch, PX4's failsafe setpoint (stop)."""
-    sp = np.full((4, 10), NAN)
-    sp[SP_FAILSAFE, 3:6] = 0.0
-    return sp
-
-
 def load() -> None:
     """Load (or compile) the kernels an fc process calls on every tick, on scratch arrays.
     numba's first call in a process costs 0.1-0.2 s on a quiet machine even with the cache
     warm (seconds on a loaded one): the fc core pays it when it is built, before its node
     announces itself, never inside its real-time loop."""
     p = FcParams()
-    P, S, T, SP = pack_params(p), new_state(p), new_timing(p), new_setpoints()
-    E = np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    fc_tick(P, S, T, E, SP, 0, 0, True, False)
-    sp_validity(SP, 0)
+    P, S, T = pack_params(p), new_state(p, (0.0, 0.0, -2.0)), new_timing(p)
+    fc_tick(P, S, T, 0, 0)
+    sp_validity(S, SPB)
 
 
 @warmer
@@ -737,15 +754,14 @@ def _warm() -> None:
     """Compile (or load) the fc kernels: one tick and the stage kernels the classes call."""
     load()
     p = FcParams()
-    P, S, SP = pack_params(p), new_state(p), new_setpoints()
-    E = np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    P, S = pack_params(p), new_state(p)
     vel_integrate(P, S, 0.01, 0.0, 0.0, 0.0, True, False, False, 0.0, 0.0, 0.0, 0.0)
     vel_output(P, S, 0, 0.0)
     vel_derivative(P, S, 0.01, 0.0, 0.0, 0.0)
     vel_reset_xy(S)
     accel_to_attitude(P, 0.0, 0.0, 0.0, 0.0, S, A2A)
     constrain_xy(0.0, 0.0, 0.0, 0.0, 1.0)
-    position_control(P, S, 0.01, E, 0.0, SP, 0, False, False)
+    position_control(P, S, 0.01, 0.0, 0, False, False)
     attitude_p(P, S, 1.0, 0.0, 0.0, 0.0, 0.4)
     rate_pid(P, S, 0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     mix_quad_x(0.5, 0.0, 0.0, 0.0, S, MIXOUT)

@@ -82,7 +82,7 @@ def _unset_inf(v: Vec3) -> Vec3:
 
 
 _WHY = ("", "xy_unpaired", "axis_uncontrolled")
-_ROW = np.full((1, 10), NAN)  # validity's scratch row
+_ROW = np.full(10, NAN)  # validity's scratch setpoint
 
 
 def validity(pos: Vec3, vel: Vec3, acc: Vec3, yaw: float = NAN) -> str:
@@ -94,7 +94,7 @@ def validity(pos: Vec3, vel: Vec3, acc: Vec3, yaw: float = NAN) -> str:
     size are valid: the loops apply PX4's velocity, tilt and thrust limits. ``yaw`` never
     makes a setpoint invalid (not finite: the yaw setpoint is kept). The kernel's
     ``sp_validity``."""
-    _ROW[0, :9] = (*_unset_inf(pos), *_unset_inf(vel), *_unset_inf(acc))
+    _ROW[:9] = (*_unset_inf(pos), *_unset_inf(vel), *_unset_inf(acc))
     return _WHY[sp_validity(_ROW, 0)]
 
 

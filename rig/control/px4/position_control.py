@@ -246,13 +246,13 @@ class PositionControl:
     """
 
     def __init__(self, params: FcParams, initial_pos_ned: Sequence[float], P: np.ndarray | None = None,
-                 S: np.ndarray | None = None, SP: np.ndarray | None = None) -> None:
+                 S: np.ndarray | None = None) -> None:
         self.p = params
         init = (float(initial_pos_ned[0]), float(initial_pos_ned[1]), float(initial_pos_ned[2]))
         self._P = k.pack_params(params) if P is None else P
         self._S = k.new_state(params, init) if S is None else S
-        self._SP = k.new_setpoints() if SP is None else SP
-        self._E = np.zeros(13)
+        self._SP = k.setpoint_rows(self._S)  # views into S
+        self._E = self._S[k.EST:k.EST + 13]
         self.vel_pid = VelocityPid(params, self._P, self._S)
 
     # the results, read from the kernels' state
@@ -285,7 +285,7 @@ class PositionControl:
             SP[k.SP_ACTIVE] = (*setpoint[0], *setpoint[1], *setpoint[2], setpoint[3])
         if fallback is not None:
             SP[k.SP_VALID] = (*fallback[0], *fallback[1], *fallback[2], fallback[3])
-        k.position_control(self._P, self._S, float(dt), E, float(yaw_now), SP, 0 if setpoint is None else 1,
+        k.position_control(self._P, self._S, float(dt), float(yaw_now), 0 if setpoint is None else 1,
                            fallback is not None, bool(hold_all))
 
 
