@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint
+from rig.control.px4 import FcEvent, FcParams, FlightController, Mode, Setpoint, kernels
 from rig.control.px4.commander import COMMANDER_PARAMS, Commander
 from rig.control.px4.params_file import ParamsFile, apply_params_file, read_params_file
 from rig.cores.sim import start_pos_ned
@@ -171,6 +171,7 @@ class FcCore:
         self._odom_every = round(p.nodes.sim.publish_hz / p.nodes.fc.odometry_hz)
         self._status_every_ns = round(1e9 / p.nodes.fc.status_hz)
         self._last_status_ns = -self._status_every_ns
+        kernels.load()  # numba's first call here, before the node announces itself
 
     def step(self, inputs: FcInputs) -> FcOutputs | None:
         """One `sim/state` sample; None if the sample is rejected (sim time not moving forward)."""
@@ -187,7 +188,12 @@ class FcCore:
         est = self._noise.apply(to_plant_state(state, inputs.payload))
         pos, vel = est.pos_ned.tolist(), est.vel_ned.tolist()
         if self.commander.before_update(t_ns, pos, vel):
-            motors = fc.update_f(t_ns, pos, vel, est.quat.tolist(), est.omega_frd.tolist())
+            E = fc.E  # the fc kernel's estimate, filled in place
+            E[0:3] = est.pos_ned
+            E[3:6] = est.vel_ned
+            E[6:10] = est.quat
+            E[10:13] = est.omega_frd
+            motors = fc.update_e(t_ns)
             velocity_ran = fc.velocity_loop_ran
         else:  # disarmed, or armed and idle on the ground: motors off, loops at rest
             motors, velocity_ran = (0.0, 0.0, 0.0, 0.0), False

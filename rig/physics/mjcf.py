@@ -33,7 +33,8 @@ Model contents
   `ground=True` (a run that starts landed): a floor plane at the local origin's height
   (NED z = 0) and four landing-gear spheres on the frame collide with each other only, their
   lowest point LEG_HEIGHT_M below the frame's CoM (so the vehicle rests at z = -LEG_HEIGHT_M).
-- gravity 9.81 m/s^2, RK4 integrator (explicit, 4th order: keeps the pendulum frequency errors
+- gravity 9.80665 m/s^2 (standard gravity, the fc's CONSTANTS_ONE_G), RK4 integrator
+  (explicit, 4th order: keeps the pendulum frequency errors
   far below 0.01 % at 1 kHz; the stiffest term, cable damping on a point mass, is well inside
   its stability region because the hinge inertia is m l^2, not the tiny point inertia).
 """

@@ -12,6 +12,8 @@ module per PX4 module:
     mixer.py             quad-X allocation and desaturation   (control_allocator)
     params.py            FcParams: PX4 names and defaults, the fit to a vehicle
     flight_controller.py FlightController: the composer
+    kernels.py           the whole cascade as numba kernels over preset float64 arrays (one call a
+                         tick, rig.jit); the modules above are its readable faces
 
 Everything is driven by caller-supplied time in integer nanoseconds (sim time). Frames and
 motor order follow ``docs/conventions.md``: world NED, body FRD, quaternions w-first and
@@ -40,6 +42,7 @@ from rig.control.px4.position_control import (
                                               accel_to_attitude,
                                               clamp_velocity_sp,
                                               position_p,
+                                              xy_controlled,
 )
 from rig.control.px4.rate_control import RatePid
 from rig.geometry import yaw_from_quat
@@ -50,5 +53,5 @@ __all__ = [
     "FlightController", "G", "MIX_PITCH", "MIX_ROLL", "MIX_YAW", "MixResult", "Mode", "NAN", "Offboard",
     "PositionControl", "RatePid", "Setpoint", "ThrustAttitude", "VelSaturation", "VelocityPid",
     "accel_to_attitude", "clamp_velocity_sp", "mix_quad_x", "mix_quad_x_detail", "position_p",
-    "validity", "yaw_from_quat",
+    "validity", "xy_controlled", "yaw_from_quat",
 ]

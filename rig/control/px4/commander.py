@@ -4,8 +4,8 @@ land_detector, as a MAVSDK script sees them), on top of a FlightController.
     cmd = Commander(fc, on_ground=True, takeoff_alt_m=2.5)
     cmd.arm(t_ns) / cmd.disarm(t_ns, force=False)   # -> (ok, reason)
     cmd.takeoff(t_ns) / cmd.land(t_ns) / cmd.hold(t_ns)
-    if cmd.before_update(t_ns, pos, vel):           # every fc step, before fc.update_f
-        motors = fc.update_f(...)                   # the cascade flies
+    if cmd.before_update(t_ns, pos, vel):           # every fc step, before fc.update_e
+        motors = fc.update_e(t_ns)                  # the cascade flies
     else:
         motors = (0.0, 0.0, 0.0, 0.0)               # disarmed, or armed and idle on the ground
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rig.control.px4.airframe import px4_params
+from rig.control.px4.kernels import pack_params
 from rig.control.px4.params import FcParams
 
 INT32, REAL32 = 6, 9  # MAV_PARAM_TYPE_INT32 / _REAL32, as PX4 types its parameters
@@ -153,16 +154,7 @@ def set_px4(p: FcParams, name: str, value: float) -> None:
 def refresh(fc: Any) -> None:
     """Make a FlightController fly its (changed) `fc.params`: the gains and limits its stages
     copied when they were built. Filter states and integrators are kept, as on PX4."""
-    p = fc.params
-    vp = fc.pos_ctl.vel_pid
-    vp.kp = (p.xy_vel_p, p.xy_vel_p, p.z_vel_p)
-    vp.ki = (p.xy_vel_i, p.xy_vel_i, p.z_vel_i)
-    vp.kd = (p.xy_vel_d, p.xy_vel_d, p.z_vel_d)
-    fc.att_p.limits = (p.rollrate_max_rad, p.pitchrate_max_rad, p.yawrate_max_rad)
-    rp = fc.rate_pid
-    rp.kp, rp.ki, rp.kd, rp.lim = tuple(p.rate_p), tuple(p.rate_i), tuple(p.rate_d), tuple(p.rate_int_lim)
-    fc._ts = tuple(float(s) for s in p.torque_scale)
-    fc._yaw_w = min(max(p.yaw_weight, 0.0), 1.0)
+    fc._P[:] = pack_params(fc.params)  # every stage reads its gains from this array
 
 
 __all__ = ["INT32", "LIVE", "RANGES", "REAL32", "Px4Param", "check_value", "px4_table", "refresh", "set_px4"]
