@@ -9,7 +9,9 @@
 # Every point that is not stable gets its cause from a lockstep twin (rig/analysis/cause.py);
 # the test asserts the cause too: the slow companion fails at 20 ms because of compute, and
 # the seed's design (profiles/step_mpc_seed_design.yaml: the fc's velocity loop at 50 Hz and
-# the input-rate weight per step) fails at 20 ms by design, with instant compute too.
+# the input-rate weight per step) fails at 20 ms by design, with instant compute too: its
+# swing grows slowly (marginal; it was unstable before the fc took PX4's integrator reset in
+# acceleration offboard and its anti-windup rule, docs/px4_differences.md).
 # The MPC's weights are per unit of time (rig/control/mpc.py), so the three Ts are one
 # controller; the fast and slow points are stable at 30 and 40 ms with the fc's velocity loop
 # at 50 or 100 Hz (docs/answer.md).
@@ -26,7 +28,7 @@ expect:
   base=companion_slow,ts_s=0.02: unstable  # the ~22 ms update does not fit 20 ms: compute
   base=companion_slow,ts_s=0.03: stable
   base=companion_slow,ts_s=0.04: stable
-  base=step_mpc_seed_design,ts_s=0.02: unstable  # with instant compute too: control design
+  base=step_mpc_seed_design,ts_s=0.02: marginal  # the swing grows slowly (damping ratio -0.008), with instant compute too: control design
   base=step_mpc_seed_design,ts_s=0.03: stable
   base=step_mpc_seed_design,ts_s=0.04: stable
 figures: [cpu_vs_ts, stability_map]

@@ -65,10 +65,11 @@ class RunResult:
 
 
 def new_run_dir(out: Path, profile: Profile) -> tuple[Path, str]:
-    """`out/<UTC time>_<profile>_<id>/` (not created yet: `fly` does) and the run id."""
+    """`out/<UTC time>_<profile>_<id>/` (not created yet: `fly` does) and the run id. The path
+    is absolute: the nodes are processes of their own, started in another folder."""
     run_id = secrets.token_hex(3)
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    return out / f"{stamp}_{profile.name}_{run_id}", run_id
+    return Path(out).absolute() / f"{stamp}_{profile.name}_{run_id}", run_id
 
 
 def recording_metadata(profile: Profile, ns: str, mode: Mode) -> dict[str, dict[str, str]]:

@@ -486,8 +486,8 @@ def _resolve_params_file(data: Any, folder: Path) -> None:
     """nodes.fc.params_file relative to the profile's folder (nodes read the resolved copy)."""
     fc = data.get("nodes", {}).get("fc", {}) if isinstance(data.get("nodes"), dict) else {}
     pf = fc.get("params_file") if isinstance(fc, dict) else None
-    if isinstance(pf, str) and pf and not Path(pf).is_absolute():
-        fc["params_file"] = str((folder / pf).resolve())
+    if isinstance(pf, str) and pf and "\0" not in pf and not Path(pf).is_absolute():
+        fc["params_file"] = str(folder / pf)  # not resolve(): a name with a loop stays a name
 
 
 def load_profile(path: str | Path, overrides: list[str] | None = None) -> Profile:

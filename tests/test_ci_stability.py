@@ -76,7 +76,7 @@ def test_lockstep_causes(lockstep) -> None:  # type: ignore[no-untyped-def]  # a
     _, rows = lockstep
     causes = {row["point"]: (row["cause"], row["cause_twin"], row["cause_twin_verdict"]) for row in rows}
     assert causes.pop("base=companion_slow,ts_s=0.02") == ("compute", "instant compute", "stable")
-    assert causes.pop("base=step_mpc_seed_design,ts_s=0.02") == ("control design", "instant compute", "unstable")
+    assert causes.pop("base=step_mpc_seed_design,ts_s=0.02") == ("control design", "instant compute", "marginal")
     assert all(c == ("", "", "") for c in causes.values()), causes
 
 

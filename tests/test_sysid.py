@@ -458,9 +458,11 @@ def test_hooked_swing_mode_slows_with_the_hook_and_inverts():
 
 
 def test_free_floating_worked_check():
-    # reference/thesis-rig.md: M 0.66, m 0.2, l 0.5 -> 5.056 rad/s free, 4.429 rad/s fixed
-    assert free_floating_omega(0.5, M_VEH, M_PAY) == pytest.approx(5.056, abs=5e-4)
-    assert free_floating_omega(0.5, M_VEH, 0.0) == pytest.approx(4.429, abs=5e-4)
+    # the thesis (docs/thesis.md): M 0.66, m 0.2, l 0.5 -> 5.056 rad/s free, 4.429 rad/s fixed,
+    # with g = 9.81; the rig's g is PX4's standard 9.80665, which scales both by sqrt(9.80665/9.81)
+    g_ratio = math.sqrt(9.80665 / 9.81)
+    assert free_floating_omega(0.5, M_VEH, M_PAY) == pytest.approx(5.056 * g_ratio, abs=5e-4)
+    assert free_floating_omega(0.5, M_VEH, 0.0) == pytest.approx(4.429 * g_ratio, abs=5e-4)
 
 
 @pytest.mark.parametrize("length_m", [0.3, 0.5, 1.0])

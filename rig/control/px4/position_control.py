@@ -95,12 +95,14 @@ class VelocityPid:
 
     def __init__(self, params: FcParams, P: np.ndarray | None = None, S: np.ndarray | None = None) -> None:
         self.p = params
-        self.kp = (params.xy_vel_p, params.xy_vel_p, params.z_vel_p)
-        self.ki = (params.xy_vel_i, params.xy_vel_i, params.z_vel_i)
-        self.kd = (params.xy_vel_d, params.xy_vel_d, params.z_vel_d)
         self._P = k.pack_params(params) if P is None else P
         self._S = k.new_state(params) if S is None else S
         self.reset()
+
+    # the gains the kernel flies, read from its parameter array (a PARAM_SET re-packs it)
+    kp = property(lambda self: tuple(self._P[k.KP:k.KP + 3].tolist()))
+    ki = property(lambda self: tuple(self._P[k.KI:k.KI + 3].tolist()))
+    kd = property(lambda self: tuple(self._P[k.KD:k.KD + 3].tolist()))
 
     @property
     def integ(self) -> list[float]:
