@@ -14,12 +14,20 @@ source as plain Python, for debugging: a switch, not a second implementation.
 No jitclass (its types cannot be cached) and no per-call conversion of tuples to arrays: the
 caller keeps its state, parameters and outputs in preset arrays that a kernel updates in place.
 Several processes building the same cache entry at once can crash numba, so whoever starts
-processes (``rig up``, the test suite) calls :func:`warm` once first.
+processes (``rig up``, the test suite) calls :func:`warm` once first::
+
+    from rig.jit import warm
+    compiled_s = warm()   # imports KERNEL_MODULES, runs their warmers; > 0: seconds spent compiling
+
+A module with kernels registers a :func:`warmer` (a function that calls each kernel once on
+its real argument types) and is named in :data:`KERNEL_MODULES`, so :func:`warm` finds it.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -28,12 +36,20 @@ os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
 
 import numba  # noqa: E402  (after NUMBA_CACHE_DIR: numba reads it at import)
 
+KERNEL_MODULES: tuple[str, ...] = (
+    "rig.physics.kernels",  # the plant's state extraction and the sensor model
+)
+"""The modules that define kernels; importing one registers its warmer."""
+
 _WARMERS: list[Callable[[], None]] = []
+_KERNELS: list[Any] = []  # every dispatcher made here: warm() reads their cache statistics
 
 
 def njit(fn: Callable[..., Any]) -> Any:
     """``numba.njit(cache=True)``: compiled once per machine, cached in :data:`CACHE_DIR`."""
-    return numba.njit(cache=True)(fn)
+    kernel = numba.njit(cache=True)(fn)
+    _KERNELS.append(kernel)
+    return kernel
 
 
 def warmer(fn: Callable[[], None]) -> Callable[[], None]:
@@ -42,7 +58,15 @@ def warmer(fn: Callable[[], None]) -> Callable[[], None]:
     return fn
 
 
-def warm() -> None:
-    """Compile (or load from the cache) every registered kernel, in this process."""
+def warm() -> float:
+    """Compile (or load from the cache) every kernel of :data:`KERNEL_MODULES`, in this process.
+
+    Returns the seconds it took if anything had to be compiled (a cold cache: the one-time
+    cost a caller should state), else 0.0 (everything loaded from the cache)."""
+    t0 = time.perf_counter()
+    for name in KERNEL_MODULES:
+        importlib.import_module(name)
     for fn in _WARMERS:
         fn()
+    compiled = any(sum(k.stats.cache_misses.values()) for k in _KERNELS)
+    return time.perf_counter() - t0 if compiled else 0.0

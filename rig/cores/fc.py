@@ -66,15 +66,13 @@ def to_setpoint(msg: TrajectorySetpoint) -> Setpoint:
                     yaw=NAN if msg.yaw is None else float(msg.yaw), position=vec(msg.position))
 
 
-def to_plant_state(s: SimState, pl: PayloadState | None) -> PlantState:
-    return PlantState(t_ns=s.stamp_ns, pos_ned=np.array(s.position), vel_ned=np.array(s.velocity),
-                      quat=np.array(s.q), omega_frd=np.array(s.angular_velocity),
-                      acc_ned=np.array(s.acceleration),
-                      swing_n=pl.swing_n if pl else 0.0, swing_e=pl.swing_e if pl else 0.0,
-                      swing_rate_n=pl.swing_rate_n if pl else 0.0,
-                      swing_rate_e=pl.swing_rate_e if pl else 0.0,
-                      payload_pos_ned=np.array(pl.position) if pl else np.zeros(3),
-                      motor_thrust_n=np.array(s.motor_thrust))
+def flat_state(s: SimState, pl: PayloadState | None) -> np.ndarray:
+    """A truth sample as the sensor model's flat vector (rig/physics/kernels.py's layout)."""
+    if pl is None:
+        return np.array(s.position + s.velocity + s.q + s.angular_velocity + s.acceleration
+                        + [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + s.motor_thrust)
+    return np.array(s.position + s.velocity + s.q + s.angular_velocity + s.acceleration
+                    + [pl.swing_n, pl.swing_e, pl.swing_rate_n, pl.swing_rate_e] + pl.position + s.motor_thrust)
 
 
 def odometry_msg(t_ns: int, est: PlantState) -> VehicleOdometry:
@@ -163,7 +161,7 @@ class FcCore:
         fc = self.fc
         for sp in inputs.setpoints:
             fc.submit_setpoint(t_ns, to_setpoint(sp))
-        est = self._noise.apply(to_plant_state(state, inputs.payload))
+        est = self._noise.apply_flat(t_ns, flat_state(state, inputs.payload))
         motors = fc.update_f(t_ns, est.pos_ned.tolist(), est.vel_ned.tolist(), est.quat.tolist(),
                              est.omega_frd.tolist())
         velocity_ran = fc.velocity_loop_ran

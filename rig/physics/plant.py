@@ -47,7 +47,9 @@ import mujoco  # noqa: E402 - after MUJOCO_GL
 import numpy as np
 
 from rig.errors import PhysicsError
-from rig.physics.frames import enu_to_ned, ned_to_enu, quat_mujoco_to_ned
+from rig.physics.frames import enu_to_ned, ned_to_enu
+from rig.physics.kernels import HOOK, LINKED, ROTATES, STATE_LEN, TRANSLATES, extract_state
+from rig.physics import kernels as _k
 from rig.physics.mjcf import DRAG_AXES, PAYLOAD_DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
 from rig.physics.wind import Wind
@@ -75,6 +77,19 @@ class PlantState:
     payload_pos_ned: np.ndarray  # (3,) m, (first) payload mass; = pos_ned without payload
     motor_thrust_n: np.ndarray  # (4,) N, actual (lagged) rotor thrusts, PX4 motor order
     payload2_pos_ned: np.ndarray | None = None  # (3,) m, second mass ("double" only)
+
+    @classmethod
+    def from_flat(cls, t_ns: int, x: np.ndarray, payload2: np.ndarray | None = None) -> PlantState:
+        """A state over the flat vector `x` (rig/physics/kernels.py's layout): views, no copies."""
+        sn, se, rn, re = x[_k.SWING_N:_k.RATE_E + 1].tolist()
+        return cls(t_ns, x[_k.POS], x[_k.VEL], x[_k.QUAT], x[_k.OMEGA], x[_k.ACC], sn, se, rn, re,
+                   x[_k.PAYLOAD], x[_k.THRUST], payload2)
+
+    def flat(self) -> np.ndarray:
+        """This state as one flat vector (rig/physics/kernels.py's layout); a fresh array."""
+        return np.concatenate((self.pos_ned, self.vel_ned, self.quat, self.omega_frd, self.acc_ned,
+                               (self.swing_n, self.swing_e, self.swing_rate_n, self.swing_rate_e),
+                               self.payload_pos_ned, self.motor_thrust_n))
 
 
 class Plant:
@@ -154,8 +169,10 @@ class Plant:
         self._frame_quat = d.xquat[self._frame_id]  # body FLU -> world ENU
         self._lin_acc = d.qacc[0:3]  # frame linear acceleration (free / slide joint), world ENU
         self._ang_vel = d.qvel[3:6]  # frame body rates (free joint), FLU
-        self._mass1_pos = d.xipos[self._link_ids[0]] if self._link_ids else None  # CoM, ENU
-        self._link1_origin = d.xpos[self._link_ids[0]] if self._link_ids else None  # the hook, ENU
+        self._mass1_pos = d.xipos[self._link_ids[0]] if self._link_ids else np.zeros(3)  # CoM, ENU
+        self._link1_origin = d.xpos[self._link_ids[0]] if self._link_ids else np.zeros(3)  # the hook, ENU
+        self._state_flags = ((TRANSLATES if self._translates else 0) | (ROTATES if self._rotates else 0)
+                             | (LINKED if self._link_ids else 0) | (HOOK if self._hook else 0))
         self._gusty = False  # set by reset(): whether the wind must be advanced every step
         self._per_step = False  # set by reset(): the wind needs Python every step
         self._windy = False  # set by reset(): a wind that the drag actuators must see
@@ -165,6 +182,7 @@ class Plant:
         self._wind_enu = np.zeros(3)
         self._ext_enu = np.zeros(3)
         self._vel6 = np.zeros(6)
+        self._frame_vel6 = np.zeros(6)
         self._k = 0
         self.reset()
 
@@ -335,72 +353,26 @@ class Plant:
                 raise PhysicsError(f"physics: {what} state at t={self.t_s:.3f} s ({name})")
 
     # ------------------------------------------------------------------ output
-    def _hook_velocity_ned(self, vel_ned: np.ndarray, r_ned: np.ndarray) -> np.ndarray:
-        """Velocity of the hook, `r_ned` from the frame CoM: v + omega x r (world NED)."""
-        if not self._hook or not self._rotates:
-            return vel_ned
-        mujoco.mj_objectVelocity(self.model, self.data, _BODY, self._frame_id, self._vel6, 0)
-        return vel_ned + np.cross(enu_to_ned(self._vel6[0:3]), r_ned)
-
     def state(self) -> PlantState:
         """Ground-truth state now (fresh arrays, NED/FRD).
 
         Runs mj_forward (with the wind of the last step), so positions, velocities, the
         acceleration and the drag are consistent with the current qpos/qvel and motor thrust.
         This does not change the trajectory: step() sets the wind in body axes before it steps.
+        The frame changes are one compiled call (rig/physics/kernels.py: the same float
+        operations as the Python it replaced, so the same bits) over views made once.
         """
         m, d = self.model, self.data
         if self._rotates and self._windy:
             self._set_wind_body()
         mujoco.mj_forward(m, d)
-        # Scalars through tolist() of views made once (__init__): far cheaper than numpy
-        # scalar arithmetic and MjData attribute look-ups; the same float operations, so the
-        # same bits.
-        pe, pn, pu = self._frame_pos.tolist()
-        pos = np.array((pn, pe, -pu))
-        quat = quat_mujoco_to_ned(self._frame_quat)
-        ve = vn = vu = 0.0
-        if self._translates:
-            ve, vn, vu = self._lin_vel.tolist()
-            ae, an, au = self._lin_acc.tolist()
-            vel = np.array((vn, ve, -vu))
-            acc = np.array((an, ae, -au))
-        else:
-            vel = np.zeros(3)
-            acc = np.zeros(3)
-        if self._rotates:
-            wx, wy, wz = self._ang_vel.tolist()
-            omega = np.array((wx, -wy, -wz))  # FLU -> FRD
-        else:
-            omega = np.zeros(3)
-
-        swing_n = swing_e = rate_n = rate_e = 0.0
-        payload2 = None
-        if self._link_ids:
-            p1 = self._link_ids[0]
-            le, ln, lu = self._mass1_pos.tolist()
-            payload_pos = np.array((ln, le, -lu))
-            # The cable's pivot: the hook (link 1's body origin), at the CoM unless hook_below_m.
-            he, hn, hu = self._link1_origin.tolist() if self._hook else (pe, pn, pu)
-            dn, de, dd = ln - hn, le - he, hu - lu
-            # Velocity of the mass (body CoM) in world orientation: [ang(3), lin(3)].
-            mujoco.mj_objectVelocity(m, d, _BODY, p1, self._vel6, 0)
-            _, _, _, me, mn, mu = self._vel6.tolist()
+        if self._link_ids:  # velocity of the mass (body CoM) in world orientation: [ang(3), lin(3)]
+            mujoco.mj_objectVelocity(m, d, _BODY, self._link_ids[0], self._vel6, 0)
             if self._hook and self._rotates:
-                hvn, hve, hvd = self._hook_velocity_ned(vel, np.array((hn - pn, he - pe, pu - hu))).tolist()
-            elif self._translates:  # the hook moves with the frame's CoM
-                hvn, hve, hvd = vn, ve, -vu
-            else:
-                hvn = hve = hvd = 0.0
-            rn, re, rd = mn - hvn, me - hve, -mu - hvd  # the mass's velocity relative to the hook, NED
-            swing_n = math.atan2(dn, dd)
-            swing_e = math.atan2(de, dd)
-            rate_n = (dd * rn - dn * rd) / (dn * dn + dd * dd)
-            rate_e = (dd * re - de * rd) / (de * de + dd * dd)
-            if len(self._link_ids) == 2:
-                payload2 = enu_to_ned(d.xipos[self._link_ids[1]])
-        else:
-            payload_pos = np.array((pn, pe, -pu))
-
-        return PlantState(self._k * self._dt_ns, pos, vel, quat, omega, acc, swing_n, swing_e,
-                          rate_n, rate_e, payload_pos, self._thrust.copy(), payload2)
+                mujoco.mj_objectVelocity(m, d, _BODY, self._frame_id, self._frame_vel6, 0)
+        x = np.empty(STATE_LEN)
+        extract_state(self._frame_pos, self._frame_quat, self._lin_vel, self._lin_acc, self._ang_vel,
+                      self._mass1_pos, self._link1_origin, self._vel6, self._frame_vel6, self._thrust,
+                      self._state_flags, x)
+        payload2 = enu_to_ned(d.xipos[self._link_ids[1]]) if len(self._link_ids) == 2 else None
+        return PlantState.from_flat(self._k * self._dt_ns, x, payload2)

@@ -16,16 +16,17 @@ identical copy.
 One sample draws all its noise in one `standard_normal(n)` call, n = the axes with a std > 0
 in the order pos, vel, att, rate, acc, swing, swing rate: the same stream, value for value, as
 one draw per quantity (numpy's Generator has no cache between calls), so the bits are too.
+The arithmetic is one compiled call (`noisy_state`, rig/physics/kernels.py) over the flat
+state vector; `apply_flat` takes and returns that vector without the per-array packing.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from rig.geometry import quat_from_rotvec
+from rig.physics.kernels import STATE_LEN, noisy_state
 from rig.physics.plant import PlantState
 
 # (std field, axes), in draw order
@@ -47,6 +48,7 @@ class SensorNoise:
     _rng: np.random.Generator = field(init=False, repr=False)
     _std: np.ndarray = field(init=False, repr=False)  # the std of every drawn axis
     _at: dict[str, int] = field(init=False, repr=False)  # std field -> its first axis in a draw
+    _at_idx: np.ndarray = field(init=False, repr=False)  # the same, in _NOISY's order
 
     def __post_init__(self) -> None:
         for name, _ in _NOISY:
@@ -71,50 +73,17 @@ class SensorNoise:
             if std > 0:
                 stds += [float(std)] * axes
         self._std = np.array(stds)
+        self._at_idx = np.array([self._at[name] for name, _ in _NOISY], dtype=np.int64)  # the kernel's `at`
 
     def apply(self, state: PlantState) -> PlantState:
         """Return a noisy copy of `state` (arrays never alias the input)."""
-        s = state
-        at = self._at
-        d = self._std * self._rng.standard_normal(self._std.size) if self._std.size else self._std
-        i = at["pos_m"]
-        pos = s.pos_ned + d[i:i + 3] if i >= 0 else s.pos_ned.copy()
-        i = at["vel_mps"]
-        vel = s.vel_ned + d[i:i + 3] if i >= 0 else s.vel_ned.copy()
-        i = at["att_rad"]
-        quat = _rotate(s.quat, d[i:i + 3]) if i >= 0 else s.quat.copy()
-        i = at["rate_radps"]
-        omega = s.omega_frd + d[i:i + 3] if i >= 0 else s.omega_frd.copy()
-        i = at["acc_mps2"]
-        acc = s.acc_ned + d[i:i + 3] if i >= 0 else s.acc_ned.copy()
-        swing_n, swing_e = s.swing_n, s.swing_e
-        i = at["swing_rad"]
-        if i >= 0:
-            dn, de = d[i:i + 2].tolist()
-            swing_n, swing_e = swing_n + dn, swing_e + de
-        rate_n, rate_e = s.swing_rate_n, s.swing_rate_e
-        i = at["swing_rate_radps"]
-        if i >= 0:
-            dn, de = d[i:i + 2].tolist()
-            rate_n, rate_e = rate_n + dn, rate_e + de
-        p2 = s.payload2_pos_ned
-        return PlantState(s.t_ns, pos, vel, quat, omega, acc, swing_n, swing_e, rate_n, rate_e,
-                          s.payload_pos_ned.copy(), s.motor_thrust_n.copy(),
-                          None if p2 is None else p2.copy())
+        p2 = state.payload2_pos_ned
+        return self.apply_flat(state.t_ns, state.flat(), None if p2 is None else p2.copy())
 
-
-def _rotate(q: np.ndarray, rv: np.ndarray) -> np.ndarray:
-    """q * dq(rv), normalised, w >= 0: `quat_mul(q, quat_from_rotvec(rv))` on plain floats (the
-    same operations in the same order, so the same bits, at a fraction of numpy's per-call cost)."""
-    angle = math.sqrt(rv.dot(rv))  # = np.linalg.norm(rv)
-    if angle < 1e-12:
-        bw, bx, by, bz = quat_from_rotvec(rv).tolist()
-    else:
-        sa = math.sin(0.5 * angle) / angle
-        r0, r1, r2 = rv.tolist()
-        bw, bx, by, bz = math.cos(0.5 * angle), r0 * sa, r1 * sa, r2 * sa
-    aw, ax, ay, az = q.tolist()
-    out = np.array((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                    aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
-    out /= math.sqrt(out.dot(out))  # = np.linalg.norm(out)
-    return -out if out[0] < 0 else out
+    def apply_flat(self, t_ns: int, x: np.ndarray, payload2: np.ndarray | None = None) -> PlantState:
+        """The noisy copy of a flat state `x` (rig/physics/kernels.py's layout; not modified):
+        the draws here, the arithmetic in one compiled call."""
+        z = self._rng.standard_normal(self._std.size) if self._std.size else self._std
+        out = np.empty(STATE_LEN)
+        noisy_state(x, self._std, z, self._at_idx, out)
+        return PlantState.from_flat(t_ns, out, payload2)
