@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 import yaml
 
-from rig import __version__
+from rig import __version__, jit
 from rig.errors import RigError
 from rig.cores.fc import fc_params
 from rig.launch import LaunchOptions, LaunchResult, launch
@@ -88,6 +88,9 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(profile), sort_keys=False))
     model = stage_model(src, run_dir)
+    compiled_s = jit.warm()  # before any node starts: no node compiles inside its real-time loop
+    if compiled_s:
+        say(jit.compile_note(compiled_s))
     written = None
     if mode == "lockstep":
         ls = run_lockstep(profile, run_dir, model, metadata=recording_metadata(profile, "lockstep", mode),

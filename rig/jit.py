@@ -25,6 +25,7 @@ its real argument types) and is named in :data:`KERNEL_MODULES`, so :func:`warm`
 
 from __future__ import annotations
 
+import fcntl
 import importlib
 import os
 import time
@@ -58,15 +59,31 @@ def warmer(fn: Callable[[], None]) -> Callable[[], None]:
     return fn
 
 
-def warm() -> float:
+def warm(all_modules: bool = True) -> float:
     """Compile (or load from the cache) every kernel of :data:`KERNEL_MODULES`, in this process.
 
     Returns the seconds it took if anything had to be compiled (a cold cache: the one-time
-    cost a caller should state), else 0.0 (everything loaded from the cache)."""
+    cost a caller should state), else 0.0 (everything loaded from the cache). Processes that
+    warm at once take turns (a file lock in the cache folder): the first compiles, the others
+    load what it wrote. ``all_modules=False``: only the kernels of the modules this process
+    has imported already, without the lock (a node started after its launcher warmed)."""
     t0 = time.perf_counter()
-    for name in KERNEL_MODULES:
-        importlib.import_module(name)
-    for fn in _WARMERS:
-        fn()
+    if all_modules:
+        CACHE_DIR.mkdir(parents=True, exist_ok=True)
+        with open(CACHE_DIR / ".warm.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            for name in KERNEL_MODULES:
+                importlib.import_module(name)
+            for fn in _WARMERS:
+                fn()
+    else:
+        for fn in _WARMERS:
+            fn()
     compiled = any(sum(k.stats.cache_misses.values()) for k in _KERNELS)
     return time.perf_counter() - t0 if compiled else 0.0
+
+
+def compile_note(seconds: float) -> str:
+    """What a run says when :func:`warm` compiled: a one-time cost, and where it went."""
+    return (f"numba: compiled the rig's kernels once ({seconds:.1f} s) into {CACHE_DIR}; "
+            "later runs load them from there")

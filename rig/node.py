@@ -139,6 +139,8 @@ def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | N
     signal.signal(signal.SIGINT, on_signal)
     try:
         profile = load_profile(args.run_dir / "profile.yaml")
+        if "rig.jit" in sys.modules:  # this node has kernels: load them (the launcher compiled them) before its loop
+            sys.modules["rig.jit"].warm(all_modules=False)
         with Bus(args.ns, name, connect=args.connect, allow_remote=args.allow_remote,
                  config_file=args.zenoh_config or None) as bus:
             ctx = NodeContext(name=name, ns=args.ns, profile=profile, run_dir=args.run_dir, bus=bus)

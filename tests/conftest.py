@@ -278,8 +278,20 @@ def pytest_configure(config: pytest.Config) -> None:
         except OSError:
             pass  # already a session leader
     elif not config.option.collectonly:
+        _warm_kernels()
         _warm.append(subprocess.Popen([sys.executable, "-c", _WARM_CODE, json.dumps(WARM_MODELS)],
                                       cwd=REPO_ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL))
+
+
+def _warm_kernels() -> None:
+    """The numba kernels compiled (or found in the cache) once, before any worker starts: workers
+    compiling one cache entry at once can crash numba, and a test would pay the compile inside
+    its own time. A failure stops the suite here, with the compiler's last line."""
+    cp = subprocess.run([sys.executable, "-c", "from rig.jit import warm; warm()"], cwd=REPO_ROOT,
+                        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=300)
+    if cp.returncode != 0:
+        last = (cp.stderr.strip().splitlines() or ["no output"])[-1]
+        raise pytest.UsageError(f"warming the numba kernels failed (exit {cp.returncode}): {last}")
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
