@@ -33,7 +33,7 @@ from rig.errors import RigError
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXIT_USAGE = 2
 SECTIONS = ("lockstep", "rig", "mpc", "ci_stability", "compare", "agreement", "sweep_speedup", "viewer",
-            "sysid", "mpc_tuning", "hook", "payload")
+            "sysid", "mpc_tuning", "hook", "payload", "numba", "mcap_writers")
 """rig/results.py's sections (checked there too), named here so `--help` needs no import."""
 
 COMMANDS = {

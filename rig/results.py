@@ -91,6 +91,14 @@ SECTIONS = (
             "Hovering swing growth after a kick (small-amplitude rate and the limit-cycle "
             "average) for the cable, the joint-damped payload and hooks, and the PID step's "
             "damping ratio."),
+    Section("numba", "The compiled kernels' start-up: one-time compile and cached load",
+            (*PY, "benchmarks/numba_startup.py"),
+            "Fresh processes: `rig.jit.warm()` on an empty NUMBA_CACHE_DIR (a fresh clone's first "
+            "run), on the cache it wrote (every later run), and the imports alone (the floor)."),
+    Section("mcap_writers", "Recording: the lean MCAP writer against foxglove-sdk's",
+            (*PY, "benchmarks/mcap_writers.py"),
+            "A 20 s step_mpc lockstep recording's messages written again by each writer (zstd, "
+            "1 MiB chunks, one core): time a message, and what a reader gets back."),
 )
 
 
