@@ -17,22 +17,24 @@ each file: publish_time and sequence as written.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import tempfile
 import time
+from itertools import pairwise
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-import foxglove  # noqa: E402
-from foxglove.mcap import MCAPCompression, MCAPWriteOptions  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
+import foxglove
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+from mcap.reader import make_reader
 
-from rig.fly import fly  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.record import McapRecorder  # noqa: E402
+from rig.fly import fly
+from rig.profile import load_profile
+from rig.record import McapRecorder
 
 
 def _messages(run: Path) -> tuple[list[tuple[str, bytes, int, int]], dict[str, tuple[str, bytes]]]:
@@ -46,8 +48,6 @@ def _messages(run: Path) -> tuple[list[tuple[str, bytes, int, int]], dict[str, t
 
 
 def _lean(path: Path, msgs: list[tuple[str, bytes, int, int]], schemas: dict[str, tuple[str, bytes]]) -> None:
-    import json  # noqa: PLC0415
-
     with McapRecorder(path) as rec:
         for topic, (name, data) in schemas.items():
             rec.declare(topic, name, json.loads(data))
@@ -76,7 +76,7 @@ def _fields(path: Path) -> tuple[int, bool, str]:
             pub_eq &= m.publish_time == m.log_time
             seqs.setdefault(ch.topic, []).append(m.sequence)
     first = {v[0] for v in seqs.values()}
-    step1 = all(all(b - a == 1 for a, b in zip(v, v[1:])) for v in seqs.values())
+    step1 = all(all(b - a == 1 for a, b in pairwise(v)) for v in seqs.values())
     return n, pub_eq, f"from {sorted(first)} by 1: {step1}"
 
 

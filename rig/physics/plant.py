@@ -48,8 +48,10 @@ import numpy as np
 
 from rig.errors import PhysicsError
 from rig.physics.frames import enu_to_ned, ned_to_enu
-from rig.physics.kernels import HOOK, LINKED, ROTATES, STATE_LEN, TRANSLATES, extract_state
-from rig.physics import kernels as _k
+from rig.physics.kernels import (
+    ACC, HOOK, LINKED, OMEGA, PAYLOAD, POS, QUAT, RATE_E, ROTATES, STATE_LEN, SWING_N, THRUST, TRANSLATES,
+    VEL, extract_state,
+)
 from rig.physics.mjcf import DRAG_AXES, PAYLOAD_DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
 from rig.physics.wind import Wind
@@ -81,9 +83,8 @@ class PlantState:
     @classmethod
     def from_flat(cls, t_ns: int, x: np.ndarray, payload2: np.ndarray | None = None) -> PlantState:
         """A state over the flat vector `x` (rig/physics/kernels.py's layout): views, no copies."""
-        sn, se, rn, re = x[_k.SWING_N:_k.RATE_E + 1].tolist()
-        return cls(t_ns, x[_k.POS], x[_k.VEL], x[_k.QUAT], x[_k.OMEGA], x[_k.ACC], sn, se, rn, re,
-                   x[_k.PAYLOAD], x[_k.THRUST], payload2)
+        sn, se, rn, re = x[SWING_N:RATE_E + 1].tolist()
+        return cls(t_ns, x[POS], x[VEL], x[QUAT], x[OMEGA], x[ACC], sn, se, rn, re, x[PAYLOAD], x[THRUST], payload2)
 
     def flat(self) -> np.ndarray:
         """This state as one flat vector (rig/physics/kernels.py's layout); a fresh array."""
