@@ -28,6 +28,7 @@ from __future__ import annotations
 import fcntl
 import importlib
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -36,6 +37,29 @@ CACHE_DIR = Path(os.environ.get("NUMBA_CACHE_DIR") or Path.home() / ".cache" / "
 os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
 
 import numba  # noqa: E402  (after NUMBA_CACHE_DIR: numba reads it at import)
+
+
+def _numpy_support_without_scipy_linalg() -> None:
+    """numba's numpy support, imported once with scipy.linalg out of sight.
+
+    On its first kernel (compiled or loaded from the cache) numba imports its numpy support,
+    whose BLAS check imports scipy.linalg (and through it numpy.f2py): 0.15-0.3 s of CPU in
+    every process, measured here, that the rig otherwise never pays (rig/control/observer.py
+    and rig/sysid/havokc.py import scipy.linalg only when they need it). The kernels call no
+    BLAS (no ``np.dot`` or ``@`` inside a kernel: their sums are written out, in order), so
+    numba is told there is none. A process that imported scipy.linalg already keeps its BLAS."""
+    if "scipy.linalg" in sys.modules:
+        return
+    hidden = ("scipy.linalg", "scipy.linalg.cython_blas")
+    sys.modules.update(dict.fromkeys(hidden))  # None: `import` raises ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401, PLC0415 - the check runs at its import
+    finally:
+        for name in hidden:
+            del sys.modules[name]
+
+
+_numpy_support_without_scipy_linalg()
 
 KERNEL_MODULES: tuple[str, ...] = (
     "rig.physics.kernels",  # the plant's state extraction and the sensor model
