@@ -93,13 +93,21 @@ def warm(all_modules: bool = True) -> float:
     has imported already, without the lock (a node started after its launcher warmed)."""
     t0 = time.perf_counter()
     if all_modules:
-        CACHE_DIR.mkdir(parents=True, exist_ok=True)
-        with open(CACHE_DIR / ".warm.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
-            for name in KERNEL_MODULES:
-                importlib.import_module(name)
+        for name in KERNEL_MODULES:
+            importlib.import_module(name)
+        try:
+            CACHE_DIR.mkdir(parents=True, exist_ok=True)
+            lock = open(CACHE_DIR / ".warm.lock", "w")  # noqa: SIM115 - closed below
+        except OSError:  # a cache folder we cannot write: numba warns and compiles in memory
+            lock = None
+        try:
+            if lock is not None:
+                fcntl.flock(lock, fcntl.LOCK_EX)
             for fn in _WARMERS:
                 fn()
+        finally:
+            if lock is not None:
+                lock.close()  # releases the lock
     else:
         for fn in _WARMERS:
             fn()
