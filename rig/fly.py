@@ -88,7 +88,7 @@ def fly(profile: Profile, run_dir: Path, mode: Mode = "realtime", *, ns: str = "
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     (run_dir / "profile.yaml").write_text(yaml.safe_dump(to_dict(profile), sort_keys=False))
     model = stage_model(src, run_dir)
-    compiled_s = jit.warm()  # before any node starts: no node compiles inside its real-time loop
+    compiled_s = jit.warm(say=say)  # before any node starts: no node compiles inside its real-time loop
     if compiled_s:
         say(jit.compile_note(compiled_s))
     written = None

@@ -83,14 +83,24 @@ def warmer(fn: Callable[[], None]) -> Callable[[], None]:
     return fn
 
 
-def warm(all_modules: bool = True) -> float:
+def _uncached() -> int:
+    """How many kernels have no cache index yet (a cold cache: they will compile). Reads
+    numba's private cache layout; 0 if this numba version has another."""
+    try:
+        return sum(not Path(k._cache._cache_file._index_path).is_file() for k in _KERNELS)
+    except AttributeError:
+        return 0
+
+
+def warm(all_modules: bool = True, say: Callable[[str], None] | None = None) -> float:
     """Compile (or load from the cache) every kernel of :data:`KERNEL_MODULES`, in this process.
 
     Returns the seconds it took if anything had to be compiled (a cold cache: the one-time
     cost a caller should state), else 0.0 (everything loaded from the cache). Processes that
     warm at once take turns (a file lock in the cache folder): the first compiles, the others
     load what it wrote. ``all_modules=False``: only the kernels of the modules this process
-    has imported already, without the lock (a node started after its launcher warmed)."""
+    has imported already, without the lock (a node started after its launcher warmed).
+    `say`: told before a compile starts (a fresh clone waits for it)."""
     t0 = time.perf_counter()
     if all_modules:
         for name in KERNEL_MODULES:
@@ -103,6 +113,9 @@ def warm(all_modules: bool = True) -> float:
         try:
             if lock is not None:
                 fcntl.flock(lock, fcntl.LOCK_EX)
+            n = _uncached() if say is not None else 0
+            if n:
+                say(f"numba: compiling {n} of the rig's kernels once into {CACHE_DIR} (later runs load them)")
             for fn in _WARMERS:
                 fn()
         finally:
@@ -116,6 +129,5 @@ def warm(all_modules: bool = True) -> float:
 
 
 def compile_note(seconds: float) -> str:
-    """What a run says when :func:`warm` compiled: a one-time cost, and where it went."""
-    return (f"numba: compiled the rig's kernels once ({seconds:.1f} s) into {CACHE_DIR}; "
-            "later runs load them from there")
+    """What a run says when :func:`warm` compiled: the one-time cost."""
+    return f"numba: compiled in {seconds:.1f} s (once per machine; cached in {CACHE_DIR})"
