@@ -31,7 +31,8 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 CACHE_DIR = Path(os.environ.get("NUMBA_CACHE_DIR") or Path.home() / ".cache" / "hitl-rig" / "numba")
 os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
