@@ -34,8 +34,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rig import registry
 from rig.access import SECRETS_ENV, RunSecrets, router_security
 from rig.bus import Bus, config_has, free_port, open_router
+from rig.errors import RigError
 from rig.messages import CompanionStats, Event, Heartbeat, ProcessStats, RunControl, SimClock
 from rig.nodeproc import RUN_CPUS, NodeProc, isolate_companion, raise_priority, start_node, stop_nodes
 from rig.profile import Profile
@@ -43,8 +45,8 @@ from rig.record import PART_SUFFIX, recover
 from rig.supervise import EXIT_OK, LaunchResult, journal_line, supervise, wait_ready
 from rig.watchdog import Watchdog, stall_limits
 
-ALL_NODES = ("recorder", "monitor", "sim", "fc", "companion")
-VIEWER = "foxglove"  # the live view's node (profile foxglove.enabled / rig up --foxglove)
+ALL_NODES = registry.RIG_NODES  # in start order (rig/registry.py)
+VIEWER = registry.VIEWER  # the live view's node (profile foxglove.enabled / rig up --foxglove)
 
 
 @dataclass
@@ -161,7 +163,8 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
 
         supervise(profile, procs, result, interrupted, clock, stats, mon, say, t_start,
                   events=events, restart=restart, journal=run_dir / "logs" / "rig.log",
-                  beats=beats, dog=dog)
+                  beats=beats, dog=dog, ns=ns)
+        result.name_router_stalls()
         return result
     finally:
         stop_nodes(procs, opts.grace_s)
@@ -180,12 +183,27 @@ def launch(profile: Profile, run_dir: Path, ns: str, opts: LaunchOptions) -> Lau
         except (OSError, PermissionError):
             pass
         result.wall_s = time.monotonic() - t_start
-        part = run_dir / ("run.mcap" + PART_SUFFIX)
-        if part.exists() and not (run_dir / "run.mcap").exists():
-            rr = recover(part)
-            say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
-            journal_line(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
-            part.unlink(missing_ok=True)
+        _recover_part(run_dir, result, say)
+
+
+def _recover_part(run_dir: Path, result: LaunchResult, say: Callable[[str], None]) -> None:
+    """A recorder that did not finish left `run.mcap.part`: made valid here, or, when that
+    cannot be written (the disk that stopped the recorder is full), kept as it is, with how
+    to recover it elsewhere in the result's reason."""
+    part = run_dir / ("run.mcap" + PART_SUFFIX)
+    if not part.exists() or (run_dir / "run.mcap").exists():
+        return
+    try:
+        rr = recover(part)
+    except RigError as exc:
+        hint = (f"the recording stays in {part} (recover it onto a disk with room: "
+                f"rig recover {part} -o OTHER)")
+        say(f"recorder did not finish, and {exc}; {hint}")
+        result.reason = f"{result.reason}; {hint}"
+        return
+    say(f"recorder did not finish; recovered {rr.messages} messages into {rr.out_path.name}")
+    journal_line(run_dir / "logs" / "rig.log", f"recovered {rr.messages} messages from {part.name}")
+    part.unlink(missing_ok=True)
 
 
 def _viewer_url(run_dir: Path) -> str:

@@ -85,7 +85,10 @@ class NodeContext:
 
 def log(text: str) -> None:
     """A timestamped line on stdout (the node's log file)."""
-    print(f"{time.strftime('%H:%M:%S')} {text}", flush=True)
+    try:
+        print(f"{time.strftime('%H:%M:%S')} {text}", flush=True)
+    except OSError:  # the log's disk is full: control must not stop for its log
+        pass
 
 
 def _die_with_parent() -> None:
@@ -121,6 +124,36 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _launcher_gone(ppid: int) -> bool:
+    """Whether the launcher died. Its death signal (PR_SET_PDEATHSIG) comes when the thread
+    that started us exits, which for a SIGKILLed launcher can be before its other threads:
+    we are then still its child for a moment, but its main thread is already a zombie."""
+    if os.getppid() != ppid:
+        return True
+    try:
+        with open(f"/proc/{ppid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True
+    return state in ("Z", "X")
+
+
+def _remove_run_secrets(run_dir: Path) -> None:
+    """The launcher died (SIGKILL) without removing the run's credentials: whoever outlives it
+    removes them -- only the run's own `secrets/` (a shared RIG_SECRETS folder is kept)."""
+    own = run_dir / "secrets"
+    cred = os.environ.get("RIG_ZENOH_CREDENTIALS", "")
+    if not cred or Path(cred).parent != own:
+        return
+    for p in own.glob("*"):
+        p.unlink(missing_ok=True)
+    try:
+        own.rmdir()
+        log(f"removed {own} (the launcher could not)")
+    except OSError:
+        pass  # another survivor did
+
+
 def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | None = None) -> None:
     """Set up a node process, run `body(ctx)`, and exit 0 on a clean stop, 3 on failure."""
     _die_with_parent()
@@ -148,8 +181,9 @@ def run_node(name: str, body: Callable[[NodeContext], None], argv: list[str] | N
             log(f"{name} started (pid {os.getpid()}, ns {args.ns}, router {args.connect})")
             ctx.beat(force=True)
             body(ctx)
-            if os.getppid() != ppid:
+            if _launcher_gone(ppid):
                 log("launcher gone; stopped")
+                _remove_run_secrets(args.run_dir)
             log(f"{name} stopped")
     except RigError as exc:
         log(f"error: {exc}")

@@ -13,6 +13,8 @@ What the launcher saw, and when, goes to `logs/rig.log`. Both fill a `LaunchResu
 
 from __future__ import annotations
 
+import errno
+import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -22,9 +24,29 @@ from rig.bus import Bus
 from rig.messages import Event
 from rig.nodeproc import NodeProc
 from rig.profile import Profile
-from rig.watchdog import Watchdog
+from rig.watchdog import Watchdog, role_of_key
 
 EXIT_OK, EXIT_VERDICT, EXIT_USAGE, EXIT_NODE_FAILED = 0, 1, 2, 3
+NODE_IO_EXIT = 64
+"""A node that ends on an I/O error (the recorder on a full disk) exits NODE_IO_EXIT + errno:
+the launcher names the errno from the exit code alone (the node's log may be on that disk)."""
+
+
+ROUTER_STALL_S = 0.5
+"""A gap this long in the launcher's own 50 ms loop: the launcher, and the Zenoh router it
+hosts, did not run (SIGSTOP of `rig up`, a host stall): every message between the nodes
+waited for it. Named as such (a `router_stalled` event, the journal, the failure's reason),
+so what follows is not blamed on a node alone. The watchdog already forgives its stalls."""
+
+
+def exit_how(code: int) -> str:
+    """How a node's process ended, in words (its errno for an I/O error exit)."""
+    if code < 0:
+        return f"killed by signal {-code}"
+    e = code - NODE_IO_EXIT
+    if 0 < e < 64 and e in errno.errorcode:
+        return f"failed on an I/O error: {errno.errorcode[e]} ({os.strerror(e)})"
+    return f"exited with code {code}"
 
 
 @dataclass
@@ -41,6 +63,12 @@ class LaunchResult:
     restarts: dict[str, int] = field(default_factory=dict)  # node -> times restarted
     failures: list[str] = field(default_factory=list)  # every node failure seen, one line each
     stopped_by_user: bool = False  # SIGINT / SIGTERM: a clean stop, no verdict
+    router_stalls: list[str] = field(default_factory=list)  # the launcher's own stalls (ROUTER_STALL_S)
+
+    def name_router_stalls(self) -> None:
+        """A failure after the router stalled says so: the stall may be its cause."""
+        if self.router_stalls and self.exit_code not in (EXIT_OK,) and not self.stopped_by_user:
+            self.reason = f"{self.reason} (after {'; '.join(self.router_stalls)})"
 
 
 def wait_ready(router: Bus, procs: dict[str, NodeProc], timeout_s: float,
@@ -97,7 +125,7 @@ def journal_line(path: Path | None, line: str) -> None:
 def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult,
               interrupted: dict[str, bool], clock, stats, mon, say, t_start: float,
               events=None, restart=None, journal: Path | None = None, beats=None,
-              dog: Watchdog | None = None) -> None:
+              dog: Watchdog | None = None, ns: str = "") -> None:
     """Watch the run. A node's death is seen within one loop (50 ms) and handled by the
     profile's `supervise` policy: restart (on-failure), continue, or (default) end the run
     with exit 3 -- for the companion only after the fc's offboard timeout + 0.5 s, so that
@@ -116,7 +144,18 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
     solve_ms = 0.0
     cpu: dict[str, float] = {}
     last_clock = time.monotonic()
+    last_loop = time.monotonic()
     while True:
+        gap = time.monotonic() - last_loop
+        last_loop = time.monotonic()
+        if gap > ROUTER_STALL_S:
+            line = (f"the launcher and its Zenoh router did not run for {gap:.2f} s at sim t={sim_t:.2f} s "
+                    "(rig up stopped, or the host stalled): the nodes' messages waited")
+            result.router_stalls.append(f"the router stalled for {gap:.2f} s at sim t={sim_t:.2f} s")
+            say(line)
+            journal_line(journal, line)
+            if events is not None:
+                events.put(Event(stamp_ns=round(sim_t * 1e9), node="rig", kind="router_stalled", detail=line))
         if interrupted["flag"]:
             _stopped(result, interrupted["signum"], f"at sim t={sim_t:.2f} s")
             journal_line(journal, result.reason)
@@ -130,7 +169,7 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
                 continue
             p.failed_seen = True
             code = p.proc.returncode
-            how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
+            how = exit_how(code)
             line = f"node {name} {how} at sim t={sim_t:.2f} s"
             result.failures.append(line)
             journal_line(journal, "failed " + line)
@@ -174,8 +213,8 @@ def supervise(profile: Profile, procs: dict[str, NodeProc], result: LaunchResult
             cpu[m.node] = m.cpu_percent
         now = time.monotonic()
         if dog is not None and beats is not None:
-            for hb in beats.drain():
-                dog.beat(hb.node, hb.ticks, now)
+            for key, hb in beats.drain_keyed():  # by the key's authenticated role, not hb.node
+                dog.beat(role_of_key(key, ns), hb.ticks, now)
             alive = {n for n, p in procs.items() if p.proc.poll() is None}
             for name, silent in dog.check(now, alive):
                 line = (f"node {name} stalled: no progress for {silent:.2f} s (limit "

@@ -16,10 +16,11 @@ import yaml
 
 from rig.analysis.extract import recorded_profile
 from rig.control.compute import fit_work_model
-from rig.checks import check_finite
+from rig.checks import check_finite, check_writable
 from rig.errors import RigError
 from rig.record import load_recording, payload_hash, recover
 from rig.summary import analyze_path
+from rig.sysid.ulog import recording_to_ulog
 from rig.sysid.workflow import (
     estimate_length_from_recording,
     identify,
@@ -40,9 +41,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
         qs = parse_range(args.q, "--q")
         ps = parse_range(args.p, "--p") if args.p else None
         out_dir = args.output or Path("models")
+        check_writable(out_dir, "--output")
 
-        def progress(i: int, n: int, point: object) -> None:
-            print(f"\r[{i}/{n}] {point}", end="", flush=True)
+        done = [0]
+
+        def progress(pt: object) -> None:  # pareto_search calls it with each fitted point
+            done[0] += 1
+            print(f"\r[{done[0]}] q={pt.q} p={pt.p} NMAE mean {pt.nmae_mean * 100:.2f} %",  # type: ignore[attr-defined]
+                  end="", flush=True)
 
         res = pareto(args.recordings, method=args.method, qs=qs, ps=ps, ts_s=args.ts,
                      out_dir=out_dir, test_s=args.test_s, progress=progress)
@@ -58,8 +64,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise RigError(f"--q: expected one whole number without --pareto, got {args.q!r}")
     p = int(args.p) if args.p else None
     out = args.output or Path("models") / f"{args.method}_q{q[0]}_ts{round(args.ts * 1e3)}.npz"
+    check_writable(out.parent, "--output")  # the model and its plot
     res = identify(args.recordings, method=args.method, q=q[0], p=p, ts_s=args.ts, out=out,
-                   test_s=args.test_s, axes=args.axes, plot=not args.no_plot)
+                   test_s=args.test_s, axes=args.axes, plot=not args.no_plot,
+                   ulog={"payload": args.payload, "input_topic": args.ulog_input})
+    for note in res.notes:
+        print(f"ULog {note}")
     m = res.model
     nm = m.fit["test"]["nmae"]
     print(f"{args.method} q={m.q} p={m.p} Ts={m.ts_s * 1e3:.0f} ms: trained on {m.fit['train_s']:.0f} s, "
@@ -111,6 +121,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     # of start-up that analyze, identify, recover and hash never need
     from rig.analysis.compare import compare
 
+    check_writable(args.output, "-o")
     res = compare(args.runs, args.output)
     print(res.table)
     print(f"report: {res.report}")
@@ -154,12 +165,28 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_ulog(args: argparse.Namespace) -> int:
+    mcap = args.run / "run.mcap" if args.run.is_dir() else args.run
+    out = args.output or mcap.with_suffix(".ulg")
+    if not out.parent.is_dir():
+        raise RigError(f"-o {out}: the folder {out.parent} does not exist")
+    try:
+        n = recording_to_ulog(mcap, out)
+    except OSError as exc:
+        raise RigError(f"-o {out}: cannot write it ({exc.strerror})") from None
+    print(f"written: {out} ({n} messages: vehicle_local_position, vehicle_local_position_setpoint, "
+          "debug_vect = payload swing, vehicle_status)")
+    return 0
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from rig.viz.render import render_run  # noqa: PLC0415 - matplotlib only when asked
 
     if args.span <= 0:
         raise RigError(f"--span: expected a number > 0, got {args.span:g}")
     run_dir = args.run if args.run.is_dir() else args.run.parent
-    out = render_run(args.run, args.out or run_dir / "plots" / "scene.png", t_s=args.t, span_m=args.span)
+    target = args.out or run_dir / "plots" / "scene.png"
+    check_writable(target.parent, "--out")
+    out = render_run(args.run, target, t_s=args.t, span_m=args.span)
     print(f"written: {out}")
     return 0

@@ -12,12 +12,14 @@ import shutil
 import sys
 
 from rig.bus import check_endpoints, make_config
-from rig.checks import check_endpoint_syntax, check_out, check_up_flags
+from rig.checks import check_endpoint_syntax, check_open_files, check_out, check_reachable, check_up_flags
 from rig.errors import RigError
 from rig.fly import fly, new_run_dir
+from rig.linkcheck import check_link_host
 from rig.launch import ALL_NODES, VIEWER, LaunchOptions
 from rig.profile import Profile, load_profile
 from rig.summary import EXIT_VERDICT, format_summary
+from rig.supervise import EXIT_NODE_FAILED
 from rig.viz.live import check_port
 
 
@@ -42,15 +44,21 @@ def cmd_up(args: argparse.Namespace) -> int:
         viewer.append(f"foxglove.port={args.foxglove_port}")
     profile = load_profile(args.profile, args.set + viewer)
     check_up_flags(args)  # every check before anything starts
+    check_open_files()
     for name in args.only + args.except_:
         if name not in ALL_NODES + (VIEWER,):
             raise RigError(f"--only/--except: unknown node {name!r} (nodes: {', '.join(ALL_NODES)}, {VIEWER})")
     nodes = tuple(n for n in ALL_NODES if (not args.only or n in args.only) and n not in args.except_)
+    if not nodes:
+        raise RigError(f"--except: {', '.join(args.except_)} leaves no node to start on this host")
     if (profile.foxglove.enabled and not args.only and VIEWER not in args.except_
             and not args.lockstep) or VIEWER in args.only:
         nodes += (VIEWER,)
         check_port(profile.foxglove.port)
     _check_zenoh(profile, args)
+    if not args.lockstep:
+        check_link_host(profile, nodes)
+        check_reachable(args.connect or profile.zenoh.connect, "--connect")
     check_out(args.out)
     run_dir, run_id = new_run_dir(args.out, profile)
     tty = sys.stdout.isatty()
@@ -74,10 +82,15 @@ def cmd_up(args: argparse.Namespace) -> int:
                   plots=args.plots and not args.no_plots, compute_delay=not args.no_compute_delay,
                   say=lambda m: print(m, flush=True))
     except (RigError, OSError) as exc:
-        if not any((run_dir / "logs").glob("*.log")):  # nothing started: leave nothing behind
+        started = any((run_dir / "logs").glob("*.log"))
+        if not started:  # nothing started: leave nothing behind
             shutil.rmtree(run_dir, ignore_errors=True)
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError) and not started:
             raise RigError(f"--out {args.out}: cannot create the run folder there ({exc.strerror})") from None
+        if isinstance(exc, OSError):  # while flying: an I/O error of the launcher's own, named
+            err = RigError(f"I/O error while flying: {exc.filename or run_dir}: {exc.strerror}")
+            err.exit_code = EXIT_NODE_FAILED
+            raise err from None
         raise
     if tty and not args.quiet and mode == "realtime":
         print()
@@ -93,10 +106,10 @@ def cmd_up(args: argparse.Namespace) -> int:
         return res.exit_code
     s = res.summary
     if "no_analysis" in s:
-        print(f"no summary: {s['no_analysis']}")
+        print(f"no summary: {s['no_analysis']} (what is known: {s.get('summary_path')})")
         return res.exit_code or EXIT_VERDICT
     print(format_summary(s))
-    print(f"summary: {run_dir / 'summary.json'}")
+    print(f"summary: {s.get('summary_path', run_dir / 'summary.json')}")
     if s["verdict_as_expected"] is None:  # stopped by the user: no verdict
         return res.exit_code
     return res.exit_code or (0 if s["verdict_as_expected"] else EXIT_VERDICT)

@@ -11,7 +11,7 @@ open-loop prediction from the initial condition, driven by the recorded input on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,7 @@ class IdentifyResult:
     fit_time_s: float
     swing_freq_hz: float | None  # dominant oscillatory eigenvalue of the model
     swing_growth_per_s: float | None = None  # its real part, 1/s: > 0 means the mode grows
+    notes: list[str] = field(default_factory=list)  # a ULog's windows and modes
 
 
 def fit(method: str, train: IdData, q: int, p: int | None) -> LinearModel:
@@ -82,10 +83,13 @@ def swing_frequency_hz(model: LinearModel, band_hz: tuple[float, float] = (0.3, 
 
 
 def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: float, out: Path,
-             test_s: float = 50.0, axes: str = "n", plot: bool = True) -> IdentifyResult:
+             test_s: float = 50.0, axes: str = "n", plot: bool = True,
+             ulog: dict[str, str | None] | None = None) -> IdentifyResult:
+    """Fit and score a model. `paths` are rig recordings or PX4 ULogs (`ulog`: the options of
+    rig/sysid/ulog.py, `payload` and `input_topic`)."""
     if q < 1:
         raise RigError(f"--q: expected a whole number >= 1, got {q}")
-    data = load_id_data(list(paths), ts_s=ts_s, axes=axes)
+    data = load_id_data(list(paths), ts_s=ts_s, axes=axes, ulog=ulog)
     train, test = data.split(test_s)
     check_fit_memory(train, q)
     t0 = time.perf_counter()
@@ -103,6 +107,8 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
     f_sw, growth = (None, None) if mode is None else mode
     model.fit["swing_freq_hz"] = f_sw
     model.fit["swing_growth_per_s"] = growth
+    if data.notes:
+        model.fit["ulog_windows"] = list(data.notes)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     plot_path = None
@@ -110,7 +116,7 @@ def identify(paths: list[Path], *, method: str, q: int, p: int | None, ts_s: flo
         pred = open_loop(model, test.y, test.u)
         plot_path = out.with_suffix(".png")
         plot_prediction(test.t[pred.index], pred.y_true, pred.y_pred, list(model.output_names), plot_path)
-    return IdentifyResult(model, out, plot_path, fit_time, f_sw, growth)
+    return IdentifyResult(model, out, plot_path, fit_time, f_sw, growth, list(data.notes))
 
 
 MAX_DEPTH = 1000
@@ -206,6 +212,26 @@ def fc_attitude_loop(vehicle_name: str) -> AttitudeLoop:
                         alpha_ref=ALPHA_REF_RP)
 
 
+MIN_SWING_EXTREMA = 6
+"""Alternating swing extrema (three cycles) of at least MIN_SWING_PP_DEG peak to peak: fewer,
+and the recording has no free swing to read a frequency from (a controller that damps the
+payload, as the MPC does within a cycle or two, leaves only its own closed-loop wiggle)."""
+MIN_SWING_PP_DEG = 1.0
+"""deg, peak to peak: the cable-angle sensor's noise and the loop's ripple stay below it."""
+
+
+def _check_swings(path: Path, t: np.ndarray, theta: np.ndarray) -> None:
+    """One line, not a traceback, when the recording has no swing to read a length from."""
+    from rig.analysis.metrics import find_extrema  # noqa: PLC0415 - only this check needs it
+
+    n = len(find_extrema(t, np.degrees(theta), MIN_SWING_PP_DEG).t) if theta.size >= 3 else 0
+    if n < MIN_SWING_EXTREMA:
+        raise RigError(f"{path}: the recording has no swing to read a length from ({n} swing "
+                       f"extrema of {MIN_SWING_PP_DEG:g} deg peak to peak, need "
+                       f"{MIN_SWING_EXTREMA}: the payload is damped); a free-swinging run "
+                       "would: `rig up profiles/length_probe.yaml`")
+
+
 def estimate_length_from_recording(path: Path, hook_below_m: float | None = None) -> LengthReport:
     """The FFT cable-length estimate from a recording's cable-angle sensor (fc/odometry);
     with `hook_below_m`, also the length corrected for a hook that far below the CoM."""
@@ -219,12 +245,17 @@ def estimate_length_from_recording(path: Path, hook_below_m: float | None = None
     fs = 1.0 / float(np.median(np.diff(t)))
     keep = t >= t[0] + 1.0
     theta = np.array([m.swing_n for m in odom])[keep]
+    _check_swings(path, t[keep], theta)
     M = VEHICLES[prof.vehicle.name].mass_kg
     pl = prof.payload
     m = {"none": 0.0, "single": pl.mass_kg, "double": pl.mass_kg + pl.mass2_kg}[pl.kind]
-    est = estimate_length(theta, fs, M, m)
     windows = [w for w in (10, 20, 30, 45, 60, 90, 120) if w <= len(theta) / fs]
-    conv = convergence(theta, fs, M, m, windows)
+    try:
+        est = estimate_length(theta, fs, M, m)
+        conv = convergence(theta, fs, M, m, windows)
+    except ValueError as exc:  # a window without a peak in the band: say so in one line
+        raise RigError(f"{path}: no length from this swing ({exc}); a free-swinging run would "
+                       "give one: `rig up profiles/length_probe.yaml`") from None
     true_l = pl.length_m if pl.kind == "single" else (None if pl.kind == "none" else pl.length_m + pl.length2_m)
     note = ""
     if pl.kind == "double":
