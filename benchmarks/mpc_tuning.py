@@ -1,4 +1,4 @@
-"""MPC tuning against issue 4's bars, over training flights and flight seeds (lockstep).
+"""MPC tuning against the tuning bars (docs/thesis.md), over training flights and flight seeds (lockstep).
 
     python benchmarks/mpc_tuning.py          # ~3 min on 2 cores (idle)
     python benchmarks/mpc_tuning.py --train-seeds 7 --seeds 1 2
@@ -30,14 +30,14 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rig.analysis.extract import trace_from_recording  # noqa: E402
-from rig.analysis.verdict import Verdict, verdict  # noqa: E402
-from rig.fly import fly as fly_profile  # noqa: E402
-from rig.profile import load_profile  # noqa: E402
-from rig.record import load_recording  # noqa: E402
-from rig.sysid.workflow import identify  # noqa: E402
+from rig.analysis.extract import trace_from_recording
+from rig.analysis.verdict import Verdict, verdict
+from rig.fly import fly as fly_profile
+from rig.profile import load_profile
+from rig.record import load_recording
+from rig.sysid.workflow import identify
 
-BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # issue 4's bars, each flight against the PID
+BAR_RISE, BAR_RMS, BAR_SETTLE = 1.5, 0.5, 0.4  # the tuning bars, each flight against the PID
 
 TUNINGS = {
     "rig default (step_mpc: w_velocity 3.75)": [],
@@ -47,7 +47,8 @@ TUNINGS = {
 
 
 def fly(name: str, sets: list[str], out: Path) -> Verdict:
-    rec = fly_profile(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out, "lockstep", analyze=False, compute_delay=False).mcap
+    rec = fly_profile(load_profile(REPO / "profiles" / f"{name}.yaml", sets), out, "lockstep", analyze=False,
+                      compute_delay=False).mcap
     tr = trace_from_recording(load_recording(rec))
     return verdict(dataclasses.replace(tr, deadline_met=np.ones_like(tr.deadline_met)))
 

@@ -8,7 +8,7 @@ scenario's North velocity reference, runs the controller and returns `fc/setpoin
 East and Down are left to the fc (null fields: position hold). `companion/stats` carries
 solve time, CPU time, status and deadline per tick.
 
-With `link.mode: mavlink` (issue 6) odometry comes in and setpoints go out over PX4's
+With `link.mode: mavlink` odometry comes in and setpoints go out over PX4's
 MAVLink instead (rig/mavlink/companion_link.py: ODOMETRY + the swing DEBUG_VECT requested at
 `link.odometry_hz`, SET_POSITION_TARGET_LOCAL_NED, DO_SET_MODE offboard, TIMESYNC); the
 controller, its clock and `companion/stats` are the same. The odometry it got is recorded
@@ -33,17 +33,23 @@ class _MavlinkLink:
 
     def __init__(self, ctx: NodeContext) -> None:
         from rig.mavlink import px4  # noqa: PLC0415 - pymavlink only when asked
-        from rig.mavlink.companion_link import CompanionLink  # noqa: PLC0415
-        from rig.mavlink.io import MavIO  # noqa: PLC0415
-        from rig.mavlink.link import resolve  # noqa: PLC0415
+        from rig.mavlink.companion_link import CompanionLink  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.io import MavIO  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.link import resolve  # noqa: PLC0415 - pymavlink only when asked
+        from rig.mavlink.trust import companion_gate  # noqa: PLC0415 - pymavlink only when asked
 
         urls = resolve(ctx.profile, ctx.run_dir)
+        ln = ctx.profile.link
         if not urls.companion:
             raise RigError("link.companion_url: no companion endpoint for the MAVLink link")
-        self.io = MavIO.open(urls.companion, source_system=px4.SYSID,
-                             source_component=px4.COMPANION_COMPID, side="companion",
-                             baud=urls.baud, capacity_bytes_per_s=urls.capacity_bytes_per_s)
-        self.core = CompanionLink(odometry_hz=ctx.profile.link.odometry_hz)
+        # odometry only from the fc's (signed) stream; setpoints only to the fc's address
+        self.io = MavIO.open(urls.companion, source_system=ln.companion_sysid,
+                             source_component=ln.companion_compid or px4.COMPANION_COMPID,
+                             side="companion", baud=urls.baud,
+                             capacity_bytes_per_s=urls.capacity_bytes_per_s,
+                             gate=companion_gate(ln, px4.SYSID, px4.COMPID), bind=urls.bind,
+                             allow_remote=urls.remote)
+        self.core = CompanionLink(odometry_hz=ln.odometry_hz, stale_s=ln.odometry_stale_s)
         self.pub_odom = ctx.bus.publisher("companion/odometry", VehicleOdometry)
         self.pub_stats = ctx.bus.publisher("mavlink/companion", LinkStats)
         self._last_stats = time.monotonic()
@@ -53,7 +59,10 @@ class _MavlinkLink:
     def receive(self) -> VehicleOdometry | None:
         now_ns = time.monotonic_ns()  # its timers and TIMESYNC round trips: never the wall clock
         newest = None
-        for msg in self.io.poll():
+        # all the fc's streams of one Ts (~400 frames/s): a budget of its own, larger than the
+        # fc's per state, so a companion starved of CPU catches up instead of flying on ever
+        # older odometry (the fc would refuse its setpoints as stale)
+        for msg in self.io.poll(limit=1000, max_datagrams=4000, max_s=0.005):
             od = self.core.handle(msg, now_ns)
             if od is not None:
                 newest = od
@@ -68,7 +77,8 @@ class _MavlinkLink:
             self.io.ignored_msgs = c.ignored
             st = self.io.stats(latency_ms=lat[len(lat) // 2] if lat else 0.0, latency_n=len(lat),
                                detail=(f"fc mode {_mode_name(c.fc_custom_mode)}, setpoints sent "
-                                       f"{c.setpoints_sent}, offboard requests {c.mode_requests}"))
+                                       f"{c.setpoints_sent}, offboard requests {c.mode_requests}, "
+                                       f"stream re-requests {c.stream_rerequests}"))
             st.stamp_ns = newest.stamp_ns if newest is not None else 0
             self.pub_stats.put(st)
         return newest
@@ -83,7 +93,7 @@ class _MavlinkLink:
 def _mode_name(custom_mode: int | None) -> str:
     if custom_mode is None:
         return "unknown"
-    from rig.mavlink.px4 import custom_mode_name  # noqa: PLC0415
+    from rig.mavlink.px4 import custom_mode_name  # noqa: PLC0415 - pymavlink only over MAVLink
 
     return custom_mode_name(custom_mode)
 
@@ -110,7 +120,7 @@ def run(ctx: NodeContext) -> None:
         ticker.wait()
         tick = time.monotonic_ns()
         period_s, last_tick = (tick - last_tick) / 1e9, tick
-        newest = link.receive() if link is not None else odometry.latest()  # type: ignore[union-attr]
+        newest = link.receive() if link is not None else odometry.latest()  # type: ignore[union-attr]  # the link or the inbox, whichever the mode opened
         out = core.step(tick, newest, period_s=period_s, overruns=ticker.overruns)
         ctx.beat()
         reporter.maybe(lambda: bad_input_report(bus, rejects),
@@ -119,9 +129,9 @@ def run(ctx: NodeContext) -> None:
             ctx.publish_event(ev)
         if out.setpoint is not None:
             if link is not None:
-                link.send(out.setpoint, core.latest.stamp_ns)  # type: ignore[union-attr]
+                link.send(out.setpoint, core.latest.stamp_ns)  # type: ignore[union-attr]  # the link or the inbox, whichever the mode opened
             else:
-                pub_sp.put(out.setpoint)  # type: ignore[union-attr]
+                pub_sp.put(out.setpoint)  # type: ignore[union-attr]  # the link or the inbox, whichever the mode opened
         if out.stats is not None:
             out.stats.cycle_s = (time.monotonic_ns() - tick) / 1e9
             pub_stats.put(out.stats)

@@ -23,10 +23,10 @@ import yaml
 from rig import __version__
 from rig.badinput import BadInputReporter, SeqGate
 from rig.messages import Message, decoder_for
-from rig.registry import type_for_topic
 from rig.node import NodeContext, log, run_node
 from rig.profile import to_dict
 from rig.record import McapRecorder
+from rig.registry import type_for_topic
 from rig.seqgate import ChannelOwner
 from rig.supervise import NODE_IO_EXIT
 from rig.sysinfo import git_commit, host_facts

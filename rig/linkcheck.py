@@ -49,7 +49,8 @@ def check_link_host(p: Any, nodes: tuple[str, ...]) -> None:
     except OSError as exc:
         raise RigError(f"link.device {dev}: {exc.strerror}") from None
     if not stat.S_ISCHR(st.st_mode):
-        raise RigError(f"link.device {dev}: not a serial device (a {'regular file' if stat.S_ISREG(st.st_mode) else 'non-character file'})")
+        kind = "regular file" if stat.S_ISREG(st.st_mode) else "non-character file"
+        raise RigError(f"link.device {dev}: not a serial device (a {kind})")
     try:
         fd = os.open(dev, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     except OSError as exc:

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
-import yaml
 from msgspec import Meta, field
 
 from rig.config import apply_overrides, convert, describe, read_yaml
@@ -289,7 +288,7 @@ class SuperviseCfg(_Cfg):
 
 
 class LinkCfg(_Cfg):
-    """How the companion talks to the fc (issue 6; rig/mavlink/). Default: Zenoh topics."""
+    """How the companion talks to the fc (rig/mavlink/). Default: Zenoh topics."""
 
     mode: Annotated[Literal["zenoh", "mavlink"], Meta(description=(
         "zenoh: fc/odometry + fc/setpoint topics; mavlink: PX4 MAVLink (ODOMETRY in, "
@@ -310,6 +309,20 @@ class LinkCfg(_Cfg):
         "ODOMETRY (and swing DEBUG_VECT) rate the companion requests with SET_MESSAGE_INTERVAL"))] = 100.0
     lockstep_latency_s: Annotated[Seconds, Meta(ge=0, le=1, description=(
         "lockstep: the link's one-way latency, s (a loopback UDP hop; add a UART adapter's own)"))] = 0.0003
+    # trust (rig/mavlink/trust.py, docs/mavlink.md)
+    bind: Annotated[str, Meta(max_length=64, description=(
+        "address the MAVLink UDP sockets bind to; beyond loopback only with rig up --listen"))] = "127.0.0.1"
+    signing: Annotated[bool, Meta(description=(
+        "MAVLink 2 signing on the fc-companion link with a per-run key; unsigned frames dropped"))] = True
+    gcs_signing: Annotated[bool, Meta(description=(
+        "sign the ground-station link too (its client needs the run's secrets/mavlink.key)"))] = False
+    companion_sysid: Annotated[int, Meta(ge=1, le=255, description="system id the fc takes commands from on the companion link")] = 1
+    companion_compid: Annotated[int, Meta(ge=0, le=255, description=(
+        "component id of the companion (191 onboard computer; MAVSDK's is 195; 0: any)"))] = 191
+    gcs_sysid: Annotated[int, Meta(ge=1, le=255, description="system id of the ground station (QGC 255, MAVSDK 245)")] = 255
+    gcs_compid: Annotated[int, Meta(ge=0, le=255, description="component id of the ground station (0: any)")] = 0
+    odometry_stale_s: Annotated[Seconds, Meta(ge=0.01, le=10, description=(
+        "a setpoint computed on odometry older than this is refused (stale); the companion re-requests its streams"))] = 0.25
 
 
 class FoxgloveCfg(_Cfg):

@@ -1,4 +1,4 @@
-"""Issue 6: the fc speaks PX4's MAVLink; the companion flies over UDP or an emulated UART.
+"""The fc speaks PX4's MAVLink; the companion flies over UDP or an emulated UART.
 
 Unit tests drive the pure cores (rig/mavlink/fc_endpoint.py, companion_link.py) and the UART
 relay. Integration tests run `rig up` (real processes, real Zenoh, real sockets/ptys on
@@ -24,8 +24,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT, ProcReaper
 
 from rig.control.px4 import Estimate, FlightController, Mode
+from rig.fly import fly
 from rig.mavlink import px4
 from rig.mavlink.companion_link import CompanionLink, type_mask_for
 from rig.mavlink.fc_endpoint import FcEndpoint, VehicleSample, decode_setpoint
@@ -33,11 +35,8 @@ from rig.mavlink.px4 import mavlink, mavutil
 from rig.mavlink.summary import link_summary
 from rig.mavlink.uart import UartRelay
 from rig.messages import TrajectorySetpoint
-from rig.fly import fly
 from rig.profile import load_profile
 from rig.record import load_recording
-
-from conftest import REPO_ROOT, ProcReaper
 
 NAN = math.nan
 PID = "profiles/step_pid.yaml"
@@ -242,7 +241,7 @@ def _free_udp() -> int:
 
 def _rig_up(reaper: ProcReaper, out: Path, args: list[str], timeout: float | None = None):
     cmd = [sys.executable, "-m", "rig.cli", "up", PID, "--out", str(out), "--quiet", "--no-plots", *args]
-    log = open(out.parent / f"{out.name}.log", "wb")  # noqa: SIM115 - closed with the process
+    log = open(out.parent / f"{out.name}.log", "wb")
     tree = reaper.popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT)
     if timeout is None:
         return tree, log
@@ -283,6 +282,9 @@ def test_mavsdk_and_pymavlink_gcs_against_the_fc(tmp_path: Path, proc_reaper: Pr
     tree, log = _rig_up(proc_reaper, out, ["--set", "duration_s=40", "--set", "link.mode=mavlink",
                                            "--set", f"link.fc_url=udpout:127.0.0.1:{port}",
                                            "--set", f"link.gcs_url=udpout:127.0.0.1:{gport}",
+                                           # MAVSDK cannot sign: admitted unsigned, by its ids
+                                           "--set", "link.signing=false",
+                                           "--set", "link.companion_compid=195",
                                            "--except", "companion"])
     try:
         # ---- the ground-station endpoint, with pymavlink as the client

@@ -121,7 +121,8 @@ def test_params_file_bad_input(tmp_path: Path) -> None:
     ok = read_params_file(_params_file(tmp_path, "1\t1\tMPC_XY_VEL_P_ACC\t2.5\t9\n1\t1\tSYS_AUTOSTART\t4001\t6\n"
                                                   "1\t154\tCAM_MODE\t1\t6\n"))
     assert ok.values == {"MPC_XY_VEL_P_ACC": 2.5} and ok.unknown == ["SYS_AUTOSTART"]
-    assert ok.warnings() == [f"{tmp_path / 'vehicle.params'}: parameter SYS_AUTOSTART is not one of this fc's (ignored)"]
+    assert ok.warnings() == [
+        f"{tmp_path / 'vehicle.params'}: parameter SYS_AUTOSTART is not one of this fc's (ignored)"]
     for body, words in (("1\t1\tMPC_XY_VEL_P_ACC\t25\t9\n", "out of range [1.2, 5]"),
                         ("1\t1\tMPC_XY_VEL_P_ACC\t2.5\n", "expected 5 fields"),
                         ("1\t1\tMPC_XY_VEL_P_ACC\tfast\t9\n", "must be integers and the value a number"),
@@ -176,7 +177,7 @@ def test_mavsdk_examples_and_pymavlink_param_fetch(tmp_path: Path, proc_reaper) 
     cmd = [sys.executable, "-m", "rig.cli", "up", str(REPO / "profiles" / "sitl_ground.yaml"), "--out",
            str(tmp_path / "runs"), "--quiet", "--no-plots", "--except", "companion", "--set", "duration_s=90",
            "--set", f"link.fc_url=udpout:127.0.0.1:{port}", "--set", f"link.gcs_url=udpout:127.0.0.1:{gport}"]
-    log = open(tmp_path / "up.log", "wb")  # noqa: SIM115 - closed below
+    log = open(tmp_path / "up.log", "wb")
     tree = proc_reaper.popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
     url = f"udpin://127.0.0.1:{port}"
     try:

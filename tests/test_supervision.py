@@ -1,7 +1,7 @@
 """Supervision beyond "is the process alive": stalls, the ESC's signal loss, SIGTERM, and the
 launcher's own death.
 
-What must happen (the README's fault matrix names these tests):
+What must happen (docs/faults.md names these tests):
 
 - SIGSTOP of any node for 0.5 s (below the watchdog's 1 s limit): ridden through. No
   `node_stalled`, no `node_failed`, no fc failsafe (0.5 s < COM_OF_LOSS_T 1 s), every node
@@ -13,9 +13,9 @@ What must happen (the README's fault matrix names these tests):
 - SIGSTOP of a node for 2 s: a stall. `node_stalled` naming it in the recording (rig/event;
   for the recorder itself only in the journal and summary.json: the bus drops what a stopped
   recorder cannot take, so that it never stalls control) and in the journal within the limit
-  + 0.5 s of the stop, exit 3 naming it (expect: any), nothing left running. fc: the ESCs cut first (esc_cut at ~0.5 s, before the stall
-  event). companion: as for its death, the run lingers past the fc's offboard timeout so
-  the failsafe is recorded.
+  + 0.5 s of the stop, exit 3 naming it (expect: any), nothing left running. fc: the ESCs cut first
+  (esc_cut at ~0.5 s, before the stall event). companion: as for its death, the run lingers
+  past the fc's offboard timeout so the failsafe is recorded.
 - SIGKILL of `rig up` itself: every node gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and
   is gone within seconds; no orphan.
 
@@ -32,14 +32,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import wait_until
+from test_rig_up import Run, _assert_no_survivors, _mcap_readable, _wait_running, start
 
 from rig.analysis.verdict import verdict_matches
 from rig.physics.esc import Esc
 from rig.record import load_recording
 from rig.watchdog import RECORDER_LIMIT_S, STALL_LIMIT_S, Watchdog
-
-from conftest import wait_until
-from test_rig_up import Run, _assert_no_survivors, _mcap_readable, _wait_running, start
 
 SHORT_S, LONG_S = 0.5, 2.0
 DETECT_SLACK_S = 0.5  # heartbeat period 0.2 s + the launcher's 50 ms loop + scheduling
@@ -142,13 +141,13 @@ def _events(rec, kind: str) -> list:
 
 
 @pytest.mark.realtime
-@pytest.mark.exclusive  # the machine to itself: see the docstring
 @pytest.mark.integration
 def test_short_stops_ridden_through_then_sigterm_is_a_clean_stop(tmp_path: Path, proc_reaper) -> None:
     """Each node stopped for 0.5 s in turn is ridden through, then SIGTERM is a clean stop.
 
-    Exclusive because a stall is ridden through only when the rig gets the CPU it needs to
-    catch up. Beside two background workers it failed once in five runs: after the sim's own
+    A stall is ridden through only when the rig gets the CPU it needs to catch up (the
+    real-time stage runs this with no other test beside it). Beside two busy test workers it
+    failed once in five runs: after the sim's own
     0.5 s stop it ran its missed physics back to back (it keeps pace with the wall clock), and
     the fc, sharing the cores, then answered each state 20-30 ms late for 0.3 s (measured from
     the recording: actuator log time against its state's). PX4's attitude loop does not take

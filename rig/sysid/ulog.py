@@ -61,13 +61,13 @@ class UlogWindows:
 
 
 def _open(path: Path) -> object:
-    from pyulog import ULog  # imported here: `rig identify` on MCAP never needs it
+    from pyulog import ULog  # noqa: PLC0415 - imported here: `rig identify` on MCAP never needs it
 
     if not path.is_file():
         raise RecordingError(f"{path}: no such ULog file")
     try:
         return ULog(str(path))
-    except Exception as exc:  # pyulog raises bare exceptions (struct, index, value) on bad files
+    except Exception as exc:  # noqa: BLE001 - pyulog raises bare exceptions (struct, index, value) on bad files
         raise RecordingError(f"{path}: not a readable ULog ({type(exc).__name__}: {exc})") from None
 
 
@@ -170,7 +170,7 @@ class _Topic:
     def __init__(self, msg_id: int, name: str, fields: list[tuple[str, str]]):
         self.msg_id, self.name, self.fields = msg_id, name, fields
         fmt = "<"
-        for typ, fname in fields:
+        for typ, _name in fields:
             base, _, n = typ.partition("[")
             fmt += (n.rstrip("]") if n else "") + _TYPES[base]
         self.struct = struct.Struct(fmt)
