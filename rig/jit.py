@@ -64,6 +64,7 @@ _numpy_support_without_scipy_linalg()
 
 KERNEL_MODULES: tuple[str, ...] = (
     "rig.physics.kernels",  # the plant's state extraction and the sensor model
+    "rig.control.px4.kernels",  # the fc's cascade: validity, position/velocity, attitude, rate, mixer
 )
 """The modules that define kernels; importing one registers its warmer."""
 

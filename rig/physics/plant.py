@@ -49,8 +49,21 @@ import numpy as np
 from rig.errors import PhysicsError
 from rig.physics.frames import enu_to_ned, ned_to_enu
 from rig.physics.kernels import (
-    ACC, HOOK, LINKED, OMEGA, PAYLOAD, POS, QUAT, RATE_E, ROTATES, STATE_LEN, SWING_N, THRUST, TRANSLATES,
-    VEL, extract_state,
+    ACC,
+    HOOK,
+    LINKED,
+    OMEGA,
+    PAYLOAD,
+    POS,
+    QUAT,
+    RATE_E,
+    ROTATES,
+    STATE_LEN,
+    SWING_N,
+    THRUST,
+    TRANSLATES,
+    VEL,
+    extract_state,
 )
 from rig.physics.mjcf import DRAG_AXES, PAYLOAD_DRAG_AXES, build_mjcf
 from rig.physics.vehicles import Payload, Vehicle, hover_thrust
