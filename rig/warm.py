@@ -39,7 +39,7 @@ DEFAULT_MODELS: tuple[ModelSpec, ...] = (("step_mpc.yaml", ()),)
 
 def warm_kernels() -> None:
     """Compile (or load) every numba kernel. Importing rig.fly above imported every module
-    that registers one (the cores, the physics, the observer)."""
+    that registers one (the fc cascade, the plant and sensor model)."""
     jit.warm()
 
 
