@@ -4,10 +4,12 @@ on this (the flights themselves: `rig hash` before and after, docs/results.md)."
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
-from rig import jit
+from rig import jit, paths
 from rig.physics import VEHICLES, Payload, Plant, SensorNoise
 from rig.physics.kernels import STATE_LEN, extract_state, noisy_state
 
@@ -67,4 +69,12 @@ def test_plant_state_through_the_kernel(kind: str, hook: float) -> None:
 
 def test_warm_finds_every_kernel_module() -> None:
     assert jit.warm() >= 0.0  # loads (or compiles) every kernel of KERNEL_MODULES
-    assert all(sum(k.stats.cache_hits.values()) + sum(k.stats.cache_misses.values()) for k in jit._KERNELS)
+    # every kernel Python calls has a compiled signature after warm(), so none compiles in a
+    # real-time loop. A kernel called only by other kernels compiles inside its caller and
+    # records no signature of its own: those are the ones no rig module calls from Python.
+    python_calls = set()
+    for path in (paths.REPO_ROOT / "rig").rglob("*.py"):
+        if path.name != "kernels.py":
+            python_calls |= set(re.findall(r"\b(?:k|kernels)\.(\w+)\(", path.read_text()))
+    cold = [k.py_func.__qualname__ for k in jit._KERNELS if not k.signatures]
+    assert not set(cold) & python_calls, sorted(set(cold) & python_calls)
