@@ -8,9 +8,10 @@ duration_s: 120
 seed: 1
 payload: {kind: none}        # a ground start needs no payload (the cable model cannot go slack)
 scenario: {kind: step, start: ground, hover_alt_m: 2.5, step_time_s: 0.0, step_velocity_mps: 0.0}
-# MAVSDK cannot sign MAVLink 2 frames, so this link is unsigned, and the fc takes commands from
-# MAVSDK's ids (system 1, component 195) only; keep it on loopback (docs/mavlink.md)
-link: {mode: mavlink, signing: false, companion_compid: 195}
+# MAVSDK cannot sign MAVLink 2 frames, so this link is unsigned, and the fc takes commands on it
+# from the ids a script written as MAVSDK's examples has (a ground station: system 245,
+# component 190) only; keep it on loopback (docs/mavlink.md)
+link: {mode: mavlink, signing: false, companion_sysid: 245, companion_compid: 190}
 nodes:
   companion: {controller: pid, ts_s: 0.02}
 expect: {verdict: any}

@@ -67,23 +67,36 @@ def check_open_files(minimum: int = MIN_OPEN_FILES) -> None:
                    f"raise it (ulimit -n {minimum})")
 
 
-def check_reachable(endpoints: list[str], flag: str, timeout_s: float = 2.0) -> None:
-    """A `--connect` endpoint over TCP (tcp/, tls/, ws/) must answer a TCP connect: a router
-    nobody runs is one line before anything starts, not a Zenoh timeout after the nodes."""
-    import socket  # noqa: PLC0415
+CONNECT_WAIT_S = 8.0
+"""How long `--connect` waits for the other host's router: both hosts' `rig up` are often
+started together, and the desktop's takes a few seconds to listen."""
+
+
+def check_reachable(endpoints: list[str], flag: str, timeout_s: float = 2.0,
+                    wait_s: float = CONNECT_WAIT_S) -> None:
+    """A `--connect` endpoint over TCP (tcp/, tls/, ws/) must answer a TCP connect within
+    `wait_s` (refused connections are tried again): a router nobody runs is one line before
+    anything starts, not a Zenoh timeout after the nodes."""
+    import socket  # noqa: PLC0415 - only rig up --connect needs it
+    import time  # noqa: PLC0415 - only rig up --connect needs it
 
     for ep in endpoints:
         m = ENDPOINT_PATTERN.match(ep)
         if not m or m.group(1) not in ("tcp", "tls", "ws"):
             continue  # udp/quic/unix: no cheap probe; Zenoh says it
         host, port = m.group(2).strip("[]"), int(m.group(3))
-        try:
-            with socket.create_connection((host, port), timeout=timeout_s):
-                pass
-        except OSError as exc:
-            why = exc.strerror or type(exc).__name__.replace("Error", "").lower() or "no answer"
-            raise RigError(f"{flag} {ep}: no router answers there ({why}); start the other host's "
-                           "rig up first") from None
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                with socket.create_connection((host, port), timeout=timeout_s):
+                    break
+            except OSError as exc:
+                if time.monotonic() < deadline:
+                    time.sleep(0.25)
+                    continue
+                why = exc.strerror or type(exc).__name__.replace("Error", "").lower() or "no answer"
+                raise RigError(f"{flag} {ep}: no router answers there within {wait_s:g} s ({why}); "
+                               "start the other host's rig up first") from None
 
 
 def check_ns(ns: str, flag: str = "--ns") -> None:

@@ -55,21 +55,27 @@ SECTIONS = (
             "the same table.",
             report="recordings/results/ci_stability/report.md", fresh="recordings/results/ci_stability"),
     Section("margin", "Compute margin: the fast MPC (step_mpc)",
-            (*RIG, "margin", "profiles/step_mpc.yaml", "--set", "nodes.fc.velocity_hz=100",
+            (*RIG, "margin", "profiles/step_mpc.yaml",
              "--out", "recordings/results/margin_step_mpc"),
             "`rig margin` (docs/answer.md): per Ts, the factor on this machine's compute model at "
             "which the lockstep verdict leaves stable (bracketing, then bisection to 5 %), beside "
             "the linear prediction (the unconstrained MPC + Kalman around the DMDc model, the compute "
             "time as an input delay). Deterministic: reruns print the same numbers.", timeout_s=3600.0),
     Section("margin_slow", "Compute margin: the emulated Jetson (companion_slow)",
-            (*RIG, "margin", "profiles/companion_slow.yaml", "--set", "nodes.fc.velocity_hz=100",
+            (*RIG, "margin", "profiles/companion_slow.yaml",
              "--out", "recordings/results/margin_companion_slow"),
             "The same for profiles/companion_slow.yaml (OSQP, its compute model x 35): factor 1 is "
             "the emulated Jetson, so a factor below 1 at a Ts means it does not fit there.",
             timeout_s=3600.0),
+    Section("margin_lqr", "Compute margin: your own controller (the LQR example)",
+            (*RIG, "margin", "profiles/step_lqr.yaml", "--no-linear",
+             "--out", "recordings/results/margin_step_lqr"),
+            "The same search for a plug-in controller (examples/lqr_companion.py, its compute model "
+            "calibrated from a real-time run): what a user's own controller gets beside the MPC's.",
+            timeout_s=3600.0),
     Section("margin_dynamics", "Compute margin of the flight itself (step_mpc, --dynamics)",
-            (*RIG, "margin", "profiles/step_mpc.yaml", "--dynamics", "--no-linear", "--set",
-             "nodes.fc.velocity_hz=100", "--out", "recordings/results/margin_step_mpc_dynamics"),
+            (*RIG, "margin", "profiles/step_mpc.yaml", "--dynamics", "--no-linear",
+             "--out", "recordings/results/margin_step_mpc_dynamics"),
             "As `margin`, but a flight marginal only for its deadline misses counts as stable: the "
             "boundary is where the flight degrades (docs/answer.md: where the update passes Ts and "
             "ticks are skipped).", timeout_s=3600.0),

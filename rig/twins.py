@@ -62,9 +62,12 @@ def fly_with_cause(profile: Profile, run_dir: Path, mode: str = "realtime", *, c
                    **kw: Any) -> RunResult:
     """`fly(...)`; then, with `cause`, a verdict that is not stable gets its cause from one or
     two lockstep twins. A node that failed (or was restarted) is the run's cause already, and
-    a flight without its compute delay (`compute_delay=False`) is a twin itself: no twin."""
+    a flight without its compute delay (`compute_delay=False`) is a twin itself, and a program
+    companion has no compute model for lockstep to fly (its summary says so): no twin."""
     res = fly(profile, run_dir, mode, **kw)  # type: ignore[arg-type]  # mode is checked by fly's callers
-    if (cause and res.summary is not None and kw.get("compute_delay", True) and not res.failed_node
-            and not res.stopped_by_user and not res.failures and not any(res.restarts.values())):
+    external = bool(profile.nodes.companion.command)
+    if (cause and not external and res.summary is not None and kw.get("compute_delay", True)
+            and not res.failed_node and not res.stopped_by_user and not res.failures
+            and not any(res.restarts.values())):
         add_cause(res.summary, profile, mode, run_dir)
     return res
