@@ -35,11 +35,16 @@ def cmd_margin(args: argparse.Namespace) -> int:
     prof = load_profile(args.profile, args.set)  # a bad profile: one line, nothing flown
     for t in ts:
         load_profile(args.profile, [*args.set, f"nodes.companion.ts_s={t!r}"])
-    if prof.nodes.companion.controller != "mpc":
-        raise RigError(f"{args.profile}: nodes.companion.controller: rig margin needs the mpc")
+    if prof.nodes.companion.command:
+        raise RigError(f"{args.profile}: nodes.companion.command: rig margin flies lockstep, and an "
+                       "external program has no compute model to scale")
+    mpc = prof.nodes.companion.controller == "mpc"
+    if not mpc and not args.no_linear:  # the linear prediction is the unconstrained MPC's
+        print(f"linear prediction: not for controller {prof.nodes.companion.controller!r} "
+              "(it is the unconstrained MPC's); the lockstep margin only", flush=True)
     out = args.out or REPO_ROOT / "recordings" / "margin" / prof.name
     res = run_margin(args.profile, ts=ts, qs=qs, sets=args.set, tol=args.tol, out=out,
-                     workers=args.workers or len(os.sched_getaffinity(0)), linear=not args.no_linear,
+                     workers=args.workers or len(os.sched_getaffinity(0)), linear=mpc and not args.no_linear,
                      criterion="dynamics" if args.dynamics else "verdict",
                      say=lambda m: print(m, flush=True))
     print(format_table(res))
