@@ -2,7 +2,7 @@
 tour" heading, parsed from whatever README.md says now (so a rewrite keeps it tested).
 
 The commands run in order, in this process (`run_cli_in_process`: no interpreter start-up per
-command), from a temporary folder that holds a link to profiles/, so the runs the tour makes
+command), from a temporary folder that holds links to profiles/ and tests/, so the runs the tour makes
 (`recordings/tour/...`) and reads back (its `*` globs, expanded as a shell would) land there,
 never in the repo. Two changes to what a reader types, both to keep the suite short: a
 real-time `rig up` flies `UP_S` s instead of its profile's 20 s, and every `rig up` expects
@@ -77,7 +77,8 @@ def _expand(arg: str) -> list[str]:
 @pytest.mark.integration
 def test_quick_tour(tmp_path: Path, monkeypatch) -> None:
     cmds = tour_commands(REPO_ROOT / "README.md")
-    (tmp_path / "profiles").symlink_to(REPO_ROOT / "profiles")
+    for shipped in ("profiles", "tests"):  # what the tour reads: profiles, the vendored ULog
+        (tmp_path / shipped).symlink_to(REPO_ROOT / shipped)
     monkeypatch.chdir(tmp_path)
     skipped = []
     for c in cmds:
