@@ -21,6 +21,7 @@ from rig.fly import fly
 from rig.profile import load_profile
 
 POINTS = [(base, ts) for base in ("step_mpc", "companion_slow") for ts in (0.02, 0.03, 0.04)]
+POINTS.append(("step_mpc_seed_design", 0.02))  # the design failure: marginal with instant compute
 
 
 def main() -> None:

@@ -85,8 +85,10 @@ SECTIONS = (
             "lockstep bars over 4 training x 2 flight seeds are `python benchmarks/mpc_tuning.py`.",
             report="recordings/results/compare_mpc_pid/report.md", fresh="recordings/results/compare_mpc_pid"),
     Section("agreement", "How well lockstep predicts real time",
-            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "10"),
-            "Each CI point's lockstep verdict against its verdicts in real time on this machine.",
+            (*PY, "benchmarks/lockstep_agreement.py", "--runs", "3"),
+            "Each CI point's lockstep verdict against its verdicts in 3 real-time runs on this "
+            "machine (3, not 10: 7 points x 3 x 20 s is what a session can afford; 10 runs is "
+            "`python benchmarks/lockstep_agreement.py --runs 10`).",
             timeout_s=3600.0),
     Section("sweep_speedup", "Parallel sweeps: 2 workers against serial",
             (*PY, "benchmarks/sweep_speedup.py", "--seeds", "40"),
