@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
 import subprocess
 import sys
@@ -67,6 +68,30 @@ def _cpu_s() -> float:
                                                   resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
+COUNTS = {"passed": 0, "failed": 0, "errors": 0}
+"""What the pytest stages reported (their closing lines), for the suite's own closing line."""
+_CLOSING = re.compile(r"(\d+) (passed|failed|errors?)\b")
+
+
+def _call_counting(cmd: list[str]) -> int:
+    """Run a stage, its output passed through as it comes; add up its pytest closing line."""
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True, bufsize=1)
+    last = ""
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        sys.stdout.write(line)
+        if " in " in line and _CLOSING.search(line):
+            last = line
+    for n, kind in _CLOSING.findall(last):
+        COUNTS["errors" if kind.startswith("error") else kind] += int(n)
+    return proc.wait()
+
+
+def _closing_line() -> str:
+    """'N passed, N failed' alone on a line: the suite's result over both pytest stages."""
+    return f"{COUNTS['passed']} passed, {COUNTS['failed'] + COUNTS['errors']} failed"
+
+
 def run_stage(stage: str, pytest_args: list[str]) -> int:
     t0, c0 = time.monotonic(), _cpu_s()
     if stage == "warm":
@@ -75,7 +100,7 @@ def run_stage(stage: str, pytest_args: list[str]) -> int:
     else:
         cmd = commands(stage, pytest_args)
         print(f"== {stage}: {' '.join(cmd)}", flush=True)
-        code = subprocess.call(cmd, cwd=REPO)
+        code = _call_counting(cmd)
         if code == 5 and pytest_args:  # pytest: no test selected; -k picked tests of the other stage
             code = 0
     cpu = _cpu_s() - c0
@@ -93,8 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     for stage in args.stage or STAGES:
         code = run_stage(stage, pytest_args if stage in ("parallel", "realtime") else [])
         if code != 0:
+            print(_closing_line(), flush=True)
             return code
     print(f"== suite passed in {time.monotonic() - t0:.1f} s", flush=True)
+    print(_closing_line(), flush=True)
     return 0
 
 
